@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# The main job: set up, then run a whole simulated inspection of the bundled default starter
+# motor, printing coverage after every view and writing a report (JSON + PNG) to reports/demo.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+bash "$ROOT/launch_scripts/setup.sh"
+source "$ROOT/launch_scripts/env.sh"
+cd "$ROOT"
+exec viewplan inspect --report-dir "$ROOT/reports/demo" "$@"

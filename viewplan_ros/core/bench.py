@@ -1,0 +1,71 @@
+"""Benchmarks that print figures (not timed tests): scan simulation and state updates."""
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+import trimesh
+
+from .inspection import InspectionEpisode, TaskConfig
+from .poses import spherical_pose
+from .scanner import EmbreeScanner, Scanner
+
+
+def _varied_views(count: int, seed: int) -> list[tuple[float, float, float]]:
+    rng = np.random.default_rng(seed)
+    return [
+        (float(rng.uniform(0, 2 * np.pi)), float(np.arccos(rng.uniform(-1, 1))),
+         float(rng.uniform(0.36, 0.48)))
+        for _ in range(count)
+    ]
+
+
+def bench_scan(mesh: trimesh.Trimesh, repeats: int = 30, seed: int = 0) -> dict:
+    """Median ms of one full-resolution scan (Open3D and trimesh+embreex, same rays) and of
+    one coverage-and-state update (V2, m = 2048)."""
+    scanner = Scanner(mesh)
+    views = [spherical_pose(*v) for v in _varied_views(repeats, seed)]
+    open3d_ms, points = [], []
+    scans = []
+    for pose in views:
+        start = time.perf_counter()
+        scan = scanner.scan(pose)
+        open3d_ms.append(1e3 * (time.perf_counter() - start))
+        points.append(scan.num_points)
+        scans.append(scan)
+    result = {
+        "mesh_triangles": int(len(mesh.faces)),
+        "rays_per_scan": scanner.sensor.width * scanner.sensor.height,
+        "repeats": repeats,
+        "median_points_per_scan": int(statistics.median(points)),
+        "scan_open3d_ms": round(statistics.median(open3d_ms), 2),
+    }
+    try:
+        embree = EmbreeScanner(mesh)
+    except ImportError as exc:
+        result["scan_trimesh_embree_ms"] = None
+        result["embree_error"] = str(exc)
+    else:
+        embree_ms = []
+        for pose in views:
+            start = time.perf_counter()
+            embree.scan_points(pose)
+            embree_ms.append(1e3 * (time.perf_counter() - start))
+        result["scan_trimesh_embree_ms"] = round(statistics.median(embree_ms), 2)
+        result["speedup_vs_embree"] = round(
+            result["scan_trimesh_embree_ms"] / result["scan_open3d_ms"], 2
+        )
+    episode = InspectionEpisode.from_mesh(mesh, TaskConfig())
+    update_ms = []
+    for i, scan in enumerate(scans):
+        if i % 10 == 0:
+            episode.reset(seed=i)
+        start = time.perf_counter()
+        episode.record(scan.pose, scan.points)
+        episode.observation()
+        update_ms.append(1e3 * (time.perf_counter() - start))
+    result["ground_truth_points"] = len(episode.ground_truth)
+    result["update_coverage_and_state_ms"] = round(statistics.median(update_ms), 2)
+    result["targets"] = {"scan_ms": 12.0, "speedup_vs_embree": 2.5, "update_ms": 15.0}
+    return result

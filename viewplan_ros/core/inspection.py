@@ -1,0 +1,179 @@
+"""One inspection episode as pure logic: object, ground truth, RoIs, coverage, state, reward.
+
+The gymnasium environments, the tracker node and ``viewplan inspect`` all drive this one
+class, so the figures they report are computed in one place.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import trimesh
+
+from .coverage import CoverageConfig, CoverageTracker, CoverageUpdate, GroundTruth
+from .encodings import encode_v1, encode_v2, exact_count_indices, state_indices
+from .poses import INITIAL_VIEW, CameraPose, ParameterBox, spherical_box, spherical_pose
+from .reward import RewardConfig
+from .rois import grow_rois
+from .sensor import ROI_RANGE, SensorModel
+
+TASKS = ("coverage", "roi")
+STATES = ("v1", "v2")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """What is inspected and how the policy sees it (paper defaults)."""
+
+    task: str = "coverage"
+    state: str = "v2"
+    state_points: int = 2048
+    num_rois: int = 1
+    roi_points: int = 150
+    max_radius: float = 1.0
+    initial_view: tuple[float, float, float] = INITIAL_VIEW
+    sensor: SensorModel = field(default_factory=SensorModel)
+    coverage: CoverageConfig = field(default_factory=CoverageConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"unknown task {self.task!r}; choose one of {TASKS}")
+        if self.state not in STATES:
+            raise ValueError(f"unknown state encoding {self.state!r}; choose one of {STATES}")
+        if self.state_points < 1:
+            raise ValueError(f"state_points must be >= 1, got {self.state_points}")
+        if self.task == "roi" and (self.num_rois < 1 or self.roi_points < 1):
+            raise ValueError("the RoI task needs num_rois >= 1 and roi_points >= 1")
+
+    @classmethod
+    def roi_task(cls, num_rois: int = 1, roi_points: int = 150, **kwargs) -> "TaskConfig":
+        """RoI defaults: working range 0.15-0.30 m, R = 0.5 m, RoI reward and budget."""
+        sensor = kwargs.pop("sensor", SensorModel()).with_range(*ROI_RANGE)
+        return cls(
+            task="roi",
+            num_rois=num_rois,
+            roi_points=roi_points,
+            max_radius=0.5,
+            sensor=sensor,
+            reward=RewardConfig.roi(num_rois),
+            **kwargs,
+        )
+
+    @property
+    def action_box(self) -> ParameterBox:
+        return spherical_box(self.max_radius)
+
+    def with_budget(self, max_views: int) -> "TaskConfig":
+        return replace(self, reward=replace(self.reward, max_views=max_views))
+
+
+@dataclass(frozen=True)
+class StepResult:
+    update: CoverageUpdate
+    reward: float
+    terminated: bool
+    truncated: bool
+
+
+class InspectionEpisode:
+    """Bookkeeping of SPEC §3 for one object: P_GT, poses, Ψ per view, RoIs, V1/V2 state."""
+
+    def __init__(
+        self,
+        ground_truth: GroundTruth,
+        config: TaskConfig | None = None,
+        rois: list[np.ndarray] | None = None,
+    ) -> None:
+        self.config = config or TaskConfig()
+        self.ground_truth = ground_truth
+        self.tracker = CoverageTracker(ground_truth, voxel_size=self.config.coverage.voxel_size)
+        self._given_rois = rois
+        self.reset(seed=0)
+
+    @classmethod
+    def from_mesh(
+        cls, mesh: trimesh.Trimesh, config: TaskConfig | None = None, seed: int = 0
+    ) -> "InspectionEpisode":
+        config = config or TaskConfig()
+        return cls(GroundTruth.from_mesh(mesh, config.coverage, seed=seed), config)
+
+    @property
+    def centre(self) -> np.ndarray:
+        """Views are planned around the origin: objects are loaded centred there."""
+        return np.zeros(3)
+
+    def reset(self, seed: int | None = None, rois: list[np.ndarray] | None = None) -> None:
+        """New episode: fresh coverage, new RoIs (task roi) and a new state subset."""
+        self.rng = np.random.default_rng(seed)
+        if rois is not None:
+            self._given_rois = rois
+        n = len(self.ground_truth)
+        if self.config.task == "roi":
+            self.rois = self._given_rois or grow_rois(
+                self.ground_truth.points, self.config.num_rois, self.config.roi_points, self.rng
+            )
+            required = np.zeros(n, dtype=bool)
+            for roi in self.rois:
+                required[roi] = True
+        else:
+            self.rois = []
+            required = None
+        self.tracker.set_required(required)
+        self.tracker.reset()
+        self.state_index = state_indices(n, self.config.state_points, self.rng, required)
+        self.poses: list[CameraPose] = []
+        self.coverages: list[float] = []
+        self.rewards: list[float] = []
+
+    @property
+    def views(self) -> int:
+        return len(self.poses)
+
+    @property
+    def coverage(self) -> float:
+        return self.tracker.coverage
+
+    def initial_pose(self) -> CameraPose:
+        return spherical_pose(*self.config.initial_view, centre=self.centre)
+
+    def record(self, pose: CameraPose, points: np.ndarray) -> StepResult:
+        """Book one acquisition taken from ``pose``; returns ΔΨ, reward and end flags."""
+        update = self.tracker.update(points)
+        reward = self.config.reward.reward(update.gain, update.coverage)
+        self.poses.append(pose)
+        self.coverages.append(update.coverage)
+        self.rewards.append(reward)
+        terminated = self.config.reward.target_reached(update.coverage)
+        truncated = not terminated and self.config.reward.budget_spent(self.views)
+        return StepResult(update, reward, terminated, truncated)
+
+    @property
+    def done(self) -> bool:
+        return self.config.reward.target_reached(self.coverage) or self.config.reward.budget_spent(
+            self.views
+        )
+
+    def observation(self) -> np.ndarray:
+        """The policy's state (V1: m x 3, V2: m x 4), float32."""
+        if self.config.state == "v1":
+            return encode_v1(self.tracker.covered_cloud, self.config.state_points, self.rng)
+        return encode_v2(
+            self.ground_truth.points, self.tracker.required, self.tracker.seen, self.state_index
+        )
+
+    def v2_state(self) -> np.ndarray:
+        """V2 whatever the configured state: mesh-free planners read unseen points from it."""
+        return encode_v2(
+            self.ground_truth.points, self.tracker.required, self.tracker.seen, self.state_index
+        )
+
+    def uncovered_required(self) -> np.ndarray:
+        return self.ground_truth.points[self.tracker.required & ~self.tracker.seen]
+
+
+def subsample(points: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """At most ``count`` rows of ``points`` (for publishing or planning)."""
+    if len(points) <= count:
+        return points
+    return points[exact_count_indices(len(points), count, rng)]

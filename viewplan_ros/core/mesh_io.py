@@ -1,0 +1,62 @@
+"""Loading inspection objects: any mesh trimesh reads, centred and scaled to metres."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+
+class MeshLoadError(ValueError):
+    """A mesh file that is missing, unreadable or holds no triangles."""
+
+
+def load_mesh(
+    path: str | Path, centre: bool = True, target_size: float | None = None
+) -> trimesh.Trimesh:
+    """Read a mesh file (STL, PLY, OBJ, ...) as one triangle mesh.
+
+    Real files come in mm or inches, so ``target_size`` rescales the largest bounding-box
+    extent to that many metres; ``centre`` moves the bounding-box centre to the origin, the
+    point the spherical views look at. Scenes with several parts are merged.
+    """
+    file = Path(path)
+    if not file.exists():
+        raise MeshLoadError(f"mesh file not found: {file}")
+    if not file.is_file():
+        raise MeshLoadError(f"mesh path is not a file: {file}")
+    if file.stat().st_size == 0:
+        raise MeshLoadError(f"mesh file is empty: {file}")
+    try:
+        mesh = trimesh.load(file, force="mesh", process=True)
+    except Exception as exc:  # trimesh raises many types for bad files
+        raise MeshLoadError(f"cannot read mesh file {file}: {exc}") from exc
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise MeshLoadError(f"mesh file holds no triangles: {file}")
+    return prepare_mesh(mesh, centre=centre, target_size=target_size, name=str(file))
+
+
+def prepare_mesh(
+    mesh: trimesh.Trimesh,
+    centre: bool = True,
+    target_size: float | None = None,
+    name: str = "mesh",
+) -> trimesh.Trimesh:
+    """Copy, drop degenerate faces, centre and scale (see :func:`load_mesh`)."""
+    if not np.all(np.isfinite(mesh.vertices)):
+        raise MeshLoadError(f"{name} has non-finite vertex coordinates")
+    out = mesh.copy()
+    out.update_faces(out.nondegenerate_faces())
+    out.remove_unreferenced_vertices()
+    if len(out.faces) == 0:
+        raise MeshLoadError(f"{name} has only degenerate triangles")
+    if centre:
+        out.apply_translation(-out.bounds.mean(axis=0))
+    if target_size is not None:
+        if not (np.isfinite(target_size) and target_size > 0):
+            raise MeshLoadError(f"target size must be a positive number of metres: {target_size}")
+        extent = float(out.extents.max())
+        if extent <= 0:
+            raise MeshLoadError(f"{name} has zero extent and cannot be scaled")
+        out.apply_scale(target_size / extent)
+    return out

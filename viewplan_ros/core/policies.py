@@ -1,0 +1,150 @@
+"""Next-view policies on the core: the paper's random benchmark, a greedy simulation
+reference, and a mesh-free heuristic. Learned policies (rl, sl) share the same interface.
+
+A policy sees a :class:`PlanningRequest` only: the tracker's state and uncovered cloud,
+never the tracker object, so the planner node can call it with what arrives on topics.
+"""
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .coverage import seen_mask
+from .poses import CameraPose, ParameterBox, angles_from_direction, spherical_box, spherical_pose
+from .scanner import Scanner, fibonacci_sphere
+from .sensor import SensorModel
+
+
+@dataclass
+class PlanningRequest:
+    """What a planner knows when asked for the next view."""
+
+    state: np.ndarray
+    uncovered: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    seen_threshold: float = 0.0015
+    centre: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    views_taken: int = 0
+    sensor: SensorModel = field(default_factory=SensorModel)
+    box: ParameterBox = field(default_factory=spherical_box)
+
+
+class Policy(ABC):
+    """Proposes the next camera pose(s); several where a policy plans a sequence."""
+
+    name = "policy"
+
+    @abstractmethod
+    def plan(self, request: PlanningRequest) -> list[CameraPose]:
+        """Return at least one pose in the world frame."""
+
+
+class RandomPolicy(Policy):
+    """Uniform actions in [-1, 1]^3 mapped onto the view box: the paper's random agent."""
+
+    name = "random"
+
+    def __init__(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def plan(self, request: PlanningRequest) -> list[CameraPose]:
+        phi, theta, r = request.box.to_params(self.rng.uniform(-1.0, 1.0, size=3))
+        return [spherical_pose(phi, theta, r, request.centre)]
+
+
+def candidate_views(
+    sensor: SensorModel, box: ParameterBox, directions: int = 64
+) -> list[tuple[float, float, float]]:
+    """Even directions at two radii inside the working range (and the box)."""
+    radii = [0.5 * (sensor.near + sensor.far), sensor.far - 0.05 * (sensor.far - sensor.near)]
+    views = []
+    for direction in fibonacci_sphere(directions):
+        phi, theta = angles_from_direction(direction)
+        for r in radii:
+            views.append((phi, theta, float(np.clip(r, box.low[2], box.high[2]))))
+    return views
+
+
+class GreedyPolicy(Policy):
+    """Simulation reference: scans every candidate view and takes the largest gain.
+
+    Knows the mesh (through its scanner), so it is an upper reference, not a deployable
+    policy. Candidates are scanned at reduced resolution; the seen threshold is widened to
+    that resolution's pixel footprint so gains rank as they would at full resolution.
+    """
+
+    name = "greedy"
+
+    def __init__(
+        self, scanner: Scanner, directions: int = 64, resolution_factor: float = 0.25
+    ) -> None:
+        self.scanner = scanner
+        self.directions = directions
+        self.resolution_factor = resolution_factor
+
+    def plan(self, request: PlanningRequest) -> list[CameraPose]:
+        if len(request.uncovered) == 0:
+            raise ValueError("greedy policy needs the uncovered cloud; it is empty")
+        sensor = request.sensor.scaled(self.resolution_factor)
+        footprint = sensor.far * math.radians(sensor.fov_x_deg) / sensor.width
+        threshold = max(request.seen_threshold, 0.75 * footprint)
+        best_gain, best_pose = -1, None
+        for phi, theta, r in candidate_views(sensor, request.box, self.directions):
+            pose = spherical_pose(phi, theta, r, request.centre)
+            scan = self.scanner.scan(pose, sensor).points
+            gain = int(np.count_nonzero(seen_mask(scan, request.uncovered, threshold)))
+            if gain > best_gain:
+                best_gain, best_pose = gain, pose
+        return [best_pose]
+
+
+class HeuristicPolicy(Policy):
+    """Mesh-free: faces the densest cone of unseen state points (V2 d = -1).
+
+    Looks from the direction whose 35-degree cone around the centre holds the most unseen
+    points, at a radius that puts the nearest surface in that direction just beyond the
+    near bound. Needs only the tracker's V2 state, so it runs on a real cell too.
+    """
+
+    name = "heuristic"
+
+    def __init__(self, directions: int = 128, cone_deg: float = 35.0) -> None:
+        self.directions = fibonacci_sphere(directions)
+        self.cos_cone = math.cos(math.radians(cone_deg))
+
+    def plan(self, request: PlanningRequest) -> list[CameraPose]:
+        state = np.asarray(request.state)
+        if state.ndim != 2 or state.shape[1] < 4:
+            raise ValueError("heuristic policy needs the V2 state (x, y, z, d); got V1 or none")
+        rel = state[:, :3] - request.centre
+        norms = np.linalg.norm(rel, axis=1, keepdims=True)
+        unit = rel / np.maximum(norms, 1e-9)
+        unseen = state[:, 3] < -0.5
+        if not np.any(unseen):
+            unseen = np.ones(len(state), dtype=bool)
+        scores = ((unit[unseen] @ self.directions.T) > self.cos_cone).sum(axis=0)
+        direction = self.directions[int(np.argmax(scores))]
+        height = float(np.max(rel @ direction)) if len(rel) else 0.0
+        sensor = request.sensor
+        r = height + sensor.near + 0.45 * (sensor.far - sensor.near)
+        r = float(np.clip(r, request.box.low[2], request.box.high[2]))
+        phi, theta = angles_from_direction(direction)
+        return [spherical_pose(phi, theta, r, request.centre)]
+
+
+BASELINE_POLICIES = ("random", "greedy", "heuristic")
+
+
+def make_baseline_policy(name: str, scanner: Scanner | None = None, seed: int | None = None) -> Policy:
+    """Build a mesh-free or simulation baseline by name; a clear error for unknown names."""
+    if name == "random":
+        return RandomPolicy(seed)
+    if name == "heuristic":
+        return HeuristicPolicy()
+    if name == "greedy":
+        if scanner is None:
+            raise ValueError("greedy policy needs a scanner over the object's mesh")
+        return GreedyPolicy(scanner)
+    raise ValueError(f"unknown policy {name!r}; choose one of {BASELINE_POLICIES}")
