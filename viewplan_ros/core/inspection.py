@@ -122,7 +122,7 @@ class InspectionEpisode:
         self.tracker.set_required(required)
         self.tracker.reset()
         self.state_index = state_indices(n, self.config.state_points, self.rng, required)
-        self.poses: list[CameraPose] = []
+        self.poses: list[CameraPose | None] = []
         self.coverages: list[float] = []
         self.rewards: list[float] = []
 
@@ -137,8 +137,9 @@ class InspectionEpisode:
     def initial_pose(self) -> CameraPose:
         return spherical_pose(*self.config.initial_view, centre=self.centre)
 
-    def record(self, pose: CameraPose, points: np.ndarray) -> StepResult:
-        """Book one acquisition taken from ``pose``; returns ΔΨ, reward and end flags."""
+    def record(self, pose: CameraPose | None, points: np.ndarray) -> StepResult:
+        """Book one acquisition taken from ``pose`` (None: unknown, e.g. a world-frame cloud
+        from a driver that reports no pose); returns ΔΨ, reward and end flags."""
         update = self.tracker.update(points)
         reward = self.config.reward.reward(update.gain, update.coverage)
         self.poses.append(pose)

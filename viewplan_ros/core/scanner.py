@@ -57,8 +57,9 @@ class Scanner:
             o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
             o3d.core.Tensor(np.ascontiguousarray(mesh.faces, dtype=np.uint32)),
         )
-        self._directions_cam = self.sensor.ray_directions()
-        self._z_of_direction = self._directions_cam[:, 2].copy()
+        self._directions_cam32 = self.sensor.ray_directions().astype(np.float32)
+        self._z_of_direction = self._directions_cam32[:, 2].astype(np.float64)
+        self._rays = np.empty((len(self._directions_cam32), 6), dtype=np.float32)
         self._probe_dirs = fibonacci_sphere(self._INSIDE_PROBES)
         self.cast_rays(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))  # warm the BVH up
 
@@ -85,27 +86,36 @@ class Scanner:
         return bool(np.mean(back) > 0.9)
 
     def scan(self, pose: CameraPose, sensor: SensorModel | None = None) -> ScanResult:
-        """Acquire from ``pose``; a camera inside the object returns an empty scan."""
+        """Acquire from ``pose``; a camera inside the object returns an empty scan.
+
+        Work stays in float32 on a preallocated ray buffer and touches only the hits: the
+        cast itself is ~5 ms of a 430 x 300 scan, so array bookkeeping would dominate.
+        """
         sensor = sensor or self.sensor
         if sensor == self.sensor:
-            dirs_cam, z_of_dir = self._directions_cam, self._z_of_direction
+            dirs_cam, z_of_dir, rays = self._directions_cam32, self._z_of_direction, self._rays
         else:
-            dirs_cam = sensor.ray_directions()
+            dirs_cam = sensor.ray_directions().astype(np.float32)
             z_of_dir = dirs_cam[:, 2]
-        shape = (sensor.height, sensor.width)
+            rays = np.empty((len(dirs_cam), 6), dtype=np.float32)
         if self.is_inside(pose.position):
             return _empty_scan(pose, sensor, inside=True)
-        dirs_world = dirs_cam @ pose.rotation.T
-        hits = self.cast_rays(np.broadcast_to(pose.position, dirs_world.shape), dirs_world)
-        distance = hits["t_hit"].astype(np.float64)
-        valid = np.isfinite(distance) & (distance >= sensor.near) & (distance <= sensor.far)
+        np.matmul(dirs_cam, pose.rotation.T.astype(np.float32), out=rays[:, 3:])
+        rays[:, :3] = pose.position
+        hits = self._scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
+        distance = hits["t_hit"].numpy()
+        valid = (distance >= sensor.near) & (distance <= sensor.far)  # inf (miss) fails too
         pixel_index = np.flatnonzero(valid)
-        points = pose.position + dirs_world[pixel_index] * distance[pixel_index, None]
-        depth = np.full(distance.shape, np.nan)
-        depth[pixel_index] = distance[pixel_index] * z_of_dir[pixel_index]
-        cos = np.abs(np.einsum("ij,ij->i", hits["normals"][pixel_index], dirs_world[pixel_index]))
-        intensity = np.zeros(distance.shape, dtype=np.uint8)
-        intensity[pixel_index] = np.clip(40.0 + 215.0 * cos, 0, 255).astype(np.uint8)
+        dist = distance[pixel_index].astype(np.float64)
+        dirs_hit = rays[pixel_index, 3:].astype(np.float64)
+        points = pose.position + dirs_hit * dist[:, None]
+        depth = np.full(len(distance), np.nan)
+        depth[pixel_index] = dist * z_of_dir[pixel_index]
+        normals = hits["primitive_normals"].numpy()[pixel_index]
+        cos = np.abs(np.einsum("ij,ij->i", normals, dirs_hit))
+        intensity = np.zeros(len(distance), dtype=np.uint8)
+        intensity[pixel_index] = (40.0 + 215.0 * cos).astype(np.uint8)
+        shape = (sensor.height, sensor.width)
         return ScanResult(
             pose=pose,
             points=points,
