@@ -42,11 +42,75 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _show_view(view: dict) -> None:
+    print(f"view {view['index']:2d}: coverage {view['coverage']:6.2f} % (+{view['gain']:5.2f}) "
+          f"from r={view['spherical'][2]:.3f} m, {view['seconds'] * 1e3:.0f} ms", flush=True)
+
+
+def _finish_inspection(args: argparse.Namespace, summary: dict, name: str, points) -> int:
+    from .core.report import write_inspection_report
+
+    if args.report_dir:
+        paths = write_inspection_report(summary, args.report_dir, points)
+        summary["report"] = {k: str(v) for k, v in paths.items()}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        if summary.get("error"):
+            print(f"{name}: inspection FAILED: {summary['error']}")
+        verdict = "reached" if summary["target_reached"] else "NOT reached"
+        print(f"{name}: {summary['num_views']} views, final coverage "
+              f"{summary['final_coverage']:.2f} % (target {summary['target_coverage']} % {verdict})")
+        if args.report_dir:
+            print(f"report: {summary['report']['json']}, plot: {summary['report']['png']}")
+    return 0 if not summary.get("error") else 1
+
+
 def _cmd_inspect(args: argparse.Namespace) -> int:
+    if args.backend == "graph":
+        return _inspect_graph(args)
+    return _inspect_core(args)
+
+
+def _inspect_graph(args: argparse.Namespace) -> int:
+    """Through the node graph: four processes, standard interfaces."""
+    import trimesh
+
+    from .core.objects import load_object
+    from .nodes.graph import GraphConfig, NodeGraph
+
+    mesh, name = load_object(args.mesh, args.motor_seed, args.target_size)  # fail early
+    config = GraphConfig(
+        mesh=str(Path(args.mesh).resolve()) if args.mesh else "",
+        motor_seed=-1 if args.motor_seed is None else args.motor_seed,
+        target_size=args.target_size or 0.0, policy=args.policy, task=args.task,
+        target_coverage=args.target, max_views=args.budget, n_rois=args.n_rois,
+        roi_points=args.roi_points, seed=args.seed, object_name=name)
+    graph = NodeGraph(config, log_dir=args.log_dir)
+    try:
+        ready = graph.start(timeout=args.ready_timeout)
+        if not args.json:
+            print(f"graph ready ({', '.join(f'{k} {v:.2f} s' for k, v in ready.items())}); "
+                  f"logs in {graph.log_dir}", flush=True)
+            graph.follow_progress(_show_view)
+        summary = graph.inspect(timeout=args.inspect_timeout)
+    finally:
+        codes = graph.stop()
+    summary.setdefault("views", [])
+    summary["node_exit_codes"] = codes
+    summary["ready_seconds"] = graph.ready_seconds
+    bad = {n: c for n, c in codes.items() if c != 0}
+    if bad and not summary.get("error"):
+        summary["error"] = f"nodes did not stop cleanly: {bad} (logs in {graph.log_dir})"
+    points = trimesh.sample.sample_surface(mesh, 3000, seed=0)[0]
+    return _finish_inspection(args, summary, name, points)
+
+
+def _inspect_core(args: argparse.Namespace) -> int:
+    """In one process on the core: no ROS, same loop and figures."""
     from .core.inspection import InspectionEpisode, TaskConfig
     from .core.objects import load_object
     from .core.policies import make_baseline_policy
-    from .core.report import write_inspection_report
     from .core.runner import run_inspection
     from .core.scanner import Scanner
 
@@ -57,30 +121,16 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
         config = TaskConfig()
     if args.budget is not None:
         config = config.with_budget(args.budget)
+    if args.target != config.reward.target_coverage:
+        config = config.with_target(args.target)
     scanner = Scanner(mesh, config.sensor)
     episode = InspectionEpisode.from_mesh(mesh, config, seed=args.seed)
     episode.reset(seed=args.seed)
     policy = make_baseline_policy(args.policy, scanner, seed=args.seed)
 
-    def show(view) -> None:
-        if not args.json:
-            print(f"view {view.index:2d}: coverage {view.coverage:6.2f} % "
-                  f"(+{view.gain:5.2f}) from r={view.spherical[2]:.3f} m, {view.seconds*1e3:.0f} ms",
-                  flush=True)
-
+    show = None if args.json else (lambda view: _show_view(view.__dict__))
     summary = run_inspection(episode, scanner, policy, name, on_view=show).to_dict()
-    if args.report_dir:
-        paths = write_inspection_report(summary, args.report_dir, episode.ground_truth.points)
-        summary["report"] = {k: str(v) for k, v in paths.items()}
-    if args.json:
-        print(json.dumps(summary))
-    else:
-        verdict = "reached" if summary["target_reached"] else "NOT reached"
-        print(f"{name}: {summary['num_views']} views, final coverage "
-              f"{summary['final_coverage']:.2f} % (target {summary['target_coverage']} % {verdict})")
-        if args.report_dir:
-            print(f"report: {summary['report']['json']}, plot: {summary['report']['png']}")
-    return 0
+    return _finish_inspection(args, summary, name, episode.ground_truth.points)
 
 
 def _print_result(result: dict, as_json: bool) -> None:
@@ -104,7 +154,16 @@ def build_parser() -> argparse.ArgumentParser:
     inspect.add_argument("--task", choices=("coverage", "roi"), default="coverage")
     inspect.add_argument("--n-rois", type=int, default=1, help="RoIs for --task roi")
     inspect.add_argument("--roi-points", type=int, default=150, help="points per RoI")
-    inspect.add_argument("--budget", type=int, default=None, help="view budget (default: task's)")
+    inspect.add_argument("--budget", type=int, default=None,
+                         help="view budget, initial view included (default: 10; roi: 4+2(n-1))")
+    inspect.add_argument("--target", type=float, default=90.0, help="target coverage Ψ* [%%]")
+    inspect.add_argument("--backend", choices=("graph", "core"), default="graph",
+                         help="graph: the four ROS nodes as processes (default); core: in-process")
+    inspect.add_argument("--log-dir", default=None, help="graph: folder for the nodes' logs")
+    inspect.add_argument("--ready-timeout", type=float, default=60.0,
+                         help="graph: longest wait for the nodes to come up [s]")
+    inspect.add_argument("--inspect-timeout", type=float, default=600.0,
+                         help="graph: longest wait for the whole inspection [s]")
     inspect.add_argument("--seed", type=int, default=0, help="seed of sampling, RoIs and policy")
     inspect.add_argument("--report-dir", default=None, help="write inspection.json/.png here")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -135,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError, TimeoutError, RuntimeError) as exc:
         print(f"viewplan {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

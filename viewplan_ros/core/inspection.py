@@ -67,6 +67,9 @@ class TaskConfig:
     def with_budget(self, max_views: int) -> "TaskConfig":
         return replace(self, reward=replace(self.reward, max_views=max_views))
 
+    def with_target(self, target_coverage: float) -> "TaskConfig":
+        return replace(self, reward=replace(self.reward, target_coverage=target_coverage))
+
 
 @dataclass(frozen=True)
 class StepResult:

@@ -1,0 +1,14 @@
+#!/usr/bin/env python3
+"""Start scanner, tracker, planner and inspector as separate processes, run one inspection,
+print its summary and stop every node cleanly (SIGINT, then SIGTERM; exit codes checked).
+
+Usage: inspection_graph.py [--mesh FILE | --motor-seed S] [--policy P] [--task coverage|roi]
+                           [--target 90] [--budget N] [--json] [--report-dir DIR]
+(the same options as `viewplan inspect`; see --help)
+"""
+import sys
+
+from viewplan_ros.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main(["inspect", "--backend", "graph", *sys.argv[1:]]))

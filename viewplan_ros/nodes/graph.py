@@ -1,0 +1,264 @@
+"""Start the four nodes as separate processes, wait until ready, inspect, stop cleanly.
+
+``launch`` is not installable from the package index, so this is the orchestration that
+``launch_scripts/inspection_graph.py`` and ``viewplan inspect`` use; on a full ROS install
+``launch_scripts/inspection.launch.py`` starts the same graph with ``ros2 launch``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from nav_msgs.srv import GetPlan
+from std_srvs.srv import Trigger
+
+from . import interfaces as ifc
+
+NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node")
+#: A node is ready once this service of it has a server matched by the launcher's client.
+READY_SERVICE = {
+    "scanner_node": (Trigger, ifc.SCANNER_CAPTURE),
+    "tracker_node": (Trigger, ifc.TRACKER_REPORT),
+    "planner_node": (GetPlan, ifc.PLANNER_NEXT_VIEW),
+    "inspector_node": (Trigger, ifc.INSPECTOR_INSPECT),
+}
+FASTDDS_PROFILE = Path(__file__).resolve().parents[2] / "launch_scripts" / "fastdds_large_clouds.xml"
+
+
+@dataclass
+class GraphConfig:
+    """What a user chooses for one inspection run."""
+
+    mesh: str = ""
+    motor_seed: int = -1
+    target_size: float = 0.0
+    policy: str = "heuristic"
+    task: str = "coverage"
+    target_coverage: float = 90.0
+    max_views: int | None = None
+    n_rois: int = 1
+    roi_points: int = 150
+    state: str = "v2"
+    seed: int = 0
+    object_name: str = "default_motor"
+    extra: dict[str, dict] = field(default_factory=dict)
+
+    def budget(self) -> int:
+        if self.max_views is not None:
+            return self.max_views
+        return 4 + 2 * (self.n_rois - 1) if self.task == "roi" else 10
+
+    def parameters(self) -> dict[str, dict]:
+        near, far, radius = (0.15, 0.30, 0.5) if self.task == "roi" else (0.30, 0.50, 1.0)
+        obj = {"mesh": self.mesh, "motor_seed": self.motor_seed, "target_size": self.target_size}
+        sensor = {"near": near, "far": far}
+        params = {
+            "scanner_node": {**obj, **sensor, "seed": self.seed},
+            "tracker_node": {**obj, **sensor, "task": self.task, "state": self.state,
+                             "n_rois": self.n_rois, "roi_points": self.roi_points,
+                             "seed": self.seed},
+            "planner_node": {**obj, **sensor, "policy": self.policy, "seed": self.seed,
+                             "target_coverage": self.target_coverage,
+                             "max_views": self.budget(), "max_radius": radius},
+            "inspector_node": {"target_coverage": self.target_coverage,
+                               "max_views": self.budget(), "policy": self.policy,
+                               "object_name": self.object_name},
+        }
+        for node, values in self.extra.items():
+            params.setdefault(node, {}).update(values)
+        return params
+
+
+def _ros_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_ros_value(v) for v in value) + "]"
+    if isinstance(value, str):
+        return value if value else "''"
+    return repr(value)
+
+
+def graph_environment(base: dict | None = None) -> dict:
+    """Localhost discovery and the large-cloud Fast DDS profile unless the caller set them."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if FASTDDS_PROFILE.exists():
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILE))
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+class NodeGraph:
+    """The four nodes as child processes plus a small client node in its own context."""
+
+    def __init__(self, config: GraphConfig, log_dir: str | Path | None = None,
+                 env: dict | None = None) -> None:
+        self.config = config
+        self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix="viewplan_graph_"))
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = graph_environment(env)
+        self.processes: dict[str, subprocess.Popen] = {}
+        self._logs: dict[str, object] = {}
+        self.ready_seconds: dict[str, float] = {}
+        self._context: Context | None = None
+        self._node = None
+        self._executor = None
+        self._spin_thread = None
+
+    # -- processes ------------------------------------------------------------------------
+    def command(self, name: str) -> list[str]:
+        args = [sys.executable, "-m", f"viewplan_ros.nodes.{name}", "--ros-args"]
+        for key, value in self.config.parameters().get(name, {}).items():
+            args += ["-p", f"{key}:={_ros_value(value)}"]
+        return args
+
+    def start_node(self, name: str) -> None:
+        log = open(self.log_dir / f"{name}.log", "ab")
+        self._logs[name] = log
+        self.processes[name] = subprocess.Popen(
+            self.command(name), stdout=log, stderr=subprocess.STDOUT, env=self.env,
+            start_new_session=True)
+
+    def start(self, timeout: float = 30.0) -> dict[str, float]:
+        """Start every node and wait until each one's service is discoverable."""
+        self._open_client()
+        started = {}
+        for name in NODES:
+            started[name] = time.perf_counter()
+            self.start_node(name)
+        self.wait_ready(started, timeout)
+        return dict(self.ready_seconds)
+
+    def wait_ready(self, started: dict[str, float], timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        waiting = dict(started)
+        clients = {name: self._node.create_client(*READY_SERVICE[name]) for name in waiting}
+        while waiting:
+            for name in list(waiting):
+                proc = self.processes[name]
+                if proc.poll() is not None:
+                    raise RuntimeError(f"{name} exited with code {proc.returncode} before it was "
+                                       f"ready:\n{self.log_tail(name)}")
+                if clients[name].service_is_ready():
+                    self.ready_seconds[name] = round(time.perf_counter() - waiting.pop(name), 3)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"nodes not ready within {timeout} s: {sorted(waiting)}")
+            time.sleep(0.02)
+        for client in clients.values():
+            self._node.destroy_client(client)
+
+    def log_tail(self, name: str, lines: int = 30) -> str:
+        path = self.log_dir / f"{name}.log"
+        if not path.exists():
+            return ""
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
+
+    def kill(self, name: str) -> None:
+        """Hard-kill one node (fault-injection tests)."""
+        proc = self.processes[name]
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+
+    def restart(self, name: str, timeout: float = 30.0) -> None:
+        self.start_node(name)
+        self.wait_ready({name: time.perf_counter()}, timeout)
+
+    def stop(self, grace: float = 5.0) -> dict[str, int]:
+        """SIGINT, then SIGTERM, then SIGKILL; returns each node's exit code."""
+        codes = {}
+        live = {n: p for n, p in self.processes.items() if p.poll() is None}
+        for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, grace), (signal.SIGKILL, 5)):
+            for proc in live.values():
+                if proc.poll() is None:
+                    proc.send_signal(sig)
+            deadline = time.monotonic() + wait
+            for name, proc in list(live.items()):
+                try:
+                    proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    continue
+                live.pop(name)
+            if not live:
+                break
+        for name, proc in self.processes.items():
+            codes[name] = proc.poll()
+        for log in self._logs.values():
+            log.close()
+        self._close_client()
+        return codes
+
+    # -- client ---------------------------------------------------------------------------
+    def _open_client(self) -> None:
+        self._context = Context()
+        domain = self.env.get("ROS_DOMAIN_ID")  # the client must join the nodes' domain
+        rclpy.init(context=self._context, domain_id=int(domain) if domain else None)
+        self._node = rclpy.create_node("viewplan_graph_client", context=self._context)
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+        self._spin_thread = threading.Thread(target=self._spin, daemon=True)
+        self._spin_thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self._executor.spin()
+        except Exception:  # context shut down while spinning
+            pass
+
+    def _close_client(self) -> None:
+        if self._context is None:
+            return
+        self._executor.shutdown(timeout_sec=1.0)
+        self._node.destroy_node()
+        rclpy.try_shutdown(context=self._context)
+        self._context = None
+
+    @property
+    def client_node(self):
+        return self._node
+
+    def call_trigger(self, service: str, timeout: float) -> Trigger.Response:
+        client = self._node.create_client(Trigger, service)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f"service {service} not available within {timeout} s")
+            done = threading.Event()
+            future = client.call_async(Trigger.Request())
+            future.add_done_callback(lambda _: done.set())
+            if not done.wait(timeout):
+                raise TimeoutError(f"service {service} did not answer within {timeout} s")
+            return future.result()
+        finally:
+            self._node.destroy_client(client)
+
+    def follow_progress(self, callback) -> None:
+        """Call ``callback(view_dict)`` for each view the executive reports."""
+        from std_msgs.msg import String
+
+        self._node.create_subscription(String, ifc.INSPECTOR_PROGRESS,
+                                       lambda msg: callback(json.loads(msg.data)), ifc.PROGRESS)
+
+    def inspect(self, timeout: float = 300.0) -> dict:
+        """Run one inspection through ``inspector/inspect``; the summary as a dict."""
+        response = self.call_trigger(ifc.INSPECTOR_INSPECT, timeout)
+        summary = json.loads(response.message) if response.message.startswith("{") else {
+            "error": response.message}
+        summary["success"] = bool(response.success)
+        return summary
+
+    def __enter__(self) -> "NodeGraph":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

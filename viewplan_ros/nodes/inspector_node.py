@@ -1,0 +1,191 @@
+"""Inspection executive: one ``inspect`` call runs a whole inspection through the graph.
+
+Loop: reset the tracker, take the fixed initial acquisition, then ask the planner for the
+next view(s), send each to the scanner and wait for the tracker's state of that capture,
+until the planner answers with an empty path (target reached or budget spent). Every wait
+has a timeout, so a dead node ends the inspection with a clear failure, not a hang.
+"""
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Path
+from nav_msgs.srv import GetPlan
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import ColorRGBA, Header, String
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..core.poses import CameraPose, spherical_pose
+from ..core.runner import InspectionSummary, ViewRecord
+from ..core.sensor import SensorModel
+from . import interfaces as ifc
+from .common import StampWaiter, declare, spin_node
+from .conversions import msg_to_pose, pose_stamped, stamp_key
+
+
+class InspectionFailed(RuntimeError):
+    """An inspection that could not finish; the text says which step and node."""
+
+
+class InspectorNode(Node):
+    def __init__(self) -> None:
+        super().__init__("inspector_node")
+        declare(self, "initial_view", [1.42, 0.71, 0.47], "fixed first view (φ, θ [rad], r [m])")
+        declare(self, "max_views", 10, "view budget, the initial view included (safety stop)")
+        declare(self, "target_coverage", 90.0, "target Ψ* [%] reported in the summary")
+        declare(self, "step_timeout", 10.0, "longest wait for one capture or plan [s]")
+        declare(self, "world_frame", ifc.WORLD_FRAME, "frame of camera poses")
+        declare(self, "object_name", "object", "name of the inspected object, for the summary")
+        declare(self, "policy", "planner", "name of the planner's policy, for the summary")
+        self.waiter = StampWaiter()
+        self._busy = threading.Lock()
+        io = ReentrantCallbackGroup()
+        self.capture_pub = self.create_publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE,
+                                                 ifc.COMMANDS)
+        self.progress_pub = self.create_publisher(String, ifc.INSPECTOR_PROGRESS, ifc.PROGRESS)
+        self.views_pub = self.create_publisher(Path, ifc.INSPECTOR_VIEWS, ifc.LATCHED)
+        self.frusta_pub = self.create_publisher(MarkerArray, ifc.INSPECTOR_FRUSTA, ifc.LATCHED)
+        self.create_subscription(PointCloud2, ifc.TRACKER_STATE, self._on_state, ifc.LATCHED,
+                                 callback_group=io)
+        self.reset_client = self.create_client(Trigger, ifc.TRACKER_RESET, callback_group=io)
+        self.report_client = self.create_client(Trigger, ifc.TRACKER_REPORT, callback_group=io)
+        self.plan_client = self.create_client(GetPlan, ifc.PLANNER_NEXT_VIEW, callback_group=io)
+        self.create_service(Trigger, ifc.INSPECTOR_INSPECT, self._on_inspect,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+
+    def _on_state(self, msg: PointCloud2) -> None:
+        self.waiter.put("state", stamp_key(msg.header.stamp), True)
+
+    # -- service --------------------------------------------------------------------------
+    def _on_inspect(self, request: Trigger.Request, response: Trigger.Response
+                    ) -> Trigger.Response:
+        if not self._busy.acquire(blocking=False):
+            response.success, response.message = False, "an inspection is already running"
+            return response
+        try:
+            summary = self.run_inspection()
+            response.success = summary.error is None
+            response.message = json.dumps(summary.to_dict(), separators=(",", ":"))
+        finally:
+            self._busy.release()
+        return response
+
+    def run_inspection(self) -> InspectionSummary:
+        summary = InspectionSummary(
+            self.get_parameter("object_name").value, self.get_parameter("policy").value, "",
+            float(self.get_parameter("target_coverage").value),
+            int(self.get_parameter("max_views").value))
+        path = Path(header=Header(frame_id=self.get_parameter("world_frame").value))
+        try:
+            report = self._call(self.reset_client, Trigger.Request(), "tracker reset")
+            if not report.success:
+                raise InspectionFailed(f"tracker refused the reset: {report.message}")
+            pending = [spherical_pose(*self.get_parameter("initial_view").value)]
+            while len(summary.views) < summary.max_views:
+                start = time.perf_counter()
+                if not pending:
+                    pending = self._next_views(path)
+                    if not pending:
+                        break
+                pose = pending.pop(0)
+                tracker = self._capture(pose, len(summary.views) + 1)
+                summary.task = tracker.get("task", summary.task)
+                record = ViewRecord.make(len(summary.views) + 1, pose, tracker["coverage"],
+                                         tracker["gain"], tracker.get("points", 0),
+                                         time.perf_counter() - start)
+                summary.views.append(record)
+                path.poses.append(pose_stamped(pose, path.header))
+                self._publish_progress(record, path)
+                if tracker["coverage"] >= summary.target_coverage - 1e-9:
+                    break
+        except InspectionFailed as exc:
+            summary.error = str(exc)
+            self.get_logger().error(f"inspection failed: {exc}")
+        return summary
+
+    # -- steps ----------------------------------------------------------------------------
+    def _call(self, client, request, what: str):
+        timeout = float(self.get_parameter("step_timeout").value)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise InspectionFailed(f"{what}: service {client.srv_name} not available within "
+                                   f"{timeout} s")
+        done = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(timeout) or future.result() is None:
+            raise InspectionFailed(f"{what}: no answer from {client.srv_name} within {timeout} s")
+        return future.result()
+
+    def _capture(self, pose: CameraPose, index: int) -> dict:
+        """Send the pose to the scanner; wait for the tracker's state of that capture."""
+        header = Header(stamp=self.get_clock().now().to_msg(),
+                        frame_id=self.get_parameter("world_frame").value)
+        stamp = stamp_key(header.stamp)
+        self.capture_pub.publish(pose_stamped(pose, header))
+        timeout = float(self.get_parameter("step_timeout").value)
+        if self.waiter.wait_for("state", stamp, timeout) is None:
+            raise InspectionFailed(
+                f"view {index}: no tracker state for the capture within {timeout} s "
+                f"(are scanner_node and tracker_node running?)")
+        report = json.loads(self._call(self.report_client, Trigger.Request(),
+                                       "tracker report").message)
+        if tuple(report.get("stamp", ())) < stamp:
+            raise InspectionFailed(f"view {index}: tracker report is older than the capture")
+        return report
+
+    def _next_views(self, path: Path) -> list[CameraPose]:
+        request = GetPlan.Request()
+        if path.poses:
+            request.start = path.poses[-1]
+        request.goal.header.frame_id = self.get_parameter("world_frame").value
+        plan = self._call(self.plan_client, request, "next_view").plan
+        if plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX):
+            raise InspectionFailed(f"planner: {plan.header.frame_id}")
+        return [msg_to_pose(p.pose) for p in plan.poses]
+
+    def _publish_progress(self, record: ViewRecord, path: Path) -> None:
+        self.progress_pub.publish(String(data=json.dumps(record.__dict__)))
+        self.get_logger().info(f"view {record.index}: coverage {record.coverage:.2f} %")
+        self.views_pub.publish(path)
+        self.frusta_pub.publish(frusta_markers(path, SensorModel()))
+
+
+def frusta_markers(path: Path, sensor: SensorModel, depth: float = 0.08) -> MarkerArray:
+    """One LINE_LIST pyramid per view (apex at the camera) for RViz."""
+    half_x = math.tan(math.radians(sensor.fov_x_deg) / 2) * depth
+    half_y = math.tan(math.radians(sensor.fov_y_deg) / 2) * depth
+    corners = np.array([[-half_x, -half_y, depth], [half_x, -half_y, depth],
+                        [half_x, half_y, depth], [-half_x, half_y, depth]])
+    markers = MarkerArray()
+    for i, stamped in enumerate(path.poses):
+        pose = msg_to_pose(stamped.pose)
+        world = corners @ pose.rotation.T + pose.position
+        apex = pose.position
+        segments = []
+        for k in range(4):
+            segments += [apex, world[k], world[k], world[(k + 1) % 4]]
+        marker = Marker(header=path.header, ns="view_frusta", id=i, type=Marker.LINE_LIST,
+                        action=Marker.ADD, lifetime=Duration())
+        marker.pose.orientation.w = 1.0
+        marker.scale.x = 0.002
+        marker.color = ColorRGBA(r=0.1, g=0.6, b=1.0, a=1.0)
+        marker.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in segments]
+        markers.markers.append(marker)
+    return markers
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(InspectorNode, threads=4, args=args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,66 @@
+"""Names, types and QoS of every topic and service of the node graph: one place for all.
+
+QoS choices (the README's interface table repeats them):
+- Clouds and images from the scanner: reliable, keep last 2, volatile. A lost capture would
+  stall the inspection, so best effort is no option; a short queue keeps latency bounded.
+  2 MB clouds need the shared-memory Fast DDS profile in launch_scripts/.
+- Tracker outputs: reliable, transient local, depth 1 (latched). The last state is what a
+  planner, RViz or a late subscriber needs, not the history.
+- Commands (capture poses, RoI input): reliable, keep last 10: none may be dropped.
+- Executive outputs: reliable, transient local (views/frusta latched); progress keep last 50.
+"""
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+SENSOR_DATA = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=2,
+    durability=DurabilityPolicy.VOLATILE,
+)
+LATCHED = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=1,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+COMMANDS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10,
+    durability=DurabilityPolicy.VOLATILE,
+)
+PROGRESS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=50,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+WORLD_FRAME = "world"
+CAMERA_FRAME = "camera_optical_frame"
+
+# scanner_node (topic names follow the Zivid ROS 2 driver where it has one)
+SCANNER_CAPTURE_POSE = "scanner/capture_pose"  # geometry_msgs/PoseStamped in
+SCANNER_CAPTURE = "scanner/capture"  # std_srvs/Trigger
+SCANNER_POINTS = "scanner/points/xyz"  # sensor_msgs/PointCloud2 out
+SCANNER_DEPTH = "scanner/depth/image"  # sensor_msgs/Image 32FC1, metres
+SCANNER_COLOR = "scanner/color/image_color"  # sensor_msgs/Image mono8 shading
+SCANNER_CAMERA_INFO = "scanner/color/camera_info"  # sensor_msgs/CameraInfo
+SCANNER_POSE = "scanner/pose"  # geometry_msgs/PoseStamped: where each capture was taken
+
+# tracker_node
+TRACKER_COVERAGE = "tracker/coverage"  # std_msgs/Float32, percent of required points
+TRACKER_STATE = "tracker/state"  # sensor_msgs/PointCloud2 x,y,z(,d)
+TRACKER_COVERED = "tracker/covered"  # PointCloud2 P_cov
+TRACKER_UNCOVERED = "tracker/uncovered"  # PointCloud2 P_inv (required, unseen)
+TRACKER_ROIS = "tracker/rois"  # PointCloud2 x,y,z,roi
+TRACKER_ROI_INPUT = "tracker/roi_points"  # PointCloud2 in: RoIs from a detector
+TRACKER_RESET = "tracker/reset"  # std_srvs/Trigger
+TRACKER_REPORT = "tracker/report"  # std_srvs/Trigger, JSON in the message
+
+# planner_node
+PLANNER_NEXT_VIEW = "planner/next_view"  # nav_msgs/GetPlan
+PLANNER_ERRORS = "planner/errors"  # std_msgs/String
+
+# inspector_node
+INSPECTOR_INSPECT = "inspector/inspect"  # std_srvs/Trigger, JSON summary in the message
+INSPECTOR_PROGRESS = "inspector/progress"  # std_msgs/String, one JSON line per view
+INSPECTOR_VIEWS = "inspector/views"  # nav_msgs/Path
+INSPECTOR_FRUSTA = "inspector/frusta"  # visualization_msgs/MarkerArray
+
+#: An empty next_view path whose frame_id starts with this is an error, not "done".
+PLAN_ERROR_PREFIX = "error:"

@@ -1,0 +1,174 @@
+"""Next-view planner: serves ``next_view`` (nav_msgs/GetPlan) from the tracker's state.
+
+The response path holds the next camera pose(s) in the world frame. It is empty when the
+target is reached or the view budget is spent (frame_id = world frame), and empty with a
+frame_id starting ``error:`` when no plan can be made (the reason is also logged and
+published on ``planner/errors``), so a client can tell "done" from "failed".
+"""
+from __future__ import annotations
+
+import json
+import threading
+
+import numpy as np
+from nav_msgs.msg import Path
+from nav_msgs.srv import GetPlan
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header, String
+from std_srvs.srv import Trigger
+
+from ..core.policies import BASELINE_POLICIES, PlanningRequest, Policy, make_baseline_policy
+from ..core.poses import spherical_box
+from ..core.scanner import Scanner
+from . import interfaces as ifc
+from .common import (
+    StampWaiter, declare, declare_object_parameters, declare_sensor_parameters,
+    object_from_parameters, sensor_from_parameters, spin_node,
+)
+from .conversions import CloudFormatError, msg_to_fields, pose_stamped, stamp_key
+
+POLICIES = BASELINE_POLICIES
+
+
+class PlanError(RuntimeError):
+    """A request the planner cannot answer with poses; the text goes to the client."""
+
+
+class PlannerNode(Node):
+    """Thin ROS adapter over :mod:`viewplan_ros.core.policies`."""
+
+    def __init__(self) -> None:
+        super().__init__("planner_node")
+        declare(self, "policy", "heuristic", f"next-view policy: one of {POLICIES}")
+        declare(self, "target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once reached")
+        declare(self, "max_views", 10, "view budget, the initial view included")
+        declare(self, "max_radius", 1.0, "largest view radius R around the object centre [m]")
+        declare(self, "seed", 0, "seed of stochastic policies")
+        declare(self, "world_frame", ifc.WORLD_FRAME, "frame of the planned poses")
+        declare(self, "tracker_timeout", 2.0, "how long to wait for the tracker's report [s]")
+        declare_sensor_parameters(self)
+        declare_object_parameters(self)  # greedy only: the simulation reference knows the mesh
+        self.waiter = StampWaiter()
+        self.policy: Policy | None = None
+        self.policy_error = ""
+        self._policy_lock = threading.Lock()
+        try:
+            self._setup_policy(None)
+        except (ValueError, FileNotFoundError) as exc:  # keep serving: answer with the reason
+            self.policy_error = f"policy not ready: {exc}"
+            self.get_logger().error(self.policy_error)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        inputs = ReentrantCallbackGroup()
+        self.create_subscription(PointCloud2, ifc.TRACKER_STATE,
+                                 lambda m: self._store("state", m), ifc.LATCHED,
+                                 callback_group=inputs)
+        self.create_subscription(PointCloud2, ifc.TRACKER_UNCOVERED,
+                                 lambda m: self._store("uncovered", m), ifc.LATCHED,
+                                 callback_group=inputs)
+        self.report_client = self.create_client(Trigger, ifc.TRACKER_REPORT,
+                                                callback_group=inputs)
+        self.errors_pub = self.create_publisher(String, ifc.PLANNER_ERRORS, ifc.PROGRESS)
+        self.create_service(GetPlan, ifc.PLANNER_NEXT_VIEW, self._on_next_view,
+                            callback_group=MutuallyExclusiveCallbackGroup())
+
+    def _setup_policy(self, overrides: dict | None) -> None:
+        get = lambda n: (overrides or {}).get(n, self.get_parameter(n).value)  # noqa: E731
+        name = get("policy")
+        if name not in POLICIES:
+            raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}")
+        scanner = None
+        if name == "greedy":
+            mesh, _ = object_from_parameters(self, overrides)
+            scanner = Scanner(mesh, sensor_from_parameters(self, overrides))
+        policy = make_baseline_policy(name, scanner, seed=int(get("seed")))
+        with self._policy_lock:
+            self.policy, self.policy_error = policy, ""
+        self.get_logger().info(f"policy {name} ready")
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        changes = {p.name: p.value for p in params}
+        if not ({"policy", "mesh", "motor_seed", "target_size", "seed"} & set(changes)):
+            return SetParametersResult(successful=True)
+        try:
+            self._setup_policy(changes)
+        except (ValueError, FileNotFoundError) as exc:
+            self.get_logger().error(f"parameter change refused: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _store(self, key: str, msg: PointCloud2) -> None:
+        try:
+            fields = msg_to_fields(msg)
+        except CloudFormatError as exc:
+            self.get_logger().error(f"{key} cloud ignored: {exc}")
+            return
+        self.waiter.put(key, stamp_key(msg.header.stamp), fields)
+
+    # -- service --------------------------------------------------------------------------
+    def _on_next_view(self, request: GetPlan.Request, response: GetPlan.Response
+                      ) -> GetPlan.Response:
+        world = self.get_parameter("world_frame").value
+        stamp = self.get_clock().now().to_msg()
+        try:
+            poses = self._plan()
+        except (PlanError, ValueError) as exc:
+            message = f"{ifc.PLAN_ERROR_PREFIX} {exc}"
+            self.get_logger().error(f"next_view failed: {exc}")
+            self.errors_pub.publish(String(data=message))
+            response.plan = Path(header=Header(stamp=stamp, frame_id=message))
+            return response
+        header = Header(stamp=stamp, frame_id=world)
+        response.plan = Path(header=header, poses=[pose_stamped(p, header) for p in poses])
+        return response
+
+    def _tracker_report(self) -> dict:
+        timeout = float(self.get_parameter("tracker_timeout").value)
+        if not self.report_client.wait_for_service(timeout_sec=timeout):
+            raise PlanError(f"tracker service {ifc.TRACKER_REPORT} not available "
+                            f"within {timeout} s (is tracker_node running?)")
+        done = threading.Event()
+        future = self.report_client.call_async(Trigger.Request())
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(timeout) or future.result() is None:
+            raise PlanError(f"tracker did not answer {ifc.TRACKER_REPORT} within {timeout} s")
+        return json.loads(future.result().message)
+
+    def _plan(self):
+        with self._policy_lock:
+            policy, error = self.policy, self.policy_error
+        if policy is None:
+            raise PlanError(error or "no policy configured")
+        report = self._tracker_report()
+        if report.get("views", 0) < 1:
+            raise PlanError("no tracker state yet: take the initial acquisition first")
+        if report["coverage"] >= float(self.get_parameter("target_coverage").value) - 1e-9:
+            return []
+        if report["views"] >= int(self.get_parameter("max_views").value):
+            return []
+        stamp = tuple(report["stamp"])
+        timeout = float(self.get_parameter("tracker_timeout").value)
+        state = self.waiter.wait_for("state", stamp, timeout)
+        uncovered = self.waiter.wait_for("uncovered", stamp, timeout)
+        if state is None or uncovered is None:
+            raise PlanError(f"tracker state of capture {stamp} did not arrive within {timeout} s")
+        columns = [state["x"], state["y"], state["z"]] + ([state["d"]] if "d" in state else [])
+        request = PlanningRequest(
+            state=np.stack(columns, axis=1),
+            uncovered=np.stack([uncovered["x"], uncovered["y"], uncovered["z"]], axis=1),
+            seen_threshold=float(report.get("seen_threshold", 0.0015)),
+            views_taken=int(report["views"]),
+            sensor=sensor_from_parameters(self),
+            box=spherical_box(float(self.get_parameter("max_radius").value)),
+        )
+        return policy.plan(request)
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(PlannerNode, threads=3, args=args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,226 @@
+"""Coverage / RoI tracker: turns captures into Ψ, P_cov, P_inv and the policy's state."""
+from __future__ import annotations
+
+import json
+import threading
+from collections import OrderedDict
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Float32, Header
+from std_srvs.srv import Trigger
+
+from ..core.coverage import CoverageConfig
+from ..core.inspection import InspectionEpisode, TaskConfig, subsample
+from ..core.poses import CameraPose, InvalidPoseError
+from ..core.rois import rois_from_points
+from . import interfaces as ifc
+from .common import (
+    declare, declare_object_parameters, declare_sensor_parameters, object_from_parameters,
+    sensor_from_parameters, spin_node, trigger_json,
+)
+from .conversions import CloudFormatError, cloud_to_msg, msg_to_fields, msg_to_points, msg_to_pose, stamp_key
+
+#: Clouds published for display are capped: RViz does not need 10^5 points per topic.
+DISPLAY_POINTS = 20_000
+
+
+class TrackerNode(Node):
+    """Keeps ground truth, coverage and RoIs of one object; publishes after every capture.
+
+    World-frame clouds are used as they come; camera-frame clouds are transformed with the
+    capture pose of the same stamp (held back until that pose arrives).
+    """
+
+    def __init__(self) -> None:
+        super().__init__("tracker_node")
+        declare_object_parameters(self)
+        declare_sensor_parameters(self)
+        declare(self, "task", "coverage", "coverage (whole surface) or roi (RoIs only)")
+        declare(self, "state", "v2", "policy state encoding: v1 (P_cov, m x 3) or v2 (m x 4)")
+        declare(self, "state_points", 2048, "m: points in the policy state")
+        declare(self, "gt_points", 8192, "ground-truth points sampled on the surface")
+        declare(self, "n_rois", 1, "RoIs grown on the surface (task roi)")
+        declare(self, "roi_points", 150, "ground-truth points per RoI")
+        declare(self, "roi_radius", 0.0, "RoI input: ground truth within this of a given point "
+                "counts as RoI [m] (0: the seen threshold)")
+        declare(self, "seed", 0, "seed of ground truth, RoIs and state subsampling")
+        declare(self, "world_frame", ifc.WORLD_FRAME, "frame of the ground truth")
+        declare(self, "camera_frame", ifc.CAMERA_FRAME, "optical frame of camera-frame clouds")
+        self._lock = threading.Lock()
+        self.episode: InspectionEpisode | None = None
+        self._poses: OrderedDict[tuple[int, int], CameraPose] = OrderedDict()
+        self._pending: OrderedDict[tuple[int, int], PointCloud2] = OrderedDict()
+        self._last: dict = {"views": 0, "coverage": 0.0, "stamp": [0, 0]}
+        self.coverage_pub = self.create_publisher(Float32, ifc.TRACKER_COVERAGE, ifc.LATCHED)
+        self.state_pub = self.create_publisher(PointCloud2, ifc.TRACKER_STATE, ifc.LATCHED)
+        self.covered_pub = self.create_publisher(PointCloud2, ifc.TRACKER_COVERED, ifc.LATCHED)
+        self.uncovered_pub = self.create_publisher(PointCloud2, ifc.TRACKER_UNCOVERED, ifc.LATCHED)
+        self.rois_pub = self.create_publisher(PointCloud2, ifc.TRACKER_ROIS, ifc.LATCHED)
+        self._build_episode()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_subscription(PointCloud2, ifc.SCANNER_POINTS, self._on_cloud, ifc.SENSOR_DATA)
+        self.create_subscription(PoseStamped, ifc.SCANNER_POSE, self._on_pose, ifc.COMMANDS)
+        self.create_subscription(PointCloud2, ifc.TRACKER_ROI_INPUT, self._on_roi_points,
+                                 ifc.COMMANDS)
+        self.create_service(Trigger, ifc.TRACKER_RESET, self._on_reset)
+        self.create_service(Trigger, ifc.TRACKER_REPORT, self._on_report)
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _task_config(self, overrides: dict | None = None) -> TaskConfig:
+        get = lambda n: (overrides or {}).get(n, self.get_parameter(n).value)  # noqa: E731
+        sensor = sensor_from_parameters(self, overrides)
+        coverage = CoverageConfig(gt_points=int(get("gt_points")))
+        if get("task") == "roi":
+            return TaskConfig.roi_task(int(get("n_rois")), int(get("roi_points")), sensor=sensor,
+                                       state=get("state"), state_points=int(get("state_points")),
+                                       coverage=coverage)
+        return TaskConfig(task=get("task"), state=get("state"),
+                          state_points=int(get("state_points")), sensor=sensor, coverage=coverage)
+
+    def _build_episode(self, overrides: dict | None = None) -> None:
+        config = self._task_config(overrides)
+        mesh, name = object_from_parameters(self, overrides)
+        seed = int((overrides or {}).get("seed", self.get_parameter("seed").value))
+        episode = InspectionEpisode.from_mesh(mesh, config, seed=seed)
+        with self._lock:
+            self.episode, self.object_name = episode, name
+            self._reset_locked()
+        self.get_logger().info(f"tracking {name}: {len(episode.ground_truth)} ground-truth "
+                               f"points, task {config.task}, state {config.state}")
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        changes = {p.name: p.value for p in params}
+        try:
+            self._build_episode(changes)
+        except (ValueError, FileNotFoundError) as exc:
+            self.get_logger().error(f"parameter change refused: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _reset_locked(self, rois: list[np.ndarray] | None = None) -> None:
+        self.episode.reset(seed=int(self.get_parameter("seed").value), rois=rois)
+        self._poses.clear()
+        self._pending.clear()
+        self._last = {"views": 0, "coverage": 0.0, "gain": 0.0, "stamp": [0, 0]}
+        self._publish_locked(Header(stamp=self.get_clock().now().to_msg(),
+                                    frame_id=self.get_parameter("world_frame").value))
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _on_pose(self, msg: PoseStamped) -> None:
+        try:
+            pose = msg_to_pose(msg.pose)
+        except InvalidPoseError as exc:
+            self.get_logger().error(f"capture pose ignored: {exc}")
+            return
+        key = stamp_key(msg.header.stamp)
+        with self._lock:
+            self._poses[key] = pose
+            while len(self._poses) > 100:
+                self._poses.popitem(last=False)
+            pending = self._pending.pop(key, None)
+        if pending is not None:
+            self._on_cloud(pending)
+
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        world = self.get_parameter("world_frame").value
+        camera = self.get_parameter("camera_frame").value
+        key = stamp_key(msg.header.stamp)
+        try:
+            points = msg_to_points(msg)
+        except CloudFormatError as exc:
+            self.get_logger().error(f"cloud ignored: {exc}")
+            return
+        with self._lock:
+            pose = self._poses.get(key)
+            if msg.header.frame_id == camera:
+                if pose is None:  # wait for the matching capture pose
+                    self._pending[key] = msg
+                    while len(self._pending) > 10:
+                        self._pending.popitem(last=False)
+                    return
+                points = points @ pose.rotation.T + pose.position
+            elif msg.header.frame_id != world:
+                self.get_logger().error(
+                    f"cloud ignored: frame {msg.header.frame_id!r} is neither {world!r} nor "
+                    f"{camera!r} (no tf here)")
+                return
+            step = self.episode.record(pose, points)
+            self._last = {
+                "views": self.episode.views, "coverage": step.update.coverage,
+                "overall_coverage": self.episode.tracker.overall_coverage,
+                "gain": step.update.gain, "points": step.update.scan_points,
+                "reward": step.reward, "stamp": list(key),
+            }
+            self._publish_locked(Header(stamp=msg.header.stamp, frame_id=world))
+
+    def _on_roi_points(self, msg: PointCloud2) -> None:
+        """RoIs from an upstream detector; an ``roi`` field splits them into several RoIs."""
+        try:
+            fields = msg_to_fields(msg)
+        except CloudFormatError as exc:
+            self.get_logger().error(f"RoI cloud ignored: {exc}")
+            return
+        with self._lock:
+            if self.episode.config.task != "roi":
+                self.get_logger().error("RoI cloud ignored: tracker runs task 'coverage' "
+                                        "(set task:=roi)")
+                return
+            points = np.stack([fields["x"], fields["y"], fields["z"]], axis=1)
+            labels = fields.get("roi", np.zeros(len(points)))
+            radius = float(self.get_parameter("roi_radius").value) or (
+                self.episode.ground_truth.seen_threshold)
+            rois = [rois_from_points(self.episode.ground_truth.points, points[labels == label],
+                                     radius) for label in np.unique(labels)]
+            rois = [r for r in rois if len(r)]
+            if not rois:
+                self.get_logger().error("RoI cloud ignored: no point lies on the object")
+                return
+            self._reset_locked(rois)
+        self.get_logger().info(f"{len(rois)} RoI(s) received: new RoI inspection")
+
+    # -- outputs --------------------------------------------------------------------------
+    def _publish_locked(self, header: Header) -> None:
+        ep = self.episode
+        self.coverage_pub.publish(Float32(data=float(ep.coverage)))
+        state = ep.observation()
+        extra = {"d": state[:, 3]} if state.shape[1] == 4 else None
+        self.state_pub.publish(cloud_to_msg(state[:, :3], header, extra))
+        rng = np.random.default_rng(0)
+        self.covered_pub.publish(cloud_to_msg(subsample(ep.tracker.covered_cloud, DISPLAY_POINTS,
+                                                        rng), header))
+        self.uncovered_pub.publish(cloud_to_msg(ep.uncovered_required(), header))
+        if ep.rois:
+            pts = np.concatenate([ep.ground_truth.points[r] for r in ep.rois])
+            labels = np.concatenate([np.full(len(r), i) for i, r in enumerate(ep.rois)])
+            self.rois_pub.publish(cloud_to_msg(pts, header, {"roi": labels}))
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            self._reset_locked(self.episode.rois if self._given_rois() else None)
+        response.success, response.message = trigger_json(True, reset=True, object=self.object_name)
+        return response
+
+    def _given_rois(self) -> bool:
+        return self.episode._given_rois is not None
+
+    def _on_report(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            ep = self.episode
+            report = dict(self._last, task=ep.config.task, object=self.object_name,
+                          ground_truth_points=len(ep.ground_truth),
+                          seen_threshold=ep.ground_truth.seen_threshold,
+                          rois=[len(r) for r in ep.rois])
+        response.success, response.message = True, json.dumps(report, separators=(",", ":"))
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(TrackerNode, threads=2, args=args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
