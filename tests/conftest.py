@@ -28,3 +28,23 @@ def shared_meshes() -> Path:
     if not SHARED_MESHES.is_dir():
         pytest.skip(f"shared meshes not found at {SHARED_MESHES}")
     return SHARED_MESHES
+
+
+# -- ROS isolation -------------------------------------------------------------------------
+# Every test that talks ROS gets its own domain on localhost only. CI picks a random base
+# ROS_DOMAIN_ID; each test takes the next id after it, so parallel CI runs and tests in one
+# run never see each other's nodes.
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+_DOMAIN_BASE = int(os.environ.get("ROS_DOMAIN_ID", str(os.getpid() % 100)))
+_domain_counter = [0]
+
+
+def next_domain_id() -> int:
+    _domain_counter[0] += 1
+    return (_DOMAIN_BASE + _domain_counter[0]) % 100 + 1
+
+
+@pytest.fixture
+def ros_domain() -> int:
+    """A fresh ROS_DOMAIN_ID for this test."""
+    return next_domain_id()

@@ -21,6 +21,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from nav_msgs.srv import GetPlan
+from rcl_interfaces.srv import GetParameters
 from std_srvs.srv import Trigger
 
 from . import interfaces as ifc
@@ -142,22 +143,39 @@ class NodeGraph:
         return dict(self.ready_seconds)
 
     def wait_ready(self, started: dict[str, float], timeout: float) -> None:
+        """Ready = the node's main service is matched AND the node answers a parameter query.
+
+        The second check matters after a restart: the graph still lists a killed node's
+        services until its lease expires, so only an answer proves a live process.
+        """
         deadline = time.monotonic() + timeout
         waiting = dict(started)
         clients = {name: self._node.create_client(*READY_SERVICE[name]) for name in waiting}
-        while waiting:
-            for name in list(waiting):
-                proc = self.processes[name]
-                if proc.poll() is not None:
-                    raise RuntimeError(f"{name} exited with code {proc.returncode} before it was "
-                                       f"ready:\n{self.log_tail(name)}")
-                if clients[name].service_is_ready():
-                    self.ready_seconds[name] = round(time.perf_counter() - waiting.pop(name), 3)
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"nodes not ready within {timeout} s: {sorted(waiting)}")
-            time.sleep(0.02)
-        for client in clients.values():
-            self._node.destroy_client(client)
+        probes = {name: self._node.create_client(GetParameters, f"/{name}/get_parameters")
+                  for name in waiting}
+        pending = {}
+        try:
+            while waiting:
+                for name in list(waiting):
+                    proc = self.processes[name]
+                    if proc.poll() is not None:
+                        raise RuntimeError(f"{name} exited with code {proc.returncode} before "
+                                           f"it was ready:\n{self.log_tail(name)}")
+                    if not clients[name].service_is_ready():
+                        continue
+                    future, sent = pending.get(name, (None, 0.0))
+                    if future is not None and future.done() and future.result() is not None:
+                        self.ready_seconds[name] = round(
+                            time.perf_counter() - waiting.pop(name), 3)
+                    elif future is None or time.monotonic() - sent > 0.5:  # (re-)probe
+                        pending[name] = (probes[name].call_async(
+                            GetParameters.Request(names=["use_sim_time"])), time.monotonic())
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"nodes not ready within {timeout} s: {sorted(waiting)}")
+                time.sleep(0.01)
+        finally:
+            for client in (*clients.values(), *probes.values()):
+                self._node.destroy_client(client)
 
     def log_tail(self, name: str, lines: int = 30) -> str:
         path = self.log_dir / f"{name}.log"

@@ -37,12 +37,13 @@ class InspectionFailed(RuntimeError):
 
 
 class InspectorNode(Node):
-    def __init__(self) -> None:
-        super().__init__("inspector_node")
+    def __init__(self, **kwargs) -> None:
+        super().__init__("inspector_node", **kwargs)  # kwargs: context=..., for in-process tests
         declare(self, "initial_view", [1.42, 0.71, 0.47], "fixed first view (φ, θ [rad], r [m])")
         declare(self, "max_views", 10, "view budget, the initial view included (safety stop)")
         declare(self, "target_coverage", 90.0, "target Ψ* [%] reported in the summary")
         declare(self, "step_timeout", 10.0, "longest wait for one capture or plan [s]")
+        declare(self, "resend_interval", 1.0, "re-send an unanswered capture request after [s]")
         declare(self, "world_frame", ifc.WORLD_FRAME, "frame of camera poses")
         declare(self, "object_name", "object", "name of the inspected object, for the summary")
         declare(self, "policy", "planner", "name of the planner's policy, for the summary")
@@ -126,21 +127,43 @@ class InspectorNode(Node):
         return future.result()
 
     def _capture(self, pose: CameraPose, index: int) -> dict:
-        """Send the pose to the scanner; wait for the tracker's state of that capture."""
+        """Send the pose to the scanner; wait for the tracker's state of that capture.
+
+        A capture request sent while discovery is still matching a (re)started node is lost,
+        so it is re-sent with the same stamp every ``resend_interval``; the tracker books
+        each stamp once, so a late duplicate costs a scan, never a second view.
+        """
         header = Header(stamp=self.get_clock().now().to_msg(),
                         frame_id=self.get_parameter("world_frame").value)
         stamp = stamp_key(header.stamp)
-        self.capture_pub.publish(pose_stamped(pose, header))
         timeout = float(self.get_parameter("step_timeout").value)
-        if self.waiter.wait_for("state", stamp, timeout) is None:
-            raise InspectionFailed(
-                f"view {index}: no tracker state for the capture within {timeout} s "
-                f"(are scanner_node and tracker_node running?)")
+        resend = float(self.get_parameter("resend_interval").value)
+        self._wait_for_scanner(timeout, index)
+        deadline = time.monotonic() + timeout
+        message = pose_stamped(pose, header)
+        while True:
+            self.capture_pub.publish(message)
+            wait = min(resend, deadline - time.monotonic())
+            if wait > 0 and self.waiter.wait_for("state", stamp, wait) is not None:
+                break
+            if time.monotonic() >= deadline:
+                raise InspectionFailed(
+                    f"view {index}: no tracker state for the capture within {timeout} s "
+                    f"(are scanner_node and tracker_node running?)")
         report = json.loads(self._call(self.report_client, Trigger.Request(),
                                        "tracker report").message)
         if tuple(report.get("stamp", ())) < stamp:
             raise InspectionFailed(f"view {index}: tracker report is older than the capture")
         return report
+
+    def _wait_for_scanner(self, timeout: float, index: int) -> None:
+        """A volatile message sent before discovery matched a reader is lost: wait for one."""
+        deadline = time.monotonic() + timeout
+        while self.capture_pub.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                raise InspectionFailed(f"view {index}: nobody subscribes to "
+                                       f"{ifc.SCANNER_CAPTURE_POSE} (is scanner_node running?)")
+            time.sleep(0.01)
 
     def _next_views(self, path: Path) -> list[CameraPose]:
         request = GetPlan.Request()

@@ -35,8 +35,8 @@ class TrackerNode(Node):
     capture pose of the same stamp (held back until that pose arrives).
     """
 
-    def __init__(self) -> None:
-        super().__init__("tracker_node")
+    def __init__(self, **kwargs) -> None:
+        super().__init__("tracker_node", **kwargs)  # kwargs: context=..., for in-process tests
         declare_object_parameters(self)
         declare_sensor_parameters(self)
         declare(self, "task", "coverage", "coverage (whole surface) or roi (RoIs only)")
@@ -105,6 +105,7 @@ class TrackerNode(Node):
         self.episode.reset(seed=int(self.get_parameter("seed").value), rois=rois)
         self._poses.clear()
         self._pending.clear()
+        self._booked: set[tuple[int, int]] = set()
         self._last = {"views": 0, "coverage": 0.0, "gain": 0.0, "stamp": [0, 0]}
         self._publish_locked(Header(stamp=self.get_clock().now().to_msg(),
                                     frame_id=self.get_parameter("world_frame").value))
@@ -135,6 +136,8 @@ class TrackerNode(Node):
             self.get_logger().error(f"cloud ignored: {exc}")
             return
         with self._lock:
+            if key in self._booked:
+                return  # a re-sent capture: each stamp counts once
             pose = self._poses.get(key)
             if msg.header.frame_id == camera:
                 if pose is None:  # wait for the matching capture pose
@@ -149,6 +152,7 @@ class TrackerNode(Node):
                     f"{camera!r} (no tf here)")
                 return
             step = self.episode.record(pose, points)
+            self._booked.add(key)
             self._last = {
                 "views": self.episode.views, "coverage": step.update.coverage,
                 "overall_coverage": self.episode.tracker.overall_coverage,
