@@ -67,6 +67,10 @@ def _finish_inspection(args: argparse.Namespace, summary: dict, name: str, point
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
+    from .core.policies import BASELINE_POLICIES
+
+    if args.policy not in BASELINE_POLICIES:
+        raise ValueError(f"unknown policy {args.policy!r}; choose one of {BASELINE_POLICIES}")
     if args.backend == "graph":
         return _inspect_graph(args)
     return _inspect_core(args)
@@ -184,7 +188,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("what", choices=("scan", "graph"), help="scan: simulation core; "
                        "graph: through the running node graph")
     _add_object_args(bench)
-    bench.add_argument("--repeats", type=int, default=30, help="scans / views to time")
+    bench.add_argument("--repeats", type=int, default=30, help="scan: scans to time")
+    bench.add_argument("--inspections", type=int, default=5, help="graph: inspections to run")
+    bench.add_argument("--policy", default="heuristic", help="graph: planner policy")
     bench.add_argument("--json", action="store_true", help="print JSON")
     bench.set_defaults(func=_cmd_bench)
     return parser

@@ -11,12 +11,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import open3d as o3d
-import trimesh
 from scipy.spatial import cKDTree
 
-from .scanner import fibonacci_sphere
+from .poses import fibonacci_sphere
+
+if TYPE_CHECKING:  # heavy imports stay out of processes that only need the light parts
+    import trimesh
 
 
 @dataclass(frozen=True)
@@ -71,6 +74,8 @@ class GroundTruth:
         cavities) would cap Ψ below any target, so ``visible_only`` drops every sample from
         which no probe ray in its normal's hemisphere escapes the mesh.
         """
+        import trimesh
+
         config = config or CoverageConfig()
         points, faces = trimesh.sample.sample_surface_even(mesh, config.gt_points, seed=seed)
         normals = mesh.face_normals[faces]
@@ -85,6 +90,8 @@ class GroundTruth:
 def _visible_from_outside(
     mesh: trimesh.Trimesh, points: np.ndarray, normals: np.ndarray, num_rays: int
 ) -> np.ndarray:
+    import open3d as o3d
+
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3d.core.Tensor(mesh.vertices.astype(np.float32)),
@@ -207,6 +214,8 @@ def seen_mask(cloud: np.ndarray, targets: np.ndarray, threshold: float) -> np.nd
 
 def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
     """Centroid per occupied voxel (Open3D: a few ms for 10^5 points)."""
+    import open3d as o3d
+
     if len(points) == 0:
         return np.zeros((0, 3))
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))

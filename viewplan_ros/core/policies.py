@@ -12,10 +12,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from .coverage import seen_mask
-from .poses import CameraPose, ParameterBox, angles_from_direction, spherical_box, spherical_pose
-from .scanner import Scanner, fibonacci_sphere
+from .poses import (
+    CameraPose, ParameterBox, angles_from_direction, fibonacci_sphere, spherical_box,
+    spherical_pose,
+)
 from .sensor import SensorModel
+
+if TYPE_CHECKING:
+    from .scanner import Scanner
 
 
 @dataclass

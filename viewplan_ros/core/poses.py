@@ -197,3 +197,12 @@ def rotation_error(a: np.ndarray | CameraPose, b: np.ndarray | CameraPose) -> fl
 
 #: The fixed first acquisition of every episode (public code: φ = 1.42, θ = 0.71, r = 0.47 m).
 INITIAL_VIEW = (1.42, 0.71, 0.47)
+
+
+def fibonacci_sphere(count: int) -> np.ndarray:
+    """Nearly even unit directions, deterministic."""
+    i = np.arange(count) + 0.5
+    z = 1.0 - 2.0 * i / count
+    radius = np.sqrt(1.0 - z * z)
+    angle = np.pi * (1.0 + 5**0.5) * i
+    return np.stack([radius * np.cos(angle), radius * np.sin(angle), z], axis=1)

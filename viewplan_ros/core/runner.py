@@ -2,73 +2,15 @@
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
 from typing import Callable
 
 import numpy as np
 
 from .inspection import InspectionEpisode
 from .policies import PlanningRequest, Policy
-from .poses import CameraPose, pose_to_five_parameters
+from .poses import CameraPose
 from .scanner import Scanner
-
-
-@dataclass
-class ViewRecord:
-    """One acquisition of an inspection, JSON-ready."""
-
-    index: int
-    position: list[float]
-    quaternion_xyzw: list[float]
-    spherical: list[float]
-    coverage: float
-    gain: float
-    points: int
-    seconds: float
-
-    @classmethod
-    def make(cls, index: int, pose: CameraPose, coverage: float, gain: float, points: int,
-             seconds: float) -> "ViewRecord":
-        phi, theta, r = pose_to_five_parameters(pose)[:3]
-        return cls(index, [round(float(v), 6) for v in pose.position],
-                   [round(float(v), 6) for v in pose.quaternion_xyzw()],
-                   [round(float(phi), 5), round(float(theta), 5), round(float(r), 5)],
-                   round(coverage, 3), round(gain, 3), points, round(seconds, 4))
-
-
-@dataclass
-class InspectionSummary:
-    """What an inspection reports: views, Ψ after each, poses and times."""
-
-    object_name: str
-    policy: str
-    task: str
-    target_coverage: float
-    max_views: int
-    views: list[ViewRecord] = field(default_factory=list)
-    error: str | None = None
-
-    @property
-    def coverages(self) -> list[float]:
-        return [v.coverage for v in self.views]
-
-    @property
-    def final_coverage(self) -> float:
-        return self.views[-1].coverage if self.views else 0.0
-
-    @property
-    def target_reached(self) -> bool:
-        return self.final_coverage >= self.target_coverage - 1e-9
-
-    def to_dict(self) -> dict:
-        out = asdict(self)
-        out.update(
-            num_views=len(self.views),
-            coverage_per_view=self.coverages,
-            final_coverage=self.final_coverage,
-            target_reached=self.target_reached,
-        )
-        return out
+from .summary import InspectionSummary, ViewRecord
 
 
 def planning_request(episode: InspectionEpisode) -> PlanningRequest:

@@ -7,7 +7,7 @@ import numpy as np
 import open3d as o3d
 import trimesh
 
-from .poses import CameraPose
+from .poses import CameraPose, fibonacci_sphere
 from .sensor import SensorModel
 
 
@@ -137,17 +137,6 @@ def _empty_scan(pose: CameraPose, sensor: SensorModel, inside: bool) -> ScanResu
         sensor=sensor,
         inside_object=inside,
     )
-
-
-def fibonacci_sphere(count: int) -> np.ndarray:
-    """Nearly even unit directions, deterministic."""
-    i = np.arange(count) + 0.5
-    z = 1.0 - 2.0 * i / count
-    radius = np.sqrt(1.0 - z * z)
-    angle = np.pi * (1.0 + 5**0.5) * i
-    return np.stack([radius * np.cos(angle), radius * np.sin(angle), z], axis=1)
-
-
 
 
 class EmbreeScanner:

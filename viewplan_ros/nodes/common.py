@@ -13,7 +13,6 @@ from rclpy.executors import (
 )
 from rclpy.node import Node
 
-from ..core.objects import load_object
 from ..core.sensor import SensorModel
 
 
@@ -40,6 +39,8 @@ def object_from_parameters(node: Node, overrides: dict | None = None):
 
     ``overrides`` holds values about to be set, so a change is checked before it is taken.
     """
+    from ..core.objects import load_object  # trimesh: only nodes that load objects pay for it
+
     get = _getter(node, overrides)
     seed = int(get("motor_seed"))
     return load_object(get("mesh") or None, seed if seed >= 0 else None,

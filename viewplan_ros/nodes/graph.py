@@ -27,6 +27,7 @@ from std_srvs.srv import Trigger
 from . import interfaces as ifc
 
 NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node")
+START_WAVES = (("scanner_node", "tracker_node"), ("planner_node", "inspector_node"))
 #: A node is ready once this service of it has a server matched by the launcher's client.
 READY_SERVICE = {
     "scanner_node": (Trigger, ifc.SCANNER_CAPTURE),
@@ -133,13 +134,20 @@ class NodeGraph:
             start_new_session=True)
 
     def start(self, timeout: float = 30.0) -> dict[str, float]:
-        """Start every node and wait until each one's service is discoverable."""
+        """Start every node and wait until each one is ready.
+
+        Two waves: the sensor side (scanner, tracker: geometry stack, mesh, ground truth)
+        first, then planner and executive, which depend on it. On 2 cores four parallel
+        imports slow every node down; waves give each node its own start-to-ready time.
+        """
         self._open_client()
-        started = {}
-        for name in NODES:
-            started[name] = time.perf_counter()
-            self.start_node(name)
-        self.wait_ready(started, timeout)
+        deadline = time.monotonic() + timeout
+        for wave in START_WAVES:
+            started = {}
+            for name in wave:
+                started[name] = time.perf_counter()
+                self.start_node(name)
+            self.wait_ready(started, max(1.0, deadline - time.monotonic()))
         return dict(self.ready_seconds)
 
     def wait_ready(self, started: dict[str, float], timeout: float) -> None:
@@ -219,6 +227,9 @@ class NodeGraph:
 
     # -- client ---------------------------------------------------------------------------
     def _open_client(self) -> None:
+        if "FASTRTPS_DEFAULT_PROFILES_FILE" in self.env:  # same discovery/transport settings
+            os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
+                                  self.env["FASTRTPS_DEFAULT_PROFILES_FILE"])
         self._context = Context()
         domain = self.env.get("ROS_DOMAIN_ID")  # the client must join the nodes' domain
         rclpy.init(context=self._context, domain_id=int(domain) if domain else None)
@@ -237,9 +248,10 @@ class NodeGraph:
     def _close_client(self) -> None:
         if self._context is None:
             return
+        rclpy.try_shutdown(context=self._context)  # wakes the executor: spin() returns
+        self._spin_thread.join(timeout=5.0)
         self._executor.shutdown(timeout_sec=1.0)
         self._node.destroy_node()
-        rclpy.try_shutdown(context=self._context)
         self._context = None
 
     @property

@@ -25,7 +25,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.poses import CameraPose, spherical_pose
-from ..core.runner import InspectionSummary, ViewRecord
+from ..core.summary import InspectionSummary, ViewRecord
 from ..core.sensor import SensorModel
 from . import interfaces as ifc
 from .common import StampWaiter, declare, spin_node

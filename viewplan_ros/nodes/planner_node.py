@@ -22,7 +22,6 @@ from std_srvs.srv import Trigger
 
 from ..core.policies import BASELINE_POLICIES, PlanningRequest, Policy, make_baseline_policy
 from ..core.poses import spherical_box
-from ..core.scanner import Scanner
 from . import interfaces as ifc
 from .common import (
     StampWaiter, declare, declare_object_parameters, declare_sensor_parameters,
@@ -40,8 +39,8 @@ class PlanError(RuntimeError):
 class PlannerNode(Node):
     """Thin ROS adapter over :mod:`viewplan_ros.core.policies`."""
 
-    def __init__(self) -> None:
-        super().__init__("planner_node")
+    def __init__(self, **kwargs) -> None:
+        super().__init__("planner_node", **kwargs)  # kwargs: context=..., for in-process tests
         declare(self, "policy", "heuristic", f"next-view policy: one of {POLICIES}")
         declare(self, "target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once reached")
         declare(self, "max_views", 10, "view budget, the initial view included")
@@ -81,6 +80,8 @@ class PlannerNode(Node):
             raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}")
         scanner = None
         if name == "greedy":
+            from ..core.scanner import Scanner  # open3d only for the simulation reference
+
             mesh, _ = object_from_parameters(self, overrides)
             scanner = Scanner(mesh, sensor_from_parameters(self, overrides))
         policy = make_baseline_policy(name, scanner, seed=int(get("seed")))

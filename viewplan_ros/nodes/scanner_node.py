@@ -29,8 +29,8 @@ class ScannerNode(Node):
     ``cloud_frame:=camera`` it comes in the optical frame, as a real driver delivers it.
     """
 
-    def __init__(self) -> None:
-        super().__init__("scanner_node")
+    def __init__(self, **kwargs) -> None:
+        super().__init__("scanner_node", **kwargs)  # kwargs: context=..., for in-process tests
         declare_object_parameters(self)
         declare_sensor_parameters(self)
         declare(self, "world_frame", ifc.WORLD_FRAME, "frame of poses and world-frame clouds")

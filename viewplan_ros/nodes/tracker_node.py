@@ -88,12 +88,19 @@ class TrackerNode(Node):
         episode = InspectionEpisode.from_mesh(mesh, config, seed=seed)
         with self._lock:
             self.episode, self.object_name = episode, name
-            self._reset_locked()
+            self._reset_locked(seed=seed)
         self.get_logger().info(f"tracking {name}: {len(episode.ground_truth)} ground-truth "
                                f"points, task {config.task}, state {config.state}")
 
+    #: Parameters that define ground truth, RoIs or state: changing one rebuilds the episode.
+    _REBUILD = {"mesh", "motor_seed", "target_size", "width", "height", "fov_x_deg", "fov_y_deg",
+                "near", "far", "task", "state", "state_points", "gt_points", "n_rois",
+                "roi_points", "seed"}
+
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
+        if not self._REBUILD & set(changes):
+            return SetParametersResult(successful=True)
         try:
             self._build_episode(changes)
         except (ValueError, FileNotFoundError) as exc:
@@ -101,8 +108,11 @@ class TrackerNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
-    def _reset_locked(self, rois: list[np.ndarray] | None = None) -> None:
-        self.episode.reset(seed=int(self.get_parameter("seed").value), rois=rois)
+    def _reset_locked(self, rois: list[np.ndarray] | None = None, seed: int | None = None
+                      ) -> None:
+        if seed is None:
+            seed = int(self.get_parameter("seed").value)
+        self.episode.reset(seed=seed, rois=rois)
         self._poses.clear()
         self._pending.clear()
         self._booked: set[tuple[int, int]] = set()

@@ -1,0 +1,645 @@
+"""In-process tests of the four nodes: one rclpy context, one executor, a test client node.
+
+Every test builds its own context on a fresh ROS domain (the ``ros_domain`` fixture), passes
+parameter overrides through the context's global ``--ros-args``, spins the nodes under test
+with a MultiThreadedExecutor in a daemon thread and drives them from a client node in the
+same context. Every wait polls with a timeout; the negative checks ("nothing arrives") wait
+a short bounded time and are followed by a sentinel message where ordering allows it.
+"""
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import numpy as np
+import pytest
+import rclpy
+import trimesh
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from nav_msgs.srv import GetPlan
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
+from std_msgs.msg import Float32, Header, String
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from viewplan_ros.core.objects import load_object
+from viewplan_ros.core.poses import INITIAL_VIEW, CameraPose, spherical_pose
+from viewplan_ros.core.rois import rois_from_points
+from viewplan_ros.core.scanner import Scanner
+from viewplan_ros.core.sensor import SensorModel
+from viewplan_ros.nodes import interfaces as ifc
+from viewplan_ros.nodes.conversions import (
+    cloud_to_msg, msg_to_fields, msg_to_points, msg_to_pose, pose_stamped, stamp_key,
+)
+from viewplan_ros.nodes.inspector_node import InspectorNode
+from viewplan_ros.nodes.planner_node import PlannerNode
+from viewplan_ros.nodes.scanner_node import ScannerNode
+from viewplan_ros.nodes.tracker_node import TrackerNode
+
+RADIUS = 0.08
+#: Small tracker: fast ground truth and state.
+FAST_TRACKER = {"gt_points": 2000, "state_points": 256}
+TIMEOUT = 10.0
+#: How long a negative check ("nothing arrives") waits.
+QUIET = 0.5
+
+
+# -- harness ---------------------------------------------------------------------------------
+def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    """Poll ``predicate`` until true; fail naming ``what`` after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.01)
+
+
+class Inbox:
+    """Thread-safe message collector used as a subscription callback."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._items: list[Any] = []
+
+    def __call__(self, msg: Any) -> None:
+        with self._cond:
+            self._items.append(msg)
+            self._cond.notify_all()
+
+    @property
+    def items(self) -> list[Any]:
+        with self._cond:
+            return list(self._items)
+
+    def wait(self, predicate: Callable[[Any], bool] = lambda _: True,
+             timeout: float = TIMEOUT, what: str = "a message") -> Any:
+        """First message matching ``predicate`` (waiting up to ``timeout`` s)."""
+        def match() -> Any:
+            return next((m for m in self._items if predicate(m)), None)
+
+        with self._cond:
+            if not self._cond.wait_for(lambda: match() is not None, timeout=timeout):
+                raise AssertionError(f"no {what} within {timeout} s (got {len(self._items)})")
+            return match()
+
+    def wait_stamp(self, stamp: Time, timeout: float = TIMEOUT, what: str = "a message") -> Any:
+        key = stamp_key(stamp)
+        return self.wait(lambda m: stamp_key(m.header.stamp) == key, timeout,
+                         f"{what} with stamp {key}")
+
+    def stays_empty(self, predicate: Callable[[Any], bool] = lambda _: True,
+                    timeout: float = QUIET) -> bool:
+        """True if no matching message arrives within the short ``timeout``."""
+        try:
+            self.wait(predicate, timeout)
+        except AssertionError:
+            return True
+        return False
+
+
+def ros_value(value: Any) -> str:
+    """A parameter value as YAML for ``-p name:=value``."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+class Graph:
+    """One context with the nodes under test and a client node, spun in a daemon thread."""
+
+    def __init__(self, domain: int, params: dict[str, Any]) -> None:
+        args = ["--ros-args"]
+        for name, value in params.items():
+            args += ["-p", f"{name}:={ros_value(value)}"]
+        self.context = Context()
+        rclpy.init(args=args, context=self.context, domain_id=domain)
+        # planner and inspector block a thread per service call while waiting on others
+        self.executor = MultiThreadedExecutor(num_threads=8, context=self.context)
+        self.client = Node("test_client", context=self.context)
+        self.executor.add_node(self.client)
+        self.nodes: list[Node] = []
+        self._clients: dict[str, Any] = {}
+        self._thread: threading.Thread | None = None
+
+    def add(self, node_class: type[Node]) -> Node:
+        node = node_class(context=self.context)
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=5.0)
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        for node in [*self.nodes, self.client]:
+            node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    # -- client side ---------------------------------------------------------------------
+    def subscribe(self, msg_type: type, topic: str, qos: QoSProfile) -> Inbox:
+        """Inbox of ``topic``; returns once a publisher of the graph is matched."""
+        inbox = Inbox()
+        sub = self.client.create_subscription(msg_type, topic, inbox, qos)
+        wait_until(lambda: sub.get_publisher_count() > 0, TIMEOUT, f"a publisher of {topic}")
+        return inbox
+
+    def publisher(self, msg_type: type, topic: str, qos: QoSProfile) -> Any:
+        """Publisher on ``topic``; returns once a node's subscription is matched."""
+        pub = self.client.create_publisher(msg_type, topic, qos)
+        wait_until(lambda: pub.get_subscription_count() > 0, TIMEOUT,
+                   f"a subscriber of {topic}")
+        return pub
+
+    def call(self, srv_type: type, name: str, request: Any = None,
+             timeout: float = TIMEOUT) -> Any:
+        """Call a service and return its response (fails after ``timeout`` s)."""
+        client = self._clients.get(name)
+        if client is None:
+            client = self._clients[name] = self.client.create_client(srv_type, name)
+        assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
+        future = client.call_async(request if request is not None else srv_type.Request())
+        wait_until(future.done, timeout, f"an answer from {name}")
+        assert future.result() is not None, f"{name} failed: {future.exception()}"
+        return future.result()
+
+    def trigger(self, name: str, timeout: float = TIMEOUT) -> tuple[bool, str]:
+        response = self.call(Trigger, name, timeout=timeout)
+        return response.success, response.message
+
+    def report(self) -> dict:
+        ok, message = self.trigger(ifc.TRACKER_REPORT)
+        assert ok
+        return json.loads(message)
+
+    def next_view(self, timeout: float = TIMEOUT) -> PathMsg:
+        return self.call(GetPlan, ifc.PLANNER_NEXT_VIEW, timeout=timeout).plan
+
+    def now(self) -> Time:
+        return self.client.get_clock().now().to_msg()
+
+
+@pytest.fixture
+def sphere_path(tmp_path: Path) -> Path:
+    path = tmp_path / "sphere.stl"
+    trimesh.creation.icosphere(subdivisions=4, radius=RADIUS).export(path)
+    return path
+
+
+@pytest.fixture
+def make_graph(ros_domain: int) -> Iterator[Callable[..., Graph]]:
+    """``make_graph(params, NodeClass, ...)``: a started graph, shut down after the test."""
+    graphs: list[Graph] = []
+
+    def make(params: dict[str, Any], *node_classes: type[Node]) -> Graph:
+        assert not graphs, "one graph per test (one domain)"
+        graph = Graph(ros_domain, params)
+        graphs.append(graph)
+        for node_class in node_classes:
+            graph.add(node_class)
+        graph.start()
+        return graph
+
+    yield make
+    for graph in graphs:
+        graph.close()
+
+
+# -- helpers ---------------------------------------------------------------------------------
+def view_pose(phi: float = 0.3, theta: float = 1.1, r: float = 0.4) -> CameraPose:
+    return spherical_pose(phi, theta, r)
+
+
+def scan_points(path: Path, pose: CameraPose) -> np.ndarray:
+    """World-frame points of one simulated capture of the mesh file (as the scanner node)."""
+    mesh, _ = load_object(str(path))
+    return Scanner(mesh, SensorModel()).scan(pose).points
+
+
+def radii(points: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(points, axis=1)
+
+
+def raw_cloud(fields: list[str], point_step: int, count: int, data: bytes, frame: str,
+              stamp: Time) -> PointCloud2:
+    """A hand-made (possibly malformed) float32 PointCloud2."""
+    msg = PointCloud2(header=Header(stamp=stamp, frame_id=frame), height=1, width=count,
+                      point_step=point_step, row_step=point_step * count, is_dense=False)
+    msg.fields = [PointField(name=n, offset=4 * i, datatype=PointField.FLOAT32, count=1)
+                  for i, n in enumerate(fields)]
+    msg.data = data
+    return msg
+
+
+def set_parameter_msg(name: str, value: str) -> SetParameters.Request:
+    param = ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                         string_value=value))
+    return SetParameters.Request(parameters=[param])
+
+
+# -- scanner ---------------------------------------------------------------------------------
+def test_scanner_publishes_cloud_images_info_and_pose(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path}, ScannerNode)
+    clouds = graph.subscribe(PointCloud2, ifc.SCANNER_POINTS, ifc.SENSOR_DATA)
+    depths = graph.subscribe(Image, ifc.SCANNER_DEPTH, ifc.SENSOR_DATA)
+    colors = graph.subscribe(Image, ifc.SCANNER_COLOR, ifc.SENSOR_DATA)
+    infos = graph.subscribe(CameraInfo, ifc.SCANNER_CAMERA_INFO, ifc.SENSOR_DATA)
+    poses = graph.subscribe(PoseStamped, ifc.SCANNER_POSE, ifc.COMMANDS)
+    request = graph.publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE, ifc.COMMANDS)
+    stamp = Time(sec=123, nanosec=456)
+    pose = view_pose()
+    request.publish(pose_stamped(pose, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+
+    cloud = clouds.wait_stamp(stamp, what="cloud")
+    assert cloud.header.frame_id == ifc.WORLD_FRAME
+    assert [(f.name, f.datatype, f.count) for f in cloud.fields] == [
+        (n, PointField.FLOAT32, 1) for n in "xyz"]
+    points = msg_to_points(cloud)
+    assert len(points) > 1000
+    np.testing.assert_allclose(radii(points), RADIUS, atol=1e-3)
+    assert np.all(np.linalg.norm(points - pose.position, axis=1) < 0.4)  # the near side
+
+    shape = (SensorModel().height, SensorModel().width)
+    assert shape == (300, 430)
+    depth = depths.wait_stamp(stamp, what="depth image")
+    assert (depth.encoding, depth.height, depth.width) == ("32FC1", *shape)
+    assert depth.header.frame_id == ifc.CAMERA_FRAME
+    values = np.frombuffer(bytes(depth.data), dtype=np.float32).reshape(shape)
+    finite = values[np.isfinite(values)]
+    assert len(finite) == len(points)
+    assert np.all((finite > 0.25) & (finite < 0.5))
+    color = colors.wait_stamp(stamp, what="color image")
+    assert (color.encoding, color.height, color.width) == ("mono8", *shape)
+    assert len(color.data) == shape[0] * shape[1]
+    info = infos.wait_stamp(stamp, what="camera info")
+    assert (info.height, info.width) == shape
+    np.testing.assert_allclose(np.array(info.k).reshape(3, 3), SensorModel().intrinsic_matrix)
+    published = poses.wait_stamp(stamp, what="capture pose")
+    assert published.header.frame_id == ifc.WORLD_FRAME
+    np.testing.assert_allclose(msg_to_pose(published.pose).matrix(), pose.matrix(), atol=1e-9)
+
+    ok, message = graph.trigger(ifc.SCANNER_CAPTURE)
+    payload = json.loads(message)
+    assert ok and payload["error"] is None
+    assert payload["points"] == len(points)  # the last requested pose again
+    assert len(clouds.items) == 2
+
+
+def test_scanner_camera_frame_cloud_transforms_back_onto_sphere(make_graph, sphere_path
+                                                                ) -> None:
+    graph = make_graph({"mesh": sphere_path, "cloud_frame": "camera"}, ScannerNode)
+    clouds = graph.subscribe(PointCloud2, ifc.SCANNER_POINTS, ifc.SENSOR_DATA)
+    poses = graph.subscribe(PoseStamped, ifc.SCANNER_POSE, ifc.COMMANDS)
+    request = graph.publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE, ifc.COMMANDS)
+    stamp = Time(sec=77, nanosec=5)
+    request.publish(pose_stamped(view_pose(1.0, 0.6, 0.42),
+                                 Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    cloud = clouds.wait_stamp(stamp, what="camera-frame cloud")
+    assert cloud.header.frame_id == ifc.CAMERA_FRAME
+    local = msg_to_points(cloud)
+    assert len(local) > 1000
+    assert np.all(local[:, 2] > 0.25)  # in front of the camera, along optical z
+    assert radii(local).max() > 0.3  # not world coordinates around the origin
+    pose = msg_to_pose(poses.wait_stamp(stamp, what="capture pose").pose)
+    world = local @ pose.rotation.T + pose.position
+    np.testing.assert_allclose(radii(world), RADIUS, atol=1e-3)
+
+
+def test_scanner_refuses_bad_capture_poses(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path}, ScannerNode)
+    clouds = graph.subscribe(PointCloud2, ifc.SCANNER_POINTS, ifc.SENSOR_DATA)
+    request = graph.publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE, ifc.COMMANDS)
+    good = view_pose()
+    nan_pose = pose_stamped(good, Header(stamp=Time(sec=1), frame_id=ifc.WORLD_FRAME))
+    nan_pose.pose.position.x = math.nan
+    non_unit = pose_stamped(good, Header(stamp=Time(sec=2), frame_id=ifc.WORLD_FRAME))
+    q = non_unit.pose.orientation
+    q.x, q.y, q.z, q.w = 0.0, 0.0, 0.0, 2.0
+    wrong_frame = pose_stamped(good, Header(stamp=Time(sec=3), frame_id="map"))
+    for bad in (nan_pose, non_unit, wrong_frame):
+        request.publish(bad)
+        assert clouds.stays_empty(), f"a cloud came for the bad request {bad}"
+    # a good request afterwards: it comes in order after the bad ones, and only it is served
+    sentinel = Time(sec=4)
+    request.publish(pose_stamped(good, Header(stamp=sentinel, frame_id=ifc.WORLD_FRAME)))
+    clouds.wait_stamp(sentinel, what="cloud of the good request")
+    assert [stamp_key(c.header.stamp) for c in clouds.items] == [(4, 0)]
+    ok, message = graph.trigger(ifc.SCANNER_CAPTURE)
+    assert ok and json.loads(message)["points"] > 1000
+
+
+def test_scanner_without_mesh_keeps_running(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": "/nonexistent.stl"}, ScannerNode)
+    for _ in range(2):  # still answering after the first refusal
+        ok, message = graph.trigger(ifc.SCANNER_CAPTURE)
+        payload = json.loads(message)
+        assert not ok and payload["points"] == 0
+        assert "no object loaded" in payload["error"]
+    # a good mesh given at runtime makes it work
+    response = graph.call(SetParameters, "/scanner_node/set_parameters",
+                          set_parameter_msg("mesh", str(sphere_path)))
+    assert response.results[0].successful, response.results[0].reason
+    ok, message = graph.trigger(ifc.SCANNER_CAPTURE)
+    assert ok and json.loads(message)["points"] > 1000
+
+
+def test_scanner_refuses_missing_mesh_at_runtime(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path}, ScannerNode)
+    scanner = graph.nodes[0]
+    clouds = graph.subscribe(PointCloud2, ifc.SCANNER_POINTS, ifc.SENSOR_DATA)
+    response = graph.call(SetParameters, "/scanner_node/set_parameters",
+                          set_parameter_msg("mesh", "/nonexistent_mesh.stl"))
+    result = response.results[0]
+    assert not result.successful
+    assert "nonexistent_mesh.stl" in result.reason
+    assert scanner.get_parameter("mesh").value == str(sphere_path)
+    # direct, in-process: refused the same way
+    direct = scanner.set_parameters([Parameter("mesh", value="/also_missing.stl")])[0]
+    assert not direct.successful and "also_missing.stl" in direct.reason
+    ok, message = graph.trigger(ifc.SCANNER_CAPTURE)
+    assert ok and json.loads(message)["object"] == "sphere"
+    cloud = clouds.wait(what="cloud of the old object")
+    np.testing.assert_allclose(radii(msg_to_points(cloud)), RADIUS, atol=1e-3)
+
+
+# -- tracker ---------------------------------------------------------------------------------
+class TrackerIO:
+    """Client side of a tracker: cloud/pose publishers, coverage and state inboxes."""
+
+    def __init__(self, graph: Graph) -> None:
+        self.graph = graph
+        self.coverage = graph.subscribe(Float32, ifc.TRACKER_COVERAGE, ifc.LATCHED)
+        self.state = graph.subscribe(PointCloud2, ifc.TRACKER_STATE, ifc.LATCHED)
+        self.clouds = graph.publisher(PointCloud2, ifc.SCANNER_POINTS, ifc.SENSOR_DATA)
+        self.poses = graph.publisher(PoseStamped, ifc.SCANNER_POSE, ifc.COMMANDS)
+
+    def send(self, cloud: PointCloud2) -> PointCloud2:
+        """Publish a cloud the tracker will book; returns the state of its stamp."""
+        self.clouds.publish(cloud)
+        return self.state.wait_stamp(cloud.header.stamp, what="tracker state")
+
+    def last_coverage(self) -> float:
+        return self.coverage.items[-1].data
+
+
+def test_tracker_books_world_cloud_and_resets(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, TrackerNode)
+    io = TrackerIO(graph)
+    io.coverage.wait(what="latched initial coverage")
+    assert io.last_coverage() == 0.0
+    stamp = graph.now()
+    state = io.send(cloud_to_msg(scan_points(sphere_path, view_pose()),
+                                 Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    assert state.header.frame_id == ifc.WORLD_FRAME
+    assert [f.name for f in state.fields] == ["x", "y", "z", "d"]
+    assert state.width * state.height == 256
+    fields = msg_to_fields(state)
+    assert np.any(fields["d"] < -0.5) and np.any(fields["d"] > -0.5)  # seen and unseen
+    coverage = io.coverage.wait(lambda m: m.data > 0, what="coverage > 0").data
+    assert 0 < coverage < 60
+    report = graph.report()
+    assert report["views"] == 1
+    assert report["coverage"] == pytest.approx(coverage, abs=1e-4)
+    assert report["stamp"] == list(stamp_key(stamp))
+    assert report["gain"] == pytest.approx(report["coverage"])
+
+    ok, message = graph.trigger(ifc.TRACKER_RESET)
+    assert ok and json.loads(message)["reset"] is True
+    wait_until(lambda: io.last_coverage() == 0.0, TIMEOUT, "coverage 0 after reset")
+    report = graph.report()
+    assert (report["views"], report["coverage"]) == (0, 0.0)
+
+
+def test_tracker_pairs_camera_cloud_with_later_pose(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, TrackerNode)
+    tracker = graph.nodes[0]
+    io = TrackerIO(graph)
+    pose = view_pose(2.0, 1.9, 0.45)
+    points = scan_points(sphere_path, pose)
+    world_stamp = graph.now()
+    io.send(cloud_to_msg(points, Header(stamp=world_stamp, frame_id=ifc.WORLD_FRAME)))
+    world_coverage = graph.report()["coverage"]
+    assert world_coverage > 0
+    graph.trigger(ifc.TRACKER_RESET)
+    assert graph.report()["views"] == 0
+
+    stamp = graph.now()
+    header = Header(stamp=stamp, frame_id=ifc.CAMERA_FRAME)
+    io.clouds.publish(cloud_to_msg((points - pose.position) @ pose.rotation, header))
+    key = stamp_key(stamp)
+    wait_until(lambda: key in tracker._pending, TIMEOUT, "the camera cloud to be held back")
+    assert io.state.stays_empty(lambda m: stamp_key(m.header.stamp) == key)
+    assert graph.report()["views"] == 0
+    io.poses.publish(pose_stamped(pose, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    io.state.wait_stamp(stamp, what="state of the camera-frame cloud")
+    report = graph.report()
+    assert report["views"] == 1
+    assert report["coverage"] == pytest.approx(world_coverage, abs=0.2)
+    assert not tracker._pending
+
+
+def test_tracker_survives_malformed_clouds(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, TrackerNode)
+    io = TrackerIO(graph)
+    io.send(cloud_to_msg(scan_points(sphere_path, view_pose()),
+                         Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME)))
+    before = graph.report()
+    assert before["views"] == 1 and before["coverage"] > 0
+    xyz = np.full((50, 3), 0.08, dtype=np.float32)
+
+    def sentinel() -> PointCloud2:
+        """An empty, valid capture: books one view of zero gain after what came before."""
+        return cloud_to_msg(np.zeros((0, 3)), Header(stamp=graph.now(),
+                                                     frame_id=ifc.WORLD_FRAME))
+
+    no_z = raw_cloud(["x", "y"], 8, 50, xyz[:, :2].tobytes(), ifc.WORLD_FRAME, graph.now())
+    bad_step = raw_cloud(["x", "y", "z"], 16, 50, xyz.tobytes(), ifc.WORLD_FRAME, graph.now())
+    wrong_frame = cloud_to_msg(xyz, Header(stamp=graph.now(), frame_id="map"))
+    views = before["views"]
+    for bad in (no_z, bad_step, wrong_frame):
+        io.clouds.publish(bad)
+        io.send(sentinel())  # same subscription, in order: the bad cloud was handled first
+        views += 1
+        report = graph.report()
+        assert report["views"] == views, f"a malformed cloud was booked: {bad.fields}"
+        assert report["coverage"] == before["coverage"] and report["gain"] == 0.0
+        assert io.last_coverage() == pytest.approx(before["coverage"], abs=1e-4)
+
+    # all-NaN and empty clouds are valid captures that saw nothing: a view of zero gain
+    all_nan = cloud_to_msg(np.full((50, 3), np.nan),
+                           Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME))
+    for empty in (all_nan, sentinel()):
+        io.send(empty)
+        views += 1
+        report = graph.report()
+        assert (report["views"], report["points"], report["gain"]) == (views, 0, 0.0)
+        assert report["coverage"] == before["coverage"]
+    assert io.last_coverage() == pytest.approx(before["coverage"], abs=1e-4)
+
+
+def _cap_points(count: int = 2000) -> np.ndarray:
+    """Points on the sphere of radius RADIUS with z > 0.06 (a cap around +z)."""
+    rng = np.random.default_rng(3)
+    z = rng.uniform(0.06 / RADIUS, 1.0, count)
+    angle = rng.uniform(0, 2 * np.pi, count)
+    ring = np.sqrt(1 - z ** 2)
+    return RADIUS * np.stack([ring * np.cos(angle), ring * np.sin(angle), z], axis=1)
+
+
+def test_tracker_takes_roi_input_in_roi_task(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, "task": "roi", **FAST_TRACKER}, TrackerNode)
+    tracker = graph.nodes[0]
+    io = TrackerIO(graph)
+    rois_in = graph.publisher(PointCloud2, ifc.TRACKER_ROI_INPUT, ifc.COMMANDS)
+    grown = graph.report()["rois"]
+    assert grown == [150]  # grown RoI of roi_points before any input
+    io.send(cloud_to_msg(scan_points(sphere_path, spherical_pose(2.5, 1.6, 0.42)),
+                         Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME)))
+    assert graph.report()["views"] == 1
+
+    cap = _cap_points()
+    gt = tracker.episode.ground_truth
+    expected = rois_from_points(gt.points, cap, gt.seen_threshold)
+    assert 0 < len(expected) != 150
+    rois_in.publish(cloud_to_msg(cap, Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME)))
+    wait_until(lambda: graph.report()["rois"] == [len(expected)], TIMEOUT, "the given RoI")
+    report = graph.report()
+    assert (report["views"], report["coverage"]) == (0, 0.0)
+    np.testing.assert_array_equal(np.sort(tracker.episode.rois[0]), np.sort(expected))
+    assert np.all(gt.points[tracker.episode.rois[0]][:, 2] > 0.055)
+    # a capture of the cap now counts towards the given RoI
+    io.send(cloud_to_msg(scan_points(sphere_path, spherical_pose(0.0, 0.0, 0.42)),
+                         Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME)))
+    assert graph.report()["coverage"] > 50
+    # a reset keeps the given RoI
+    graph.trigger(ifc.TRACKER_RESET)
+    assert graph.report()["rois"] == [len(expected)]
+
+
+def test_tracker_ignores_roi_input_in_coverage_task(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, TrackerNode)
+    tracker = graph.nodes[0]
+    io = TrackerIO(graph)
+    rois_in = graph.publisher(PointCloud2, ifc.TRACKER_ROI_INPUT, ifc.COMMANDS)
+    io.send(cloud_to_msg(scan_points(sphere_path, view_pose()),
+                         Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME)))
+    before = graph.report()
+    rois_in.publish(cloud_to_msg(_cap_points(), Header(stamp=graph.now(),
+                                                        frame_id=ifc.WORLD_FRAME)))
+    # no reset follows: no new coverage message within the bounded wait
+    published = len(io.coverage.items)
+    assert io.coverage.stays_empty(lambda m: io.coverage.items.index(m) >= published)
+    report = graph.report()
+    assert report["rois"] == [] and tracker.episode.rois == []
+    assert (report["views"], report["coverage"]) == (before["views"], before["coverage"])
+
+
+# -- planner ---------------------------------------------------------------------------------
+def _capture_into_tracker(graph: Graph, path: Path) -> None:
+    """One initial acquisition, published to the tracker as the scanner would."""
+    io = TrackerIO(graph)
+    io.send(cloud_to_msg(scan_points(path, spherical_pose(*INITIAL_VIEW)),
+                         Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME)))
+
+
+def test_planner_needs_initial_acquisition_then_plans(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", **FAST_TRACKER},
+                       TrackerNode, PlannerNode)
+    errors = graph.subscribe(String, ifc.PLANNER_ERRORS, ifc.PROGRESS)
+    plan = graph.next_view()
+    assert not plan.poses
+    assert plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX)
+    assert "initial acquisition" in plan.header.frame_id
+    assert errors.wait(what="planner error").data == plan.header.frame_id
+
+    _capture_into_tracker(graph, sphere_path)
+    plan = graph.next_view()
+    assert plan.header.frame_id == ifc.WORLD_FRAME
+    assert len(plan.poses) == 1
+    stamped = plan.poses[0]
+    assert stamped.header.frame_id == ifc.WORLD_FRAME
+    pose = msg_to_pose(stamped.pose)
+    assert np.all(np.isfinite(pose.position))
+    assert 0.3 <= np.linalg.norm(pose.position) <= 0.6
+    # it looks at the object: the optical axis points at the centre
+    np.testing.assert_allclose(pose.optical_axis, -pose.position / np.linalg.norm(pose.position),
+                               atol=1e-6)
+
+
+def test_planner_empty_plan_when_budget_spent(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, "max_views": 1, **FAST_TRACKER},
+                       TrackerNode, PlannerNode)
+    _capture_into_tracker(graph, sphere_path)
+    assert graph.report()["coverage"] < 90
+    plan = graph.next_view()
+    assert not plan.poses
+    assert plan.header.frame_id == ifc.WORLD_FRAME
+
+
+def test_planner_unknown_policy_at_start(make_graph) -> None:
+    graph = make_graph({"policy": "telepathy"}, PlannerNode)
+    plan = graph.next_view()
+    assert not plan.poses
+    assert plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX)
+    assert "telepathy" in plan.header.frame_id
+
+
+def test_planner_refuses_unknown_policy_at_runtime(make_graph) -> None:
+    graph = make_graph({}, PlannerNode)
+    planner = graph.nodes[0]
+    result = planner.set_parameters([Parameter("policy", value="telepathy")])[0]
+    assert not result.successful and "telepathy" in result.reason
+    assert planner.get_parameter("policy").value == "heuristic"
+    assert planner.policy is not None and planner.policy.name == "heuristic"
+    assert planner.set_parameters([Parameter("policy", value="random")])[0].successful
+
+
+# -- inspector -------------------------------------------------------------------------------
+def test_inspector_runs_whole_inspection(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", **FAST_TRACKER},
+                       ScannerNode, TrackerNode, PlannerNode, InspectorNode)
+    views = graph.subscribe(PathMsg, ifc.INSPECTOR_VIEWS, ifc.LATCHED)
+    frusta = graph.subscribe(MarkerArray, ifc.INSPECTOR_FRUSTA, ifc.LATCHED)
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
+    summary = json.loads(message)
+    assert ok, summary["error"]
+    assert summary["error"] is None
+    count = summary["num_views"]
+    assert 2 <= count <= 10
+    per_view = summary["coverage_per_view"]
+    assert len(per_view) == count
+    assert all(b >= a for a, b in zip(per_view, per_view[1:]))
+    assert summary["final_coverage"] >= 90 and summary["target_reached"]
+    assert per_view[-1] == pytest.approx(graph.report()["coverage"], abs=1e-3)
+    path = views.wait(lambda m: len(m.poses) == count, what=f"views path of {count} poses")
+    assert path.header.frame_id == ifc.WORLD_FRAME
+    markers = frusta.wait(lambda m: len(m.markers) == count, what=f"{count} frusta")
+    assert [m.id for m in markers.markers] == list(range(count))
+
+
+def test_inspector_without_tracker_fails_naming_the_service(make_graph) -> None:
+    graph = make_graph({"step_timeout": 1.0}, PlannerNode, InspectorNode)
+    start = time.monotonic()
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=15.0)
+    elapsed = time.monotonic() - start
+    assert not ok
+    error = json.loads(message)["error"]
+    assert "tracker/reset" in error
+    assert elapsed < 5.0
