@@ -22,16 +22,20 @@ def _varied_views(count: int, seed: int) -> list[tuple[float, float, float]]:
 
 
 def bench_scan(mesh: trimesh.Trimesh, repeats: int = 30, seed: int = 0) -> dict:
-    """Median ms of one full-resolution scan (Open3D and trimesh+embreex, same rays) and of
-    one coverage-and-state update (V2, m = 2048)."""
+    """Median ms of one full-resolution scan (Open3D and trimesh+embreex, same rays, points
+    only; Open3D also with depth and shading images) and of one coverage-and-state update
+    (V2, m = 2048)."""
     scanner = Scanner(mesh)
     views = [spherical_pose(*v) for v in _varied_views(repeats, seed)]
-    open3d_ms, points = [], []
+    open3d_ms, with_images_ms, points = [], [], []
     scans = []
     for pose in views:
         start = time.perf_counter()
-        scan = scanner.scan(pose)
+        scan = scanner.scan(pose, images=False)
         open3d_ms.append(1e3 * (time.perf_counter() - start))
+        start = time.perf_counter()
+        scanner.scan(pose, images=True)
+        with_images_ms.append(1e3 * (time.perf_counter() - start))
         points.append(scan.num_points)
         scans.append(scan)
     result = {
@@ -40,6 +44,7 @@ def bench_scan(mesh: trimesh.Trimesh, repeats: int = 30, seed: int = 0) -> dict:
         "repeats": repeats,
         "median_points_per_scan": int(statistics.median(points)),
         "scan_open3d_ms": round(statistics.median(open3d_ms), 2),
+        "scan_open3d_with_images_ms": round(statistics.median(with_images_ms), 2),
     }
     try:
         embree = EmbreeScanner(mesh)

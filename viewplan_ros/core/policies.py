@@ -100,7 +100,7 @@ class GreedyPolicy(Policy):
         best_gain, best_pose = -1, None
         for phi, theta, r in candidate_views(sensor, request.box, self.directions):
             pose = spherical_pose(phi, theta, r, request.centre)
-            scan = self.scanner.scan(pose, sensor).points
+            scan = self.scanner.scan(pose, sensor, images=False).points
             gain = int(np.count_nonzero(seen_mask(scan, request.uncovered, threshold)))
             if gain > best_gain:
                 best_gain, best_pose = gain, pose

@@ -47,7 +47,7 @@ def run_inspection(
             if not pending:
                 break
         pose = pending.pop(0)
-        scan = scanner.scan(pose)
+        scan = scanner.scan(pose, images=False)
         step = episode.record(pose, scan.points)
         record = ViewRecord.make(
             episode.views, pose, step.update.coverage, step.update.gain, scan.num_points,

@@ -22,8 +22,8 @@ class ScanResult:
 
     pose: CameraPose
     points: np.ndarray
-    depth: np.ndarray
-    intensity: np.ndarray
+    depth: np.ndarray | None
+    intensity: np.ndarray | None
     pixel_index: np.ndarray
     sensor: SensorModel
     inside_object: bool = False
@@ -85,8 +85,13 @@ class Scanner:
         back = np.einsum("ij,ij->i", hits["normals"], self._probe_dirs) > 0.0
         return bool(np.mean(back) > 0.9)
 
-    def scan(self, pose: CameraPose, sensor: SensorModel | None = None) -> ScanResult:
+    def scan(
+        self, pose: CameraPose, sensor: SensorModel | None = None, images: bool = True
+    ) -> ScanResult:
         """Acquire from ``pose``; a camera inside the object returns an empty scan.
+
+        ``images=False`` skips the depth and shading images (``None`` in the result): the
+        learning environments and planners need only the points.
 
         Work stays in float32 on a preallocated ray buffer and touches only the hits: the
         cast itself is ~5 ms of a 430 x 300 scan, so array bookkeeping would dominate.
@@ -109,13 +114,15 @@ class Scanner:
         dist = distance[pixel_index].astype(np.float64)
         dirs_hit = rays[pixel_index, 3:].astype(np.float64)
         points = pose.position + dirs_hit * dist[:, None]
+        shape = (sensor.height, sensor.width)
+        if not images:
+            return ScanResult(pose, points, None, None, pixel_index, sensor)
         depth = np.full(len(distance), np.nan)
         depth[pixel_index] = dist * z_of_dir[pixel_index]
         normals = hits["primitive_normals"].numpy()[pixel_index]
         cos = np.abs(np.einsum("ij,ij->i", normals, dirs_hit))
         intensity = np.zeros(len(distance), dtype=np.uint8)
         intensity[pixel_index] = (40.0 + 215.0 * cos).astype(np.uint8)
-        shape = (sensor.height, sensor.width)
         return ScanResult(
             pose=pose,
             points=points,
