@@ -29,6 +29,12 @@ def _cmd_generate_motors(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .core.objects import load_object
 
+    if args.what == "learn":
+        _preload_tcmalloc()
+        from .learning.bench import bench_learning
+
+        _print_result(bench_learning(), args.json)
+        return 0
     if args.what == "scan":
         from .core.bench import bench_scan
 
@@ -69,8 +75,9 @@ def _finish_inspection(args: argparse.Namespace, summary: dict, name: str, point
 def _cmd_inspect(args: argparse.Namespace) -> int:
     from .core.policies import BASELINE_POLICIES
 
-    if args.policy not in BASELINE_POLICIES:
-        raise ValueError(f"unknown policy {args.policy!r}; choose one of {BASELINE_POLICIES}")
+    known = BASELINE_POLICIES + ("rl",)
+    if args.policy not in known:
+        raise ValueError(f"unknown policy {args.policy!r}; choose one of {known}")
     if args.backend == "graph":
         return _inspect_graph(args)
     return _inspect_core(args)
@@ -89,7 +96,8 @@ def _inspect_graph(args: argparse.Namespace) -> int:
         motor_seed=-1 if args.motor_seed is None else args.motor_seed,
         target_size=args.target_size or 0.0, policy=args.policy, task=args.task,
         target_coverage=args.target, max_views=args.budget, n_rois=args.n_rois,
-        roi_points=args.roi_points, seed=args.seed, object_name=name)
+        roi_points=args.roi_points, seed=args.seed, object_name=name,
+        checkpoint=str(Path(args.checkpoint).resolve()) if args.checkpoint else "")
     graph = NodeGraph(config, log_dir=args.log_dir)
     try:
         ready = graph.start(timeout=args.ready_timeout)
@@ -130,11 +138,119 @@ def _inspect_core(args: argparse.Namespace) -> int:
     scanner = Scanner(mesh, config.sensor)
     episode = InspectionEpisode.from_mesh(mesh, config, seed=args.seed)
     episode.reset(seed=args.seed)
-    policy = make_baseline_policy(args.policy, scanner, seed=args.seed)
+    if args.policy == "rl":
+        from .learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy
+
+        policy = RLPolicy(args.checkpoint or DEFAULT_CHECKPOINTS[args.task], seed=args.seed)
+    else:
+        policy = make_baseline_policy(args.policy, scanner, seed=args.seed)
 
     show = None if args.json else (lambda view: _show_view(view.__dict__))
     summary = run_inspection(episode, scanner, policy, name, on_view=show).to_dict()
     return _finish_inspection(args, summary, name, episode.ground_truth.points)
+
+
+def _preload_tcmalloc() -> None:
+    """Re-exec under tcmalloc when present: it roughly doubles CPU training speed."""
+    import os
+
+    lib = "/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4"
+    if "tcmalloc" in os.environ.get("LD_PRELOAD", "") or not Path(lib).exists():
+        return
+    if os.environ.get("VIEWPLAN_NO_TCMALLOC"):
+        return
+    env = dict(os.environ, LD_PRELOAD=(lib + " " + os.environ.get("LD_PRELOAD", "")).strip())
+    os.execve(sys.executable, [sys.executable, "-m", "viewplan_ros.cli", *sys.argv[1:]], env)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    _preload_tcmalloc()
+    from .learning.training import load_config, train
+
+    cfg = load_config(args.config)
+    if args.threads:
+        cfg["torch_threads"] = args.threads
+    run_dir = args.run_dir or str(Path("runs") / Path(args.config).stem)
+    out = train(cfg, run_dir, device=args.device, resume=args.resume,
+                total_timesteps=args.timesteps, progress=not args.quiet)
+    print(f"policy exported to {out} (best on validation: {Path(run_dir) / 'best'})")
+    return 0
+
+
+def _task_from_args(args: argparse.Namespace):
+    from .core.coverage import CoverageConfig
+    from .core.inspection import TaskConfig
+
+    extra = {"coverage": CoverageConfig(gt_points=args.gt_points)} if args.gt_points else {}
+    if args.task == "roi":
+        config = TaskConfig.roi_task(args.n_rois, args.roi_points, state_points=args.state_points,
+                                     state=args.state, **extra)
+    else:
+        config = TaskConfig(state_points=args.state_points, state=args.state, **extra)
+    if args.budget is not None:
+        config = config.with_budget(args.budget)
+    return config
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from .learning.evaluation import EVAL_POLICIES, evaluate_policy
+    from .learning.objects import mesh_objects, motor_split
+
+    policies = args.policy or ["rl"]
+    for name in policies:
+        if name not in EVAL_POLICIES:
+            raise ValueError(f"unknown policy {name!r}; choose one of {EVAL_POLICIES}")
+    objects = (motor_split(args.split, args.motors, args.motor_set) if args.motors else [])
+    objects += mesh_objects(args.mesh or [], args.target_size)
+    if not objects:
+        raise ValueError("nothing to evaluate on: give --motors N and/or --mesh FILE")
+    config = _task_from_args(args)
+    results = []
+    for name in policies:
+        bar = None if args.json else tqdm(total=args.episodes, desc=name, unit="episode")
+        result = evaluate_policy(name, objects, config, args.episodes, seed=args.seed,
+                                 checkpoint=args.checkpoint,
+                                 progress=(lambda k, n: bar.update(1)) if bar else None)
+        if bar:
+            bar.close()
+        results.append(result)
+    output = {"task": config.task, "split": args.split, "results": results}
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(output, indent=1) + "\n")
+    if args.json:
+        print(json.dumps(output))
+    else:
+        for r in results:
+            print(f"{r['policy']:>9}: success {100 * r['success_rate']:5.1f} %, mean views "
+                  f"{r['mean_views']:.2f} (median {r['median_views']:.1f}), final coverage "
+                  f"{r['mean_final_coverage']:.1f} %, {r['episodes']} episodes")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from .learning.plots import plot_evaluations
+
+    out = plot_evaluations([Path(p) for p in args.evals], Path(args.out))
+    print(f"wrote {out}")
+    return 0
+
+
+def _cmd_encoders(args: argparse.Namespace) -> int:
+    from .learning.encoders import ENCODERS, build_encoder, count_parameters
+
+    rows = {name: {sizes: count_parameters(build_encoder(name, args.channels, sizes))
+                   for sizes in ("cpu", "paper")} for name in ENCODERS}
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(f"{'encoder':>10} {'cpu sizes':>12} {'paper sizes':>12}  (input channels "
+              f"{args.channels})")
+        for name, counts in rows.items():
+            print(f"{name:>10} {counts['cpu']:>12,} {counts['paper']:>12,}")
+    return 0
 
 
 def _print_result(result: dict, as_json: bool) -> None:
@@ -154,7 +270,9 @@ def build_parser() -> argparse.ArgumentParser:
     inspect = sub.add_parser("inspect", help="run one whole simulated inspection",
                              description="Run one simulated inspection and report coverage.")
     _add_object_args(inspect)
-    inspect.add_argument("--policy", default="heuristic", help="random, greedy or heuristic")
+    inspect.add_argument("--policy", default="rl",
+                         help="rl (shipped SAC policy, default), heuristic, greedy or random")
+    inspect.add_argument("--checkpoint", default=None, help="rl: policy.pt (default: shipped)")
     inspect.add_argument("--task", choices=("coverage", "roi"), default="coverage")
     inspect.add_argument("--n-rois", type=int, default=1, help="RoIs for --task roi")
     inspect.add_argument("--roi-points", type=int, default=150, help="points per RoI")
@@ -185,14 +303,63 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="print speed figures",
                            description="Benchmarks that print figures (medians).")
-    bench.add_argument("what", choices=("scan", "graph"), help="scan: simulation core; "
-                       "graph: through the running node graph")
+    bench.add_argument("what", choices=("scan", "graph", "learn"),
+                       help="scan: simulation core; graph: through the running node graph; "
+                       "learn: environment and training steps/s")
     _add_object_args(bench)
     bench.add_argument("--repeats", type=int, default=30, help="scan: scans to time")
     bench.add_argument("--inspections", type=int, default=5, help="graph: inspections to run")
     bench.add_argument("--policy", default="heuristic", help="graph: planner policy")
     bench.add_argument("--json", action="store_true", help="print JSON")
     bench.set_defaults(func=_cmd_bench)
+    train = sub.add_parser("train", help="train an RL policy (SAC/PPO) from a YAML config",
+                           description="Train with Stable-Baselines3; resumable; exports "
+                           "policy.pt + policy.yaml.")
+    train.add_argument("--config", required=True,
+                       help="YAML file, or a name in viewplan_ros/config/ (sac_coverage_v2.yaml)")
+    train.add_argument("--run-dir", default=None, help="output folder (default runs/<config>)")
+    train.add_argument("--resume", action="store_true", help="continue from the last checkpoint")
+    train.add_argument("--device", default="auto", help="torch device: cpu, cuda or auto")
+    train.add_argument("--timesteps", type=int, default=None, help="override total_timesteps")
+    train.add_argument("--threads", type=int, default=None, help="override torch_threads")
+    train.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.set_defaults(func=_cmd_train)
+
+    ev = sub.add_parser("evaluate", help="evaluate policies on test motors and meshes",
+                        description="Episodes on the core; success rate, views, coverage.")
+    ev.add_argument("--task", choices=("coverage", "roi"), default="coverage")
+    ev.add_argument("--policy", action="append", help="random, greedy, heuristic or rl "
+                    "(repeat for several; default rl)")
+    ev.add_argument("--checkpoint", default=None, help="rl: policy.pt (default: shipped one)")
+    ev.add_argument("--motors", type=int, default=10, help="generated motors of --split")
+    ev.add_argument("--split", choices=("train", "val", "test"), default="test")
+    ev.add_argument("--motor-set", type=int, default=0, help="seed of the motor set")
+    ev.add_argument("--mesh", action="append", help="extra mesh file(s) to evaluate on")
+    ev.add_argument("--target-size", type=float, default=0.2, help="scale meshes to this [m]")
+    ev.add_argument("--n-rois", type=int, default=1)
+    ev.add_argument("--roi-points", type=int, default=150)
+    ev.add_argument("--state", choices=("v1", "v2"), default="v2")
+    ev.add_argument("--state-points", type=int, default=512, help="m of the policy state")
+    ev.add_argument("--gt-points", type=int, default=None,
+                    help="ground-truth points (default: 8192 coverage, 1024 roi)")
+    ev.add_argument("--budget", type=int, default=None)
+    ev.add_argument("--episodes", type=int, default=20)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--out", default=None, help="also write the JSON here")
+    ev.add_argument("--json", action="store_true", help="print JSON")
+    ev.set_defaults(func=_cmd_evaluate)
+
+    plot = sub.add_parser("plot", help="plot evaluation results (PNG)",
+                          description="Coverage-vs-views curves and chosen view directions.")
+    plot.add_argument("--evals", nargs="+", required=True, help="JSON files of evaluate --out")
+    plot.add_argument("--out", required=True, help="PNG file")
+    plot.set_defaults(func=_cmd_plot)
+
+    enc = sub.add_parser("encoders", help="print encoder parameter counts",
+                         description="Parameter counts of PointNet, PCN and PointNet++.")
+    enc.add_argument("--channels", type=int, default=4, help="input channels (V2: 4)")
+    enc.add_argument("--json", action="store_true")
+    enc.set_defaults(func=_cmd_encoders)
     return parser
 
 
@@ -200,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, TimeoutError, RuntimeError) as exc:
+    except (ValueError, FileNotFoundError, TimeoutError, RuntimeError, OSError) as exc:
         print(f"viewplan {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

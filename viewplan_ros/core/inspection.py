@@ -18,6 +18,9 @@ from .rois import grow_rois
 from .sensor import ROI_RANGE, SensorModel
 
 TASKS = ("coverage", "roi")
+#: RoI task ground truth: 1024 points, so a 150-point RoI is about 15 % of the surface
+#: (the paper's 14.6 %); RoI sizes are counted in ground-truth points.
+ROI_GT_POINTS = 1024
 STATES = ("v1", "v2")
 
 
@@ -31,7 +34,7 @@ class TaskConfig:
     num_rois: int = 1
     roi_points: int = 150
     max_radius: float = 1.0
-    initial_view: tuple[float, float, float] = INITIAL_VIEW
+    initial_view: tuple[float, float, float] | None = INITIAL_VIEW
     sensor: SensorModel = field(default_factory=SensorModel)
     coverage: CoverageConfig = field(default_factory=CoverageConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -48,8 +51,15 @@ class TaskConfig:
 
     @classmethod
     def roi_task(cls, num_rois: int = 1, roi_points: int = 150, **kwargs) -> "TaskConfig":
-        """RoI defaults: working range 0.15-0.30 m, R = 0.5 m, RoI reward and budget."""
+        """RoI defaults: working range 0.15-0.30 m, R = 0.5 m, RoI reward and budget,
+        ground truth of ROI_GT_POINTS.
+
+        No fixed initial acquisition: from r = 0.47 m nothing lies in the 0.15-0.30 m range,
+        and the RoIs come from an overall inspection already made, so every view is planned.
+        """
         sensor = kwargs.pop("sensor", SensorModel()).with_range(*ROI_RANGE)
+        kwargs.setdefault("initial_view", None)
+        kwargs.setdefault("coverage", CoverageConfig(gt_points=ROI_GT_POINTS))
         return cls(
             task="roi",
             num_rois=num_rois,
@@ -137,7 +147,10 @@ class InspectionEpisode:
     def coverage(self) -> float:
         return self.tracker.coverage
 
-    def initial_pose(self) -> CameraPose:
+    def initial_pose(self) -> CameraPose | None:
+        """The fixed first view, or None where the task has none (RoI inspection)."""
+        if self.config.initial_view is None:
+            return None
         return spherical_pose(*self.config.initial_view, centre=self.centre)
 
     def record(self, pose: CameraPose | None, points: np.ndarray) -> StepResult:

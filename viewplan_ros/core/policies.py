@@ -112,27 +112,36 @@ class HeuristicPolicy(Policy):
 
     Looks from the direction whose 35-degree cone around the centre holds the most unseen
     points, at a radius that puts the nearest surface in that direction just beyond the
-    near bound. Needs only the tracker's V2 state, so it runs on a real cell too.
+    near bound. Directions near views it already proposed in this inspection count less,
+    so points hidden from one side (occluded) do not trap it in one view. Needs only the
+    tracker's V2 state, so it runs on a real cell too.
     """
 
     name = "heuristic"
 
-    def __init__(self, directions: int = 128, cone_deg: float = 35.0) -> None:
+    def __init__(self, directions: int = 128, cone_deg: float = 35.0,
+                 revisit_weight: float = 0.3) -> None:
         self.directions = fibonacci_sphere(directions)
         self.cos_cone = math.cos(math.radians(cone_deg))
+        self.revisit_weight = revisit_weight
+        self._tried: list[np.ndarray] = []
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         state = np.asarray(request.state)
         if state.ndim != 2 or state.shape[1] < 4:
             raise ValueError("heuristic policy needs the V2 state (x, y, z, d); got V1 or none")
+        if request.views_taken <= 1:  # a new inspection
+            self._tried = []
         rel = state[:, :3] - request.centre
-        norms = np.linalg.norm(rel, axis=1, keepdims=True)
-        unit = rel / np.maximum(norms, 1e-9)
+        unit = rel / np.maximum(np.linalg.norm(rel, axis=1, keepdims=True), 1e-9)
         unseen = state[:, 3] < -0.5
         if not np.any(unseen):
             unseen = np.ones(len(state), dtype=bool)
-        scores = ((unit[unseen] @ self.directions.T) > self.cos_cone).sum(axis=0)
+        scores = ((unit[unseen] @ self.directions.T) > self.cos_cone).sum(axis=0).astype(float)
+        for tried in self._tried:
+            scores[self.directions @ tried > self.cos_cone] *= self.revisit_weight
         direction = self.directions[int(np.argmax(scores))]
+        self._tried.append(direction)
         height = float(np.max(rel @ direction)) if len(rel) else 0.0
         sensor = request.sensor
         r = height + sensor.near + 0.45 * (sensor.far - sensor.near)

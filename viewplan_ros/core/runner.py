@@ -39,7 +39,8 @@ def run_inspection(
         object_name, policy.name, config.task, config.reward.target_coverage,
         config.reward.max_views,
     )
-    pending: list[CameraPose] = [episode.initial_pose()]
+    initial = episode.initial_pose()
+    pending: list[CameraPose] = [initial] if initial is not None else []
     while not episode.done:
         start = time.perf_counter()
         if not pending:

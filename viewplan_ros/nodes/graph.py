@@ -52,6 +52,7 @@ class GraphConfig:
     n_rois: int = 1
     roi_points: int = 150
     state: str = "v2"
+    checkpoint: str = ""
     seed: int = 0
     object_name: str = "default_motor"
     extra: dict[str, dict] = field(default_factory=dict)
@@ -71,10 +72,12 @@ class GraphConfig:
                              "n_rois": self.n_rois, "roi_points": self.roi_points,
                              "seed": self.seed},
             "planner_node": {**obj, **sensor, "policy": self.policy, "seed": self.seed,
+                             "task": self.task, "checkpoint": self.checkpoint,
                              "target_coverage": self.target_coverage,
                              "max_views": self.budget(), "max_radius": radius},
             "inspector_node": {"target_coverage": self.target_coverage,
                                "max_views": self.budget(), "policy": self.policy,
+                               "initial_acquisition": self.task != "roi",
                                "object_name": self.object_name},
         }
         for node, values in self.extra.items():

@@ -40,6 +40,8 @@ class InspectorNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("inspector_node", **kwargs)  # kwargs: context=..., for in-process tests
         declare(self, "initial_view", [1.42, 0.71, 0.47], "fixed first view (φ, θ [rad], r [m])")
+        declare(self, "initial_acquisition", True, "take the fixed first view (false: RoI task, "
+                "every view planned)")
         declare(self, "max_views", 10, "view budget, the initial view included (safety stop)")
         declare(self, "target_coverage", 90.0, "target Ψ* [%] reported in the summary")
         declare(self, "step_timeout", 10.0, "longest wait for one capture or plan [s]")
@@ -90,7 +92,8 @@ class InspectorNode(Node):
             report = self._call(self.reset_client, Trigger.Request(), "tracker reset")
             if not report.success:
                 raise InspectionFailed(f"tracker refused the reset: {report.message}")
-            pending = [spherical_pose(*self.get_parameter("initial_view").value)]
+            pending = ([spherical_pose(*self.get_parameter("initial_view").value)]
+                       if self.get_parameter("initial_acquisition").value else [])
             while len(summary.views) < summary.max_views:
                 start = time.perf_counter()
                 if not pending:

@@ -29,7 +29,7 @@ from .common import (
 )
 from .conversions import CloudFormatError, msg_to_fields, pose_stamped, stamp_key
 
-POLICIES = BASELINE_POLICIES
+POLICIES = BASELINE_POLICIES + ("rl",)
 
 
 class PlanError(RuntimeError):
@@ -42,6 +42,9 @@ class PlannerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("planner_node", **kwargs)  # kwargs: context=..., for in-process tests
         declare(self, "policy", "heuristic", f"next-view policy: one of {POLICIES}")
+        declare(self, "checkpoint", "", "rl: policy.pt to serve (empty: the shipped one for "
+                "the task)")
+        declare(self, "task", "coverage", "rl: which shipped policy by default (coverage, roi)")
         declare(self, "target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once reached")
         declare(self, "max_views", 10, "view budget, the initial view included")
         declare(self, "max_radius", 1.0, "largest view radius R around the object centre [m]")
@@ -78,6 +81,15 @@ class PlannerNode(Node):
         name = get("policy")
         if name not in POLICIES:
             raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}")
+        if name == "rl":
+            from ..learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy
+
+            checkpoint = get("checkpoint") or str(DEFAULT_CHECKPOINTS.get(get("task"), ""))
+            policy = RLPolicy(checkpoint, seed=int(get("seed")))
+            with self._policy_lock:
+                self.policy, self.policy_error = policy, ""
+            self.get_logger().info(f"policy rl ready ({checkpoint})")
+            return
         scanner = None
         if name == "greedy":
             from ..core.scanner import Scanner  # open3d only for the simulation reference
@@ -91,7 +103,8 @@ class PlannerNode(Node):
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
-        if not ({"policy", "mesh", "motor_seed", "target_size", "seed"} & set(changes)):
+        if not ({"policy", "checkpoint", "task", "mesh", "motor_seed", "target_size", "seed"}
+                & set(changes)):
             return SetParametersResult(successful=True)
         try:
             self._setup_policy(changes)
@@ -143,7 +156,7 @@ class PlannerNode(Node):
         if policy is None:
             raise PlanError(error or "no policy configured")
         report = self._tracker_report()
-        if report.get("views", 0) < 1:
+        if report.get("views", 0) < 1 and report.get("task") != "roi":
             raise PlanError("no tracker state yet: take the initial acquisition first")
         if report["coverage"] >= float(self.get_parameter("target_coverage").value) - 1e-9:
             return []

@@ -42,7 +42,8 @@ class TrackerNode(Node):
         declare(self, "task", "coverage", "coverage (whole surface) or roi (RoIs only)")
         declare(self, "state", "v2", "policy state encoding: v1 (P_cov, m x 3) or v2 (m x 4)")
         declare(self, "state_points", 2048, "m: points in the policy state")
-        declare(self, "gt_points", 8192, "ground-truth points sampled on the surface")
+        declare(self, "gt_points", 0, "ground-truth points sampled on the surface (0: the "
+                "task's default, 8192 coverage, 1024 roi)")
         declare(self, "n_rois", 1, "RoIs grown on the surface (task roi)")
         declare(self, "roi_points", 150, "ground-truth points per RoI")
         declare(self, "roi_radius", 0.0, "RoI input: ground truth within this of a given point "
@@ -73,13 +74,14 @@ class TrackerNode(Node):
     def _task_config(self, overrides: dict | None = None) -> TaskConfig:
         get = lambda n: (overrides or {}).get(n, self.get_parameter(n).value)  # noqa: E731
         sensor = sensor_from_parameters(self, overrides)
-        coverage = CoverageConfig(gt_points=int(get("gt_points")))
+        extra = {"coverage": CoverageConfig(gt_points=int(get("gt_points")))} if int(
+            get("gt_points")) else {}
         if get("task") == "roi":
             return TaskConfig.roi_task(int(get("n_rois")), int(get("roi_points")), sensor=sensor,
                                        state=get("state"), state_points=int(get("state_points")),
-                                       coverage=coverage)
+                                       **extra)
         return TaskConfig(task=get("task"), state=get("state"),
-                          state_points=int(get("state_points")), sensor=sensor, coverage=coverage)
+                          state_points=int(get("state_points")), sensor=sensor, **extra)
 
     def _build_episode(self, overrides: dict | None = None) -> None:
         config = self._task_config(overrides)
@@ -116,9 +118,11 @@ class TrackerNode(Node):
         self._poses.clear()
         self._pending.clear()
         self._booked: set[tuple[int, int]] = set()
-        self._last = {"views": 0, "coverage": 0.0, "gain": 0.0, "stamp": [0, 0]}
-        self._publish_locked(Header(stamp=self.get_clock().now().to_msg(),
-                                    frame_id=self.get_parameter("world_frame").value))
+        header = Header(stamp=self.get_clock().now().to_msg(),
+                        frame_id=self.get_parameter("world_frame").value)
+        self._last = {"views": 0, "coverage": 0.0, "gain": 0.0,
+                      "stamp": list(stamp_key(header.stamp))}
+        self._publish_locked(header)
 
     # -- inputs ---------------------------------------------------------------------------
     def _on_pose(self, msg: PoseStamped) -> None:

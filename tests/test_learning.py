@@ -1,0 +1,196 @@
+"""Environments, encoders, training, checkpoints and evaluation (tiny settings)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from gymnasium.utils.env_checker import check_env
+
+from viewplan_ros.core.coverage import CoverageConfig
+from viewplan_ros.core.inspection import TaskConfig
+from viewplan_ros.learning.encoders import (
+    ENCODERS, ball_query, build_encoder, count_parameters, farthest_point_sampling,
+)
+from viewplan_ros.learning.envs import InspectionEnv
+from viewplan_ros.learning.evaluation import evaluate_policy
+from viewplan_ros.learning.objects import ObjectSpec, motor_split, split_of
+from viewplan_ros.learning.policy_io import CheckpointError, RLPolicy, load_policy
+from viewplan_ros.learning.training import load_config, train
+
+REPO = Path(__file__).resolve().parent.parent
+TINY_TASK = TaskConfig(state_points=64, coverage=CoverageConfig(gt_points=600))
+TINY_SIZES = {"mlp1": [16], "mlp2": [32], "tnet_mlp": [16], "tnet_head": [16]}
+
+
+@pytest.fixture(scope="module")
+def motors() -> list[ObjectSpec]:
+    return motor_split("train", 2)
+
+
+@pytest.mark.parametrize("config", [
+    TINY_TASK, replace(TINY_TASK, state="v1"),
+    TaskConfig.roi_task(2, 40, state_points=128, coverage=CoverageConfig(gt_points=600)),
+], ids=["coverage-v2", "coverage-v1", "roi"])
+def test_environment_passes_the_checker(motors, config) -> None:
+    env = InspectionEnv(motors, config)
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=1)
+    assert obs.shape == env.observation_space.shape
+    if config.task == "roi":
+        assert info["views"] == 0 and np.count_nonzero(obs[:, 3] == -1) == 80
+    else:
+        assert info["views"] == 1 and info["coverage"] > 5.0  # the initial acquisition
+
+
+def test_environment_is_deterministic_under_a_seed(motors) -> None:
+    def rollout() -> list:
+        env = InspectionEnv(motors, TINY_TASK)
+        obs, _ = env.reset(seed=7)
+        out = [obs.copy()]
+        rng = np.random.default_rng(3)
+        for _ in range(4):
+            obs, reward, *_ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+            out += [obs.copy(), reward]
+        return out
+
+    a, b = rollout(), rollout()
+    assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_episode_ends_at_budget_or_target_with_bonus(motors) -> None:
+    env = InspectionEnv(motors, TINY_TASK.with_budget(3))
+    env.reset(seed=0)
+    far_away = np.array([0.0, 0.0, 1.0], dtype=np.float32)  # r = 1 m: sees nothing
+    _, reward, terminated, truncated, _ = env.step(far_away)
+    assert reward == 0.0 and not (terminated or truncated)
+    _, _, terminated, truncated, info = env.step(far_away)
+    assert truncated and not terminated and info["views"] == 3
+    easy = InspectionEnv(motors, TINY_TASK.with_target(20.0))
+    easy.reset(seed=0)
+    _, reward, terminated, _, info = easy.step(np.array([0.5, 0.0, -0.1], dtype=np.float32))
+    assert info["coverage"] >= 20.0 and terminated and reward > 1.0
+
+
+def test_motor_splits_never_overlap() -> None:
+    train = {o.index for o in motor_split("train", 70)}
+    val = {o.index for o in motor_split("val", 15)}
+    test = {o.index for o in motor_split("test", 15)}
+    assert not (train & val or train & test or val & test)
+    assert all(split_of(i) == "test" for i in test)
+
+
+@pytest.mark.parametrize("name", sorted(ENCODERS))
+def test_encoders_are_permutation_invariant(name) -> None:
+    torch.manual_seed(0)
+    net = build_encoder(name, 4, "cpu").eval()
+    x = torch.randn(2, 256, 4) * 0.1
+    perm = torch.randperm(256)
+    with torch.no_grad():
+        a, b = net(x), net(x[:, perm])
+    assert a.shape == (2, net.out_features)
+    if name == "pointnet2":  # FPS starts at point 0: a permutation changes the centres
+        assert torch.isfinite(a).all()
+    else:
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
+
+
+def test_paper_sizes_keep_the_papers_weight_ratio() -> None:
+    pointnet = count_parameters(build_encoder("pointnet", 4, "paper"))
+    pcn = count_parameters(build_encoder("pcn", 4, "paper"))
+    assert 2.5 < pointnet / pcn < 4.5  # "about 3x the weights of its PCN"
+    assert count_parameters(build_encoder("pcn", 4, "cpu")) < pcn / 5
+
+
+def test_farthest_point_sampling_and_ball_query() -> None:
+    xyz = torch.tensor([[[0.0, 0, 0], [1, 0, 0], [0.01, 0, 0], [0, 1, 0]]])
+    idx = farthest_point_sampling(xyz, 3)
+    assert idx[0].tolist() == [0, 1, 3]
+    groups = ball_query(xyz, xyz[:, :1], radius=0.05, k=3)
+    assert set(groups[0, 0].tolist()) == {0, 2}  # padded with the nearest point
+
+
+def _tiny_config(run_steps: int) -> dict:
+    cfg = load_config("sac_coverage_v2.yaml")
+    cfg.update(n_envs=1, total_timesteps=run_steps, checkpoint_every=10**6, torch_threads=1,
+               bf16=False, save_replay_buffer=False, net_arch=[32, 32])
+    cfg["task"] = {"task": "coverage", "state": "v2", "state_points": 64, "gt_points": 600,
+                   "max_views": 3}
+    cfg["motors"] = {"set_seed": 0, "train": 1, "val": 0}
+    cfg["encoder"] = {"name": "pointnet", "sizes": TINY_SIZES}
+    cfg["sac"].update(learning_starts=100, buffer_size=2000, batch_size=32,
+                      learning_rate=3e-3, use_sde=False)
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> Path:
+    """A short real SAC run on one motor (a few hundred steps)."""
+    run = tmp_path_factory.mktemp("run")
+    train(_tiny_config(700), run, device="cpu", progress=False)
+    return run
+
+
+def test_short_training_beats_random(trained, motors) -> None:
+    """Three views: a random agent wastes about half of them beyond the far bound."""
+    objects = motor_split("train", 1)
+    config = TaskConfig(state_points=64, coverage=CoverageConfig(gt_points=600)).with_budget(3)
+    learned = evaluate_policy("rl", objects, config, 6, seed=5,
+                              checkpoint=str(trained / "final" / "policy.pt"))
+    random = evaluate_policy("random", objects, config, 6, seed=5)
+    assert learned["mean_final_coverage"] > random["mean_final_coverage"] + 5.0, (
+        learned["mean_final_coverage"], random["mean_final_coverage"])
+    assert (trained / "progress.csv").exists() and (trained / "training.json").exists()
+
+
+def test_training_resumes_from_its_checkpoint(trained) -> None:
+    before = json.loads((trained / "training.json").read_text())["timesteps"]
+    train(_tiny_config(before + 50), trained, device="cpu", resume=True, progress=False)
+    assert json.loads((trained / "training.json").read_text())["timesteps"] == before + 50
+
+
+def test_checkpoints_load_safely_and_fail_clearly(trained, tmp_path) -> None:
+    policy = RLPolicy(trained / "final" / "policy.pt")
+    state = np.random.default_rng(0).uniform(-0.1, 0.1, (300, 4)).astype(np.float32)
+    state[:, 3] = -1
+    a, b = policy.action(state), policy.action(state)
+    assert a.shape == (3,) and np.array_equal(a, b) and np.all(np.abs(a) <= 1)
+    with pytest.raises(ValueError, match="columns"):
+        policy.action(state[:, :3])
+    bad = tmp_path / "corrupt"
+    bad.mkdir()
+    (bad / "policy.pt").write_bytes(b"not a torch file")
+    (bad / "policy.yaml").write_text((trained / "final" / "policy.yaml").read_text())
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_policy(bad / "policy.pt")
+    wrong = tmp_path / "wrong"
+    wrong.mkdir()
+    (wrong / "policy.pt").write_bytes((trained / "final" / "policy.pt").read_bytes())
+    meta = yaml.safe_load((trained / "final" / "policy.yaml").read_text())
+    meta["net_arch"] = [64, 64]
+    (wrong / "policy.yaml").write_text(yaml.safe_dump(meta))
+    with pytest.raises(CheckpointError, match="does not match"):
+        load_policy(wrong / "policy.pt")
+    with pytest.raises(CheckpointError, match="not found"):
+        load_policy(tmp_path / "missing" / "policy.pt")
+
+
+def test_evaluate_command_json_shape() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "viewplan_ros.cli", "evaluate", "--policy", "random", "--policy",
+         "heuristic", "--motors", "1", "--episodes", "2", "--gt-points", "600",
+         "--state-points", "64", "--json"], capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert [r["policy"] for r in data["results"]] == ["random", "heuristic"]
+    for r in data["results"]:
+        assert {"success_rate", "mean_views", "median_views", "mean_coverage_per_view",
+                "rows"} <= set(r)
+        assert len(r["rows"]) == 2 and len(r["mean_coverage_per_view"]) == 10
+        assert r["objects"] == ["motor_0_0000"]

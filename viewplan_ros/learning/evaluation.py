@@ -1,0 +1,92 @@
+"""Evaluate policies on the core: success rate, views to target, coverage per view.
+
+Every policy runs through the same :class:`InspectionEnv` on the same objects and seeds, so
+learned and baseline policies are compared on identical episodes. Baselines that plan
+poses (greedy, heuristic) are turned into the env's (φ, θ, r) actions exactly (their poses
+are look-at views).
+"""
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+from ..core.inspection import TaskConfig
+from ..core.policies import BASELINE_POLICIES, make_baseline_policy
+from ..core.poses import pose_to_five_parameters
+from ..core.runner import planning_request
+from .envs import InspectionEnv
+from .objects import ObjectSpec
+
+EVAL_POLICIES = BASELINE_POLICIES + ("rl",)
+
+
+def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed: int):
+    """``obs -> action`` for a policy name; baselines read what they need from the env."""
+    if name == "rl":
+        from .policy_io import DEFAULT_CHECKPOINTS, RLPolicy
+
+        policy = RLPolicy(checkpoint or DEFAULT_CHECKPOINTS[env.config.task], seed=seed)
+        return policy.action
+    if name not in BASELINE_POLICIES:
+        raise ValueError(f"unknown policy {name!r}; choose one of {EVAL_POLICIES}")
+    holder: dict = {}
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        if name == "random":
+            return env.np_random.uniform(-1, 1, 3)
+        if holder.get("scanner") is not env.scanner:
+            holder["scanner"] = env.scanner
+            holder["policy"] = make_baseline_policy(name, env.scanner, seed=seed)
+        pose = holder["policy"].plan(planning_request(env.episode))[0]
+        return env.box.to_unit(pose_to_five_parameters(pose, env.episode.centre)[:3])
+
+    return act
+
+
+def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, episodes: int,
+                    seed: int = 0, checkpoint: str | None = None, progress=None) -> dict:
+    """Run ``episodes`` episodes (objects in turn) and summarise them."""
+    env = InspectionEnv(objects, config)
+    env.reset(seed=seed)
+    act = policy_function(name, env, checkpoint, seed)
+    budget = config.reward.max_views
+    rows = []
+    start = time.perf_counter()
+    for k in range(episodes):
+        obs, info = env.reset(seed=seed + k, options={"object_index": k % len(objects)})
+        coverages, views = [info["coverage"]], []
+        done = False
+        while not done:
+            action = act(obs)
+            obs, _, terminated, truncated, info = env.step(action)
+            coverages.append(info["coverage"])
+            views.append([round(float(v), 4) for v in env.box.to_params(action)])
+            done = terminated or truncated
+        rows.append({"episode": k, "object": info["object"], "success": bool(info["is_success"]),
+                     "views": info["views"], "coverage_per_view": [round(c, 3) for c in coverages],
+                     "final_coverage": round(coverages[-1], 3), "actions": views})
+        if progress is not None:
+            progress(k + 1, episodes)
+    curve = np.array([[r["coverage_per_view"][min(i, len(r["coverage_per_view"]) - 1)]
+                       for i in range(budget)] for r in rows])
+    successes = [r["views"] for r in rows if r["success"]]
+    return {
+        "policy": name,
+        "checkpoint": checkpoint,
+        "task": config.task,
+        "state": config.state,
+        "episodes": episodes,
+        "objects": sorted({o.name for o in objects}),
+        "target_coverage": config.reward.target_coverage,
+        "max_views": budget,
+        "success_rate": round(float(np.mean([r["success"] for r in rows])), 4),
+        "mean_views": round(float(np.mean([r["views"] for r in rows])), 3),
+        "median_views": float(statistics.median([r["views"] for r in rows])),
+        "mean_views_successful": round(float(np.mean(successes)), 3) if successes else None,
+        "mean_final_coverage": round(float(np.mean([r["final_coverage"] for r in rows])), 3),
+        "mean_coverage_per_view": [round(float(v), 3) for v in curve.mean(axis=0)],
+        "seconds": round(time.perf_counter() - start, 2),
+        "rows": rows,
+    }

@@ -1,0 +1,53 @@
+"""Figures of evaluation results: coverage-vs-views curves and chosen view directions."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def plot_evaluations(files: list[Path], out: Path) -> Path:
+    """One PNG: mean coverage after each view per policy (left), the (φ, θ) of every view
+    the policies chose (right, as the paper's pose figure)."""
+    results = []
+    for file in files:
+        data = json.loads(Path(file).read_text())
+        for r in data.get("results", [data]):
+            label = r["policy"] + (f" ({r['state']})" if r.get("policy") == "rl" else "")
+            results.append((label, r))
+    if not results:
+        raise ValueError("no evaluation results in the given files")
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.8))
+    for label, r in results:
+        curve = r["mean_coverage_per_view"]
+        ax.plot(range(1, len(curve) + 1), curve, "o-", ms=4,
+                label=f"{label}: {100 * r['success_rate']:.0f} % success, "
+                      f"{r['mean_views']:.2f} views")
+        acts = np.array([a for row in r["rows"] for a in row["actions"]]) if r["rows"] else []
+        if len(acts):
+            ax2.scatter(np.degrees(acts[:, 0]), np.degrees(acts[:, 1]), s=8, alpha=0.5,
+                        label=label)
+    ax.axhline(results[0][1]["target_coverage"], color="grey", ls="--", lw=1)
+    ax.set_xlabel("views (acquisitions)")
+    ax.set_ylabel("mean coverage Ψ [%]")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title(f"{results[0][1]['task']} inspection, {results[0][1]['episodes']} episodes")
+    ax2.set_xlim(0, 360)
+    ax2.set_ylim(180, 0)
+    ax2.set_xlabel("azimuth φ [deg]")
+    ax2.set_ylabel("polar angle θ [deg] (0 = above)")
+    ax2.set_title("chosen view directions")
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -1,0 +1,109 @@
+"""Shipped RL policies: load a weights-only checkpoint safely and plan with it.
+
+A checkpoint is ``policy.pt`` (a state dict, read with ``torch.load(weights_only=True)``,
+so a file cannot run code) next to ``policy.yaml`` (algorithm, observation shape, encoder,
+task), written by :func:`viewplan_ros.learning.training.export_policy`.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+import yaml
+
+from ..core.encodings import exact_count_indices
+from ..core.policies import PlanningRequest, Policy
+from ..core.poses import CameraPose, spherical_box, spherical_pose
+from .extractors import PointCloudExtractor
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
+DEFAULT_CHECKPOINTS = {
+    "coverage": CHECKPOINT_DIR / "sac_coverage_v2" / "policy.pt",
+    "roi": CHECKPOINT_DIR / "sac_roi" / "policy.pt",
+}
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, corrupt or does not fit its description."""
+
+
+def load_policy(path: str | Path):
+    """(SB3 policy in eval mode, metadata) from ``policy.pt`` + ``policy.yaml``."""
+    file = Path(path)
+    if file.is_dir():
+        file = file / "policy.pt"
+    meta_file = file.with_suffix(".yaml")
+    if not file.is_file():
+        raise CheckpointError(f"checkpoint not found: {file}")
+    if not meta_file.is_file():
+        raise CheckpointError(f"checkpoint description not found: {meta_file}")
+    try:
+        meta = yaml.safe_load(meta_file.read_text())
+        shape = tuple(int(v) for v in meta["observation_shape"])
+        encoder = meta.get("encoder", {})
+        algo = meta.get("algo", "sac")
+    except Exception as exc:
+        raise CheckpointError(f"checkpoint description {meta_file} is unreadable: {exc}") from exc
+    observation_space = gym.spaces.Box(-2.0, 2.0, shape, np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+    kwargs = dict(
+        net_arch=list(meta.get("net_arch", [256, 256])),
+        features_extractor_class=PointCloudExtractor,
+        features_extractor_kwargs={"encoder": encoder.get("name", "pointnet"),
+                                   "sizes": encoder.get("sizes", "cpu"),
+                                   "bf16": bool(meta.get("bf16", False))},
+        share_features_extractor=bool(meta.get("share_features_extractor", True)),
+        use_sde=bool(meta.get("use_sde", False)),
+    )
+    if algo == "sac":
+        from stable_baselines3.sac.policies import SACPolicy as policy_class
+    elif algo == "ppo":
+        from stable_baselines3.common.policies import ActorCriticPolicy as policy_class
+    else:
+        raise CheckpointError(f"checkpoint {file}: unknown algorithm {algo!r}")
+    policy = policy_class(observation_space, action_space, lambda _: 0.0, **kwargs)
+    try:
+        state = torch.load(file, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise CheckpointError(f"checkpoint {file} is corrupt or not a weights file: {exc}"
+                              ) from exc
+    try:
+        policy.load_state_dict(state)
+    except (RuntimeError, TypeError, AttributeError) as exc:
+        raise CheckpointError(f"checkpoint {file} does not match its description "
+                              f"{meta_file.name}: {str(exc).splitlines()[0]}") from exc
+    policy.set_training_mode(False)
+    return policy, meta
+
+
+class RLPolicy(Policy):
+    """A trained policy behind the planner interface: state in, one look-at view out."""
+
+    name = "rl"
+
+    def __init__(self, checkpoint: str | Path, seed: int = 0) -> None:
+        self.policy, self.meta = load_policy(checkpoint)
+        self.shape = tuple(self.meta["observation_shape"])
+        task = self.meta.get("task", {})
+        self.max_radius = 0.5 if task.get("task") == "roi" else 1.0
+        self.rng = np.random.default_rng(seed)
+
+    def action(self, state: np.ndarray) -> np.ndarray:
+        """Deterministic action for a state, resampled to the trained point count."""
+        state = np.asarray(state, dtype=np.float32)
+        if state.ndim != 2 or state.shape[1] != self.shape[1]:
+            raise ValueError(f"rl policy expects a state of {self.shape[1]} columns "
+                             f"({'V2' if self.shape[1] == 4 else 'V1'}), got {state.shape}")
+        if len(state) != self.shape[0]:
+            state = state[exact_count_indices(len(state), self.shape[0],
+                                              np.random.default_rng(0))]
+        with torch.no_grad():
+            action, _ = self.policy.predict(np.clip(state, -2, 2), deterministic=True)
+        return np.asarray(action, dtype=np.float64)
+
+    def plan(self, request: PlanningRequest) -> list[CameraPose]:
+        box = spherical_box(min(self.max_radius, request.box.high[2]))
+        phi, theta, r = box.to_params(self.action(request.state))
+        return [spherical_pose(phi, theta, r, request.centre)]

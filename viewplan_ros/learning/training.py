@@ -1,0 +1,290 @@
+"""RL training with Stable-Baselines3 (SAC default, PPO): YAML config in, checkpoints out.
+
+A run folder holds ``config.yaml`` (as used), ``progress.csv`` and TensorBoard events,
+``checkpoints/`` (SB3 zips, for resuming), ``eval.csv`` (validation motors), and the
+exported policy ``policy.pt`` + ``policy.yaml`` (weights-only state dict and what is needed
+to rebuild the network), which the planner node serves.
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import json
+import os
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.utils import get_linear_fn
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+from tqdm import tqdm
+
+from ..core.coverage import CoverageConfig
+from ..core.inspection import TaskConfig
+from .envs import InspectionEnv
+from .extractors import PointCloudExtractor
+from .objects import mesh_objects, motor_split
+
+ALGOS = {"sac": SAC, "ppo": PPO}
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+
+
+def load_config(path: str | Path) -> dict:
+    """A YAML training config; ``base:`` names another config (same folder) it extends."""
+    file = Path(path)
+    if not file.exists() and (CONFIG_DIR / file).exists():
+        file = CONFIG_DIR / file
+    if not file.exists():
+        raise FileNotFoundError(f"training config not found: {path}")
+    data = yaml.safe_load(file.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"training config {file} is not a mapping")
+    base = data.pop("base", None)
+    if base:
+        merged = load_config(file.parent / base)
+        _deep_update(merged, data)
+        return merged
+    return data
+
+
+def _deep_update(target: dict, update: dict) -> None:
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(target.get(key), dict):
+            _deep_update(target[key], value)
+        else:
+            target[key] = value
+
+
+def task_config(cfg: dict) -> TaskConfig:
+    task = dict(cfg.get("task", {}))
+    task.pop("roi_counts", None)  # drawn per episode by the environment
+    name = task.pop("task", "coverage")
+    budget = task.pop("max_views", None)
+    coverage = CoverageConfig(gt_points=int(task.pop("gt_points", 8192)))
+    if name == "roi":
+        config = TaskConfig.roi_task(int(task.pop("n_rois", 1)),
+                                     int(task.pop("roi_points", 150)), coverage=coverage, **task)
+    else:
+        config = TaskConfig(task=name, coverage=coverage, **task)
+    return config.with_budget(int(budget)) if budget else config
+
+
+def object_list(cfg: dict, split: str) -> list:
+    motors = cfg.get("motors", {})
+    count = int(motors.get(split, 0))
+    objects = motor_split(split, count, int(motors.get("set_seed", 0))) if count else []
+    if split == "train":
+        objects += mesh_objects(cfg.get("meshes", []))
+    return objects
+
+
+def make_env_fn(objects: list, config: TaskConfig, seed: int, roi_counts=None):
+    def _make() -> InspectionEnv:
+        env = InspectionEnv(objects, config, roi_counts)
+        env.reset(seed=seed)
+        return env
+    return _make
+
+
+def policy_kwargs(cfg: dict) -> dict:
+    enc = cfg.get("encoder", {})
+    kwargs = {
+        "features_extractor_class": PointCloudExtractor,
+        "features_extractor_kwargs": {"encoder": enc.get("name", "pointnet"),
+                                      "sizes": enc.get("sizes", "cpu"),
+                                      "bf16": bool(cfg.get("bf16", False))},
+        "net_arch": list(cfg.get("net_arch", [256, 256])),
+        "share_features_extractor": bool(cfg.get("share_features_extractor", True)),
+    }
+    return kwargs
+
+
+def _algo_kwargs(cfg: dict, algo: str) -> dict:
+    kwargs = copy.deepcopy(cfg.get(algo, {}))
+    lr = kwargs.pop("learning_rate", 3e-4)
+    if isinstance(lr, str) and lr.startswith("linear_"):
+        start = float(lr.split("_", 1)[1])
+        kwargs["learning_rate"] = get_linear_fn(start, 0.0, 1.0)
+    else:
+        kwargs["learning_rate"] = float(lr)
+    if algo == "ppo" and isinstance(kwargs.get("clip_range"), str):
+        start = float(kwargs["clip_range"].split("_", 1)[1])
+        kwargs["clip_range"] = get_linear_fn(start, 0.0, 1.0)
+    return kwargs
+
+
+class ProgressCallback(BaseCallback):
+    """A tqdm bar over environment steps with the latest episode coverage and views."""
+
+    def __init__(self, total: int) -> None:
+        super().__init__()
+        self.total = total
+        self.bar = None
+        self.last_views: list[int] = []
+        self.last_coverage: list[float] = []
+
+    def _on_training_start(self) -> None:
+        self.bar = tqdm(total=self.total, initial=self.model.num_timesteps, unit="step",
+                        desc="training", dynamic_ncols=True)
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.training_env.num_envs)
+        for done, info in zip(self.locals.get("dones", []), self.locals.get("infos", [])):
+            if done:
+                self.last_views = (self.last_views + [info["views"]])[-50:]
+                self.last_coverage = (self.last_coverage + [info["coverage"]])[-50:]
+        if self.last_views and self.n_calls % 20 == 0:
+            self.bar.set_postfix(views=f"{np.mean(self.last_views):.2f}",
+                                 coverage=f"{np.mean(self.last_coverage):.1f}")
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
+
+
+def run_episodes(policy_fn, env: InspectionEnv, episodes: int, seed: int) -> list[dict]:
+    """Roll out ``policy_fn(obs) -> action`` for ``episodes`` episodes, cycling objects."""
+    rows = []
+    for k in range(episodes):
+        obs, info = env.reset(seed=seed + k, options={"object_index": k % len(env.objects)})
+        coverages = [info["coverage"]]
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy_fn(obs))
+            coverages.append(info["coverage"])
+            done = terminated or truncated
+        rows.append({"object": info["object"], "views": info["views"],
+                     "success": bool(info["is_success"]), "coverage_per_view": coverages,
+                     "final_coverage": coverages[-1]})
+    return rows
+
+
+class ValidationCallback(BaseCallback):
+    """Every ``every`` steps: deterministic episodes on the validation motors; logs success
+    rate and mean views, appends to eval.csv and exports the best policy so far."""
+
+    def __init__(self, env: InspectionEnv, run_dir: Path, every: int, episodes: int,
+                 export) -> None:
+        super().__init__()
+        self.env, self.run_dir, self.every, self.episodes = env, run_dir, every, episodes
+        self.export = export
+        self.best = (-1.0, -1e9)
+        self.next_at = every
+
+    def _on_step(self) -> bool:
+        if self.model.num_timesteps < self.next_at:
+            return True
+        self.next_at += self.every
+        rows = run_episodes(lambda o: self.model.predict(o, deterministic=True)[0], self.env,
+                            self.episodes, seed=10_000)
+        success = float(np.mean([r["success"] for r in rows]))
+        views = float(np.mean([r["views"] for r in rows]))
+        coverage = float(np.mean([r["final_coverage"] for r in rows]))
+        self.logger.record("eval/success_rate", success)
+        self.logger.record("eval/mean_views", views)
+        self.logger.record("eval/final_coverage", coverage)
+        path = self.run_dir / "eval.csv"
+        new = not path.exists()
+        with path.open("a", newline="") as f:
+            writer = csv.writer(f)
+            if new:
+                writer.writerow(["timesteps", "success_rate", "mean_views", "final_coverage"])
+            writer.writerow([self.model.num_timesteps, success, views, coverage])
+        score = (success, -views)
+        if score > self.best:
+            self.best = score
+            self.export(self.model, self.run_dir / "best")
+        return True
+
+
+def export_policy(model, out_dir: Path, cfg: dict) -> Path:
+    """Weights-only state dict + YAML with what rebuilds the network (see load_policy)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    torch.save(model.policy.state_dict(), out_dir / "policy.pt")
+    meta = {
+        "algo": cfg.get("algo", "sac"),
+        "observation_shape": list(model.observation_space.shape),
+        "task": cfg.get("task", {}),
+        "encoder": cfg.get("encoder", {}),
+        "bf16": bool(cfg.get("bf16", False)),
+        "net_arch": list(cfg.get("net_arch", [256, 256])),
+        "share_features_extractor": bool(cfg.get("share_features_extractor", True)),
+        "use_sde": bool(cfg.get(cfg.get("algo", "sac"), {}).get("use_sde", False)),
+        "timesteps": int(model.num_timesteps),
+    }
+    (out_dir / "policy.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    return out_dir / "policy.pt"
+
+
+def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = False,
+          total_timesteps: int | None = None, progress: bool = True) -> Path:
+    """Train per ``cfg`` into ``run_dir``; returns the exported final policy's path."""
+    run = Path(run_dir)
+    run.mkdir(parents=True, exist_ok=True)
+    algo = cfg.get("algo", "sac")
+    if algo not in ALGOS:
+        raise ValueError(f"unknown algorithm {algo!r}; choose one of {sorted(ALGOS)}")
+    total = int(total_timesteps or cfg.get("total_timesteps", 10_000))
+    seed = int(cfg.get("seed", 0))
+    torch.set_num_threads(int(cfg.get("torch_threads", max(1, os.cpu_count() or 1))))
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    config = task_config(cfg)
+    train_objects, val_objects = object_list(cfg, "train"), object_list(cfg, "val")
+    if not train_objects:
+        raise ValueError("the config names no training objects (motors.train or meshes)")
+    n_envs = int(cfg.get("n_envs", 1))
+    roi_counts = cfg.get("task", {}).get("roi_counts") if config.task == "roi" else None
+    fns = [make_env_fn(train_objects, config, seed + i, roi_counts) for i in range(n_envs)]
+    vec = SubprocVecEnv(fns, start_method="forkserver") if n_envs > 1 else DummyVecEnv(fns)
+    vec = VecMonitor(vec, filename=str(run / "monitor"))
+    vec.seed(seed)
+    checkpoints = run / "checkpoints"
+    latest = _latest_checkpoint(checkpoints) if resume else None
+    cls = ALGOS[algo]
+    if latest is not None:
+        model = cls.load(latest, env=vec, device=device)
+        buffer = checkpoints / "replay_buffer.pkl"
+        if algo == "sac" and buffer.exists():
+            model.load_replay_buffer(buffer)
+        print(f"resuming from {latest} at {model.num_timesteps} steps", flush=True)
+    else:
+        model = cls("MlpPolicy", vec, policy_kwargs=policy_kwargs(cfg), seed=seed,
+                    device=device, verbose=0, **_algo_kwargs(cfg, algo))
+    model.set_logger(configure(str(run), ["csv", "tensorboard"]))
+    eval_cfg = cfg.get("eval", {})
+    callbacks = [CheckpointCallback(int(cfg.get("checkpoint_every", 1000)) // n_envs or 1,
+                                    str(checkpoints), name_prefix=algo)]
+    if val_objects:
+        callbacks.append(ValidationCallback(
+            InspectionEnv(val_objects, config, roi_counts), run, int(eval_cfg.get("every", 1000)),
+            int(eval_cfg.get("episodes", 10)), lambda m, d: export_policy(m, d, cfg)))
+    if progress:
+        callbacks.append(ProgressCallback(total))
+    start = time.time()
+    try:
+        model.learn(total_timesteps=max(0, total - model.num_timesteps),
+                    callback=CallbackList(callbacks), reset_num_timesteps=latest is None)
+    except KeyboardInterrupt:
+        print("interrupted: saving a checkpoint to resume from", flush=True)
+    finally:
+        model.save(checkpoints / f"{algo}_{model.num_timesteps}_steps")
+        if algo == "sac" and cfg.get("save_replay_buffer", True):
+            model.save_replay_buffer(checkpoints / "replay_buffer.pkl")
+        vec.close()
+    out = export_policy(model, run / "final", cfg)
+    (run / "training.json").write_text(json.dumps(
+        {"timesteps": int(model.num_timesteps), "seconds": round(time.time() - start, 1),
+         "algo": algo}, indent=2) + "\n")
+    return out
+
+
+def _latest_checkpoint(folder: Path) -> Path | None:
+    zips = sorted(folder.glob("*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]))
+    return zips[-1] if zips else None
