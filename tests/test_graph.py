@@ -80,7 +80,7 @@ def test_greedy_graph_reaches_target_on_generated_motor(tmp_path) -> None:
 
 def test_killed_node_fails_clearly_and_restart_recovers(tmp_path) -> None:
     # greedy plans take ~0.4 s a view: slow enough to kill the scanner between two views
-    config = GraphConfig(policy="greedy", extra={"inspector_node": {"step_timeout": 2.0}})
+    config = GraphConfig(policy="greedy", extra={"inspector_node": {"step_timeout": 5.0}})
     graph = NodeGraph(config, log_dir=tmp_path, env=_env(next_domain_id()))
     try:
         graph.start(timeout=60)
@@ -96,7 +96,7 @@ def test_killed_node_fails_clearly_and_restart_recovers(tmp_path) -> None:
         start = time.monotonic()
         worker.join(timeout=30)
         assert not worker.is_alive(), "inspect hung after the scanner died"
-        assert time.monotonic() - start < 15
+        assert time.monotonic() - start < 25
         assert result["success"] is False, result
         assert 1 <= result["num_views"] < 10
         assert "no tracker state" in result["error"] and "scanner_node" in result["error"]

@@ -75,7 +75,7 @@ def _finish_inspection(args: argparse.Namespace, summary: dict, name: str, point
 def _cmd_inspect(args: argparse.Namespace) -> int:
     from .core.policies import BASELINE_POLICIES
 
-    known = BASELINE_POLICIES + ("rl",)
+    known = BASELINE_POLICIES + ("rl", "sl")
     if args.policy not in known:
         raise ValueError(f"unknown policy {args.policy!r}; choose one of {known}")
     if args.backend == "graph":
@@ -142,6 +142,10 @@ def _inspect_core(args: argparse.Namespace) -> int:
         from .learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy
 
         policy = RLPolicy(args.checkpoint or DEFAULT_CHECKPOINTS[args.task], seed=args.seed)
+    elif args.policy == "sl":
+        from .learning.sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
+
+        policy = SLPolicy(args.checkpoint or DEFAULT_SL_CHECKPOINT, args.target)
     else:
         policy = make_baseline_policy(args.policy, scanner, seed=args.seed)
 
@@ -238,6 +242,59 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_dataset(args: argparse.Namespace) -> int:
+    from .learning.sl_dataset import DatasetConfig, generate_dataset
+
+    cfg = DatasetConfig(motors=args.motors, seed=args.seed, samples=args.samples,
+                        state_points=args.state_points, shard_size=args.shard_size,
+                        split=args.split)
+    manifest = generate_dataset(args.out, cfg, workers=args.workers, progress=not args.quiet)
+    print(f"dataset of {cfg.samples} samples in {args.out} ({manifest})")
+    return 0
+
+
+def _cmd_train_sl(args: argparse.Namespace) -> int:
+    _preload_tcmalloc()
+    import yaml
+
+    from .learning.sl_training import train_sl
+    from .learning.training import CONFIG_DIR
+
+    path = Path(args.config)
+    if not path.exists() and (CONFIG_DIR / path).exists():
+        path = CONFIG_DIR / path
+    if not path.exists():
+        raise FileNotFoundError(f"SL config not found: {args.config}")
+    cfg = yaml.safe_load(path.read_text()) or {}
+    data = args.data or cfg.pop("data", None)
+    if not data:
+        raise ValueError("no dataset: give --data DIR or 'data:' in the config")
+    cfg.pop("data", None)
+    if args.seed is not None:
+        cfg["seed"] = args.seed
+    run = args.run_dir or str(Path("runs") / f"sl_{args.encoder}")
+    metrics = train_sl(data, args.encoder, run, cfg, progress=not args.quiet)
+    print(json.dumps(metrics) if args.json else
+          "\n".join(f"{k}: {v}" for k, v in metrics.items()))
+    return 0
+
+
+def _cmd_sl_report(args: argparse.Namespace) -> int:
+    _preload_tcmalloc()
+    import yaml
+
+    from .learning.sl_eval import sl_report
+    from .learning.training import CONFIG_DIR
+
+    cfg = yaml.safe_load((CONFIG_DIR / "sl_cpu.yaml").read_text())
+    if args.epochs:
+        cfg["epochs"] = args.epochs
+    report = sl_report(Path(args.data), Path(args.test_data), Path(args.out), args.encoders,
+                       args.runs, cfg, roi_motors=args.roi_motors, progress=not args.quiet)
+    print((Path(args.out) / "report.md").read_text())
+    return 0 if report else 1
+
+
 def _cmd_encoders(args: argparse.Namespace) -> int:
     from .learning.encoders import ENCODERS, build_encoder, count_parameters
 
@@ -270,8 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
     inspect = sub.add_parser("inspect", help="run one whole simulated inspection",
                              description="Run one simulated inspection and report coverage.")
     _add_object_args(inspect)
-    inspect.add_argument("--policy", default="rl",
-                         help="rl (shipped SAC policy, default), heuristic, greedy or random")
+    inspect.add_argument("--policy", default="rl", help="rl (shipped SAC policy, default), "
+                         "sl (RoI task), heuristic, greedy or random")
     inspect.add_argument("--checkpoint", default=None, help="rl: policy.pt (default: shipped)")
     inspect.add_argument("--task", choices=("coverage", "roi"), default="coverage")
     inspect.add_argument("--n-rois", type=int, default=1, help="RoIs for --task roi")
@@ -328,9 +385,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("evaluate", help="evaluate policies on test motors and meshes",
                         description="Episodes on the core; success rate, views, coverage.")
     ev.add_argument("--task", choices=("coverage", "roi"), default="coverage")
-    ev.add_argument("--policy", action="append", help="random, greedy, heuristic or rl "
+    ev.add_argument("--policy", action="append", help="random, greedy, heuristic, rl or sl "
                     "(repeat for several; default rl)")
-    ev.add_argument("--checkpoint", default=None, help="rl: policy.pt (default: shipped one)")
+    ev.add_argument("--checkpoint", default=None,
+                    help="rl: policy.pt, sl: model.pt (default: the shipped ones)")
     ev.add_argument("--motors", type=int, default=10, help="generated motors of --split")
     ev.add_argument("--split", choices=("train", "val", "test"), default="test")
     ev.add_argument("--motor-set", type=int, default=0, help="seed of the motor set")
@@ -354,6 +412,43 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--evals", nargs="+", required=True, help="JSON files of evaluate --out")
     plot.add_argument("--out", required=True, help="PNG file")
     plot.set_defaults(func=_cmd_plot)
+
+    ds = sub.add_parser("dataset", help="generate the SL dataset (random poses -> scans)",
+                        description="Sharded .npz dataset with a manifest; resumable.")
+    ds.add_argument("--motors", type=int, default=20, help="generated motors of --split")
+    ds.add_argument("--split", choices=("train", "val", "test"), default="train")
+    ds.add_argument("--seed", type=int, default=0)
+    ds.add_argument("--samples", type=int, default=4000)
+    ds.add_argument("--state-points", type=int, default=512, help="m points per sample")
+    ds.add_argument("--shard-size", type=int, default=250)
+    ds.add_argument("--workers", type=int, default=2, help="processes")
+    ds.add_argument("--out", required=True)
+    ds.add_argument("--quiet", action="store_true")
+    ds.set_defaults(func=_cmd_dataset)
+
+    tsl = sub.add_parser("train-sl", help="train an SL pose regressor",
+                         description="Huber loss, Adam 1e-3 linear decay, batch 32.")
+    tsl.add_argument("--encoder", choices=("pointnet", "pcn", "pointnet2"), required=True)
+    tsl.add_argument("--config", default="sl_cpu.yaml", help="YAML (default sl_cpu.yaml)")
+    tsl.add_argument("--data", default=None, help="dataset folder (overrides the config)")
+    tsl.add_argument("--run-dir", default=None)
+    tsl.add_argument("--seed", type=int, default=None)
+    tsl.add_argument("--json", action="store_true")
+    tsl.add_argument("--quiet", action="store_true")
+    tsl.set_defaults(func=_cmd_train_sl)
+
+    rep = sub.add_parser("sl-report", help="train SL encoders N times each and report metrics",
+                         description="Pose errors, RoI coverage from the predicted pose and "
+                         "Chamfer distance, mean ± std over runs (report.md/.json).")
+    rep.add_argument("--data", required=True, help="training dataset folder")
+    rep.add_argument("--test-data", required=True, help="dataset of test motors")
+    rep.add_argument("--encoders", nargs="+", default=["pointnet", "pcn", "pointnet2"])
+    rep.add_argument("--runs", type=int, default=3)
+    rep.add_argument("--epochs", type=int, default=None)
+    rep.add_argument("--roi-motors", type=int, default=10, help="test motors for RoI metrics")
+    rep.add_argument("--out", required=True)
+    rep.add_argument("--quiet", action="store_true")
+    rep.set_defaults(func=_cmd_sl_report)
 
     enc = sub.add_parser("encoders", help="print encoder parameter counts",
                          description="Parameter counts of PointNet, PCN and PointNet++.")

@@ -36,6 +36,8 @@ class PlanningRequest:
     views_taken: int = 0
     sensor: SensorModel = field(default_factory=SensorModel)
     box: ParameterBox = field(default_factory=spherical_box)
+    rois: list[np.ndarray] = field(default_factory=list)
+    start_position: np.ndarray | None = None
 
 
 class Policy(ABC):

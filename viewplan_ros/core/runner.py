@@ -23,6 +23,9 @@ def planning_request(episode: InspectionEpisode) -> PlanningRequest:
         views_taken=episode.views,
         sensor=episode.config.sensor,
         box=episode.config.action_box,
+        rois=[episode.ground_truth.points[r] for r in episode.rois],
+        start_position=next((p.position for p in reversed(episode.poses) if p is not None),
+                            None),
     )
 
 

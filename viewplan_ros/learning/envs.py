@@ -79,6 +79,13 @@ class InspectionEnv(gym.Env):
         return self._obs(), step.reward, step.terminated, step.truncated, self._info(
             step.update.gain)
 
+    def step_pose(self, pose):
+        """Like :meth:`step` for a full camera pose (SL plans aim off-centre, beyond the
+        look-at actions); for evaluation, not part of the gymnasium interface."""
+        step = self.episode.record(pose, self.scanner.scan(pose, images=False).points)
+        return self._obs(), step.reward, step.terminated, step.truncated, self._info(
+            step.update.gain)
+
     def _obs(self) -> np.ndarray:
         return np.clip(self.episode.observation(), -2.0, 2.0)
 

@@ -19,11 +19,25 @@ from ..core.runner import planning_request
 from .envs import InspectionEnv
 from .objects import ObjectSpec
 
-EVAL_POLICIES = BASELINE_POLICIES + ("rl",)
+EVAL_POLICIES = BASELINE_POLICIES + ("rl", "sl")
 
 
 def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed: int):
     """``obs -> action`` for a policy name; baselines read what they need from the env."""
+    if name == "sl":
+        from .sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
+
+        planner = SLPolicy(checkpoint or DEFAULT_SL_CHECKPOINT,
+                           env.config.reward.target_coverage)
+        queue: list = []
+
+        def plan_pose(_obs: np.ndarray):
+            if not queue:
+                queue.extend(planner.plan(planning_request(env.episode)))
+            return queue.pop(0)
+
+        plan_pose.reset = queue.clear  # a new episode drops what is left of the old plan
+        return plan_pose
     if name == "rl":
         from .policy_io import DEFAULT_CHECKPOINTS, RLPolicy
 
@@ -56,17 +70,28 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     start = time.perf_counter()
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k, options={"object_index": k % len(objects)})
+        if hasattr(act, "reset"):
+            act.reset()
         coverages, views = [info["coverage"]], []
         done = False
         while not done:
-            action = act(obs)
-            obs, _, terminated, truncated, info = env.step(action)
+            if name == "sl":
+                pose = act(obs)
+                obs, _, terminated, truncated, info = env.step_pose(pose)
+                params = pose_to_five_parameters(pose, env.episode.centre)[:3]
+            else:
+                action = act(obs)
+                obs, _, terminated, truncated, info = env.step(action)
+                params = env.box.to_params(action)
             coverages.append(info["coverage"])
-            views.append([round(float(v), 4) for v in env.box.to_params(action)])
+            views.append([round(float(v), 4) for v in params])
             done = terminated or truncated
+        positions = [p.position for p in env.episode.poses if p is not None]
+        length = float(sum(np.linalg.norm(b - a) for a, b in zip(positions[:-1], positions[1:])))
         rows.append({"episode": k, "object": info["object"], "success": bool(info["is_success"]),
                      "views": info["views"], "coverage_per_view": [round(c, 3) for c in coverages],
-                     "final_coverage": round(coverages[-1], 3), "actions": views})
+                     "final_coverage": round(coverages[-1], 3), "actions": views,
+                     "path_length_m": round(length, 4), "rois": len(env.episode.rois)})
         if progress is not None:
             progress(k + 1, episodes)
     curve = np.array([[r["coverage_per_view"][min(i, len(r["coverage_per_view"]) - 1)]
@@ -86,6 +111,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
         "median_views": float(statistics.median([r["views"] for r in rows])),
         "mean_views_successful": round(float(np.mean(successes)), 3) if successes else None,
         "mean_final_coverage": round(float(np.mean([r["final_coverage"] for r in rows])), 3),
+        "mean_path_length_m": round(float(np.mean([r["path_length_m"] for r in rows])), 4),
         "mean_coverage_per_view": [round(float(v), 3) for v in curve.mean(axis=0)],
         "seconds": round(time.perf_counter() - start, 2),
         "rows": rows,

@@ -67,6 +67,20 @@ def trigger_json(success: bool, **payload: Any) -> tuple[bool, str]:
     return success, json.dumps(payload, separators=(",", ":"))
 
 
+def call_service(client, request, timeout: float, what: str):
+    """Call a service from inside a callback (other threads spin the reply in); raises
+    TimeoutError naming ``what`` and the service when it is missing or does not answer."""
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise TimeoutError(f"{what}: service {client.srv_name} not available within "
+                           f"{timeout} s")
+    done = threading.Event()
+    future = client.call_async(request)
+    future.add_done_callback(lambda _: done.set())
+    if not done.wait(timeout) or future.result() is None:
+        raise TimeoutError(f"{what}: no answer from {client.srv_name} within {timeout} s")
+    return future.result()
+
+
 class StampWaiter:
     """Lets a service callback wait until a subscription has seen a given header stamp."""
 

@@ -25,6 +25,7 @@ from rcl_interfaces.srv import GetParameters
 from std_srvs.srv import Trigger
 
 from . import interfaces as ifc
+from .common import call_service
 
 NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node")
 START_WAVES = (("scanner_node", "tracker_node"), ("planner_node", "inspector_node"))
@@ -264,14 +265,7 @@ class NodeGraph:
     def call_trigger(self, service: str, timeout: float) -> Trigger.Response:
         client = self._node.create_client(Trigger, service)
         try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f"service {service} not available within {timeout} s")
-            done = threading.Event()
-            future = client.call_async(Trigger.Request())
-            future.add_done_callback(lambda _: done.set())
-            if not done.wait(timeout):
-                raise TimeoutError(f"service {service} did not answer within {timeout} s")
-            return future.result()
+            return call_service(client, Trigger.Request(), timeout, "launcher")
         finally:
             self._node.destroy_client(client)
 

@@ -28,7 +28,7 @@ from ..core.poses import CameraPose, spherical_pose
 from ..core.summary import InspectionSummary, ViewRecord
 from ..core.sensor import SensorModel
 from . import interfaces as ifc
-from .common import StampWaiter, declare, spin_node
+from .common import StampWaiter, call_service, declare, spin_node
 from .conversions import msg_to_pose, pose_stamped, stamp_key
 
 
@@ -118,16 +118,11 @@ class InspectorNode(Node):
 
     # -- steps ----------------------------------------------------------------------------
     def _call(self, client, request, what: str):
-        timeout = float(self.get_parameter("step_timeout").value)
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise InspectionFailed(f"{what}: service {client.srv_name} not available within "
-                                   f"{timeout} s")
-        done = threading.Event()
-        future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout) or future.result() is None:
-            raise InspectionFailed(f"{what}: no answer from {client.srv_name} within {timeout} s")
-        return future.result()
+        try:
+            return call_service(client, request, float(self.get_parameter("step_timeout").value),
+                                what)
+        except TimeoutError as exc:
+            raise InspectionFailed(str(exc)) from exc
 
     def _capture(self, pose: CameraPose, index: int) -> dict:
         """Send the pose to the scanner; wait for the tracker's state of that capture.

@@ -17,6 +17,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
+from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
@@ -24,12 +25,12 @@ from ..core.policies import BASELINE_POLICIES, PlanningRequest, Policy, make_bas
 from ..core.poses import spherical_box
 from . import interfaces as ifc
 from .common import (
-    StampWaiter, declare, declare_object_parameters, declare_sensor_parameters,
+    StampWaiter, call_service, declare, declare_object_parameters, declare_sensor_parameters,
     object_from_parameters, sensor_from_parameters, spin_node,
 )
 from .conversions import CloudFormatError, msg_to_fields, pose_stamped, stamp_key
 
-POLICIES = BASELINE_POLICIES + ("rl",)
+POLICIES = BASELINE_POLICIES + ("rl", "sl")
 
 
 class PlanError(RuntimeError):
@@ -70,6 +71,9 @@ class PlannerNode(Node):
         self.create_subscription(PointCloud2, ifc.TRACKER_UNCOVERED,
                                  lambda m: self._store("uncovered", m), ifc.LATCHED,
                                  callback_group=inputs)
+        self.create_subscription(PointCloud2, ifc.TRACKER_ROIS,
+                                 lambda m: self._store("rois", m), ifc.LATCHED,
+                                 callback_group=inputs)
         self.report_client = self.create_client(Trigger, ifc.TRACKER_REPORT,
                                                 callback_group=inputs)
         self.errors_pub = self.create_publisher(String, ifc.PLANNER_ERRORS, ifc.PROGRESS)
@@ -81,6 +85,15 @@ class PlannerNode(Node):
         name = get("policy")
         if name not in POLICIES:
             raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}")
+        if name == "sl":
+            from ..learning.sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
+
+            checkpoint = get("checkpoint") or str(DEFAULT_SL_CHECKPOINT)
+            policy = SLPolicy(checkpoint, float(get("target_coverage")))
+            with self._policy_lock:
+                self.policy, self.policy_error = policy, ""
+            self.get_logger().info(f"policy sl ready ({checkpoint})")
+            return
         if name == "rl":
             from ..learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy
 
@@ -127,7 +140,7 @@ class PlannerNode(Node):
         world = self.get_parameter("world_frame").value
         stamp = self.get_clock().now().to_msg()
         try:
-            poses = self._plan()
+            poses = self._plan(request.start)
         except (PlanError, ValueError) as exc:
             message = f"{ifc.PLAN_ERROR_PREFIX} {exc}"
             self.get_logger().error(f"next_view failed: {exc}")
@@ -140,17 +153,14 @@ class PlannerNode(Node):
 
     def _tracker_report(self) -> dict:
         timeout = float(self.get_parameter("tracker_timeout").value)
-        if not self.report_client.wait_for_service(timeout_sec=timeout):
-            raise PlanError(f"tracker service {ifc.TRACKER_REPORT} not available "
-                            f"within {timeout} s (is tracker_node running?)")
-        done = threading.Event()
-        future = self.report_client.call_async(Trigger.Request())
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout) or future.result() is None:
-            raise PlanError(f"tracker did not answer {ifc.TRACKER_REPORT} within {timeout} s")
-        return json.loads(future.result().message)
+        try:
+            reply = call_service(self.report_client, Trigger.Request(), timeout,
+                                 "tracker report (is tracker_node running?)")
+        except TimeoutError as exc:
+            raise PlanError(str(exc)) from exc
+        return json.loads(reply.message)
 
-    def _plan(self):
+    def _plan(self, start: PoseStamped | None = None):
         with self._policy_lock:
             policy, error = self.policy, self.policy_error
         if policy is None:
@@ -169,6 +179,17 @@ class PlannerNode(Node):
         if state is None or uncovered is None:
             raise PlanError(f"tracker state of capture {stamp} did not arrive within {timeout} s")
         columns = [state["x"], state["y"], state["z"]] + ([state["d"]] if "d" in state else [])
+        rois = []
+        latest_rois = self.waiter.latest("rois")
+        if report.get("task") == "roi" and latest_rois is not None:
+            fields = latest_rois[1]
+            xyz = np.stack([fields["x"], fields["y"], fields["z"]], axis=1)
+            labels = fields.get("roi", np.zeros(len(xyz)))
+            rois = [xyz[labels == label] for label in np.unique(labels)]
+        start_position = None
+        if start is not None and start.header.frame_id:
+            p = start.pose.position
+            start_position = np.array([p.x, p.y, p.z])
         request = PlanningRequest(
             state=np.stack(columns, axis=1),
             uncovered=np.stack([uncovered["x"], uncovered["y"], uncovered["z"]], axis=1),
@@ -176,6 +197,8 @@ class PlannerNode(Node):
             views_taken=int(report["views"]),
             sensor=sensor_from_parameters(self),
             box=spherical_box(float(self.get_parameter("max_radius").value)),
+            rois=rois,
+            start_position=start_position,
         )
         return policy.plan(request)
 

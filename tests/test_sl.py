@@ -1,0 +1,113 @@
+"""SL: dataset round trip, metric known answers, a tiny training run, multi-RoI planning."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from viewplan_ros.core.coverage import CoverageConfig, seen_mask
+from viewplan_ros.core.poses import five_parameter_pose, spherical_pose
+from viewplan_ros.core.trajectory import nearest_neighbour_order, order_views, path_length
+from viewplan_ros.learning.objects import motor_split, object_assets
+from viewplan_ros.learning.sl_dataset import (
+    LABEL_BOX, DatasetConfig, generate_dataset, load_dataset,
+)
+from viewplan_ros.learning.sl_eval import chamfer
+from viewplan_ros.learning.sl_policy import SLPolicy
+from viewplan_ros.learning.sl_training import pose_errors, predict, train_sl, load_regressor
+
+CFG = DatasetConfig(motors=2, samples=120, shard_size=40, state_points=256)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sl_data")
+    generate_dataset(out, CFG, workers=1, progress=False)
+    return out
+
+
+def test_dataset_round_trip_rescan_reproduces_d(dataset) -> None:
+    data = load_dataset(dataset)
+    assert data["clouds"].shape == (120, 256, 4) and data["labels"].shape == (120, 5)
+    assert np.all(np.abs(data["labels"]) <= 1.0)
+    objects = motor_split("train", CFG.motors)
+    for i in (0, 37, 119):
+        scanner, truth = object_assets(objects[int(data["motors"][i])], CFG.sensor,
+                                       CoverageConfig(CFG.gt_points))
+        params = LABEL_BOX.to_params(data["labels"][i].astype(np.float64))
+        scan = scanner.scan(five_parameter_pose(*params), images=False).points
+        d = seen_mask(scan, data["clouds"][i, :, :3].astype(np.float64),
+                      float(data["seen_thresholds"][i]))
+        assert np.array_equal(d, data["clouds"][i, :, 3] > 0.5)
+        assert d.sum() > 0  # the skip rule: no empty targets
+
+
+def test_dataset_resumes_and_refuses_other_settings(dataset) -> None:
+    shard = dataset / "shard_00001.npz"
+    before = load_dataset(dataset)["clouds"]
+    shard.unlink()
+    generate_dataset(dataset, CFG, workers=1, progress=False)  # rewrites only the gap
+    assert np.array_equal(load_dataset(dataset)["clouds"], before)
+    with pytest.raises(ValueError, match="other settings"):
+        generate_dataset(dataset, DatasetConfig(motors=3, samples=120, shard_size=40),
+                         workers=1, progress=False)
+
+
+def test_pose_metric_known_answers() -> None:
+    unit = LABEL_BOX.to_unit(np.array([1.0, 1.2, 0.3, 0.1, -0.1]))
+    e_t, e_r = pose_errors(unit[None], unit[None])
+    assert e_t[0] == pytest.approx(0.0, abs=1e-9) and e_r[0] == pytest.approx(0.0, abs=1e-6)
+    a = spherical_pose(0.0, math.pi / 2, 0.4)
+    b = spherical_pose(math.pi / 2, math.pi / 2, 0.4)
+    from viewplan_ros.core.poses import position_error, rotation_error
+
+    assert rotation_error(a, b) == pytest.approx(math.pi / 2)
+    assert position_error(a, b) == pytest.approx(0.4 * math.sqrt(2))
+    cloud = np.random.default_rng(0).uniform(size=(50, 3))
+    assert chamfer(cloud, cloud) == 0.0
+    assert chamfer(cloud, cloud + [0.01, 0, 0]) == pytest.approx(0.02, rel=0.3)
+
+
+def test_tiny_training_beats_predicting_the_mean(dataset, tmp_path) -> None:
+    metrics = train_sl(dataset, "pcn", tmp_path, {"epochs": 15, "val_fraction": 0.2,
+                                                  "torch_threads": 1}, progress=False)
+    model, _ = load_regressor(tmp_path / "model.pt")
+    data = load_dataset(dataset)
+    pred = predict(model, torch.from_numpy(data["clouds"]))
+    mean = np.repeat(data["labels"].mean(0, keepdims=True), len(pred), axis=0)
+    err_model = np.abs(pred - data["labels"]).mean()
+    err_mean = np.abs(mean - data["labels"]).mean()
+    assert err_model < 0.9 * err_mean, (err_model, err_mean)
+    assert metrics["parameters"] > 0 and (tmp_path / "log.csv").exists()
+
+
+def test_nearest_neighbour_and_two_opt_order() -> None:
+    pts = np.array([[0, 0, 0], [3, 0, 0], [1, 0, 0], [2, 0, 0]], dtype=float)
+    assert nearest_neighbour_order(pts, start=np.array([-1.0, 0, 0])) == [0, 2, 3, 1]
+    order, length = order_views(pts, start=np.array([-1.0, 0, 0]))
+    assert length == pytest.approx(4.0) and order == [0, 2, 3, 1]
+    crossing = np.array([[0, 0, 0], [1, 1, 0], [1, 0, 0], [0, 1, 0]], dtype=float)
+    order, length = order_views(crossing)
+    assert length <= path_length(crossing, [0, 1, 2, 3]) and length == pytest.approx(3.0)
+
+
+def test_sl_planner_returns_an_ordered_multi_pose_path(dataset, tmp_path) -> None:
+    train_sl(dataset, "pcn", tmp_path, {"epochs": 2, "torch_threads": 1}, progress=False)
+    from viewplan_ros.core.inspection import InspectionEpisode, TaskConfig
+    from viewplan_ros.core.runner import planning_request
+
+    objects = motor_split("test", 1)
+    config = TaskConfig.roi_task(3, 60, state_points=256)
+    _, truth = object_assets(objects[0], config.sensor, config.coverage)
+    episode = InspectionEpisode(truth, config)
+    episode.reset(seed=3)
+    policy = SLPolicy(tmp_path / "model.pt")
+    poses = policy.plan(planning_request(episode))
+    assert len(poses) == 3
+    positions = np.array([p.position for p in poses])
+    best = min(path_length(positions, list(o)) for o in __import__("itertools").permutations(
+        range(3)))
+    assert policy.last_path_length == pytest.approx(best)
+    assert all(np.all(np.isfinite(p.position)) for p in poses)

@@ -1,0 +1,149 @@
+"""SL dataset: random pose -> scan -> m x 4 cloud with binary d, label = the pose (SPEC §6).
+
+Each sample is the object's ground truth subsampled to m points with d = 1 where the scan
+from the pose sees the point, and the 5-parameter pose (φ, θ, r, α, β) mapped to [-1, 1].
+Shards are plain ``.npz`` files (numpy alone opens them) written atomically, so an
+interrupted run resumes by skipping finished shards. ``manifest.json`` records seeds,
+sensor, workspace and the skip rule.
+
+Skip rule: a pose whose scan sees fewer than ``min_seen`` ground-truth points (default 10,
+about 1 % of the 1024) carries no target and is redrawn (up to 50 draws per sample).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ..core.coverage import CoverageConfig, seen_mask
+from ..core.encodings import exact_count_indices
+from ..core.inspection import ROI_GT_POINTS
+from ..core.poses import five_parameter_box, five_parameter_pose
+from ..core.sensor import ROI_RANGE, SensorModel
+from .objects import motor_split, object_assets
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """What a dataset holds and how its poses are drawn (recorded in the manifest)."""
+
+    motors: int = 20
+    seed: int = 0
+    samples: int = 4000
+    state_points: int = 512
+    gt_points: int = ROI_GT_POINTS
+    shard_size: int = 250
+    split: str = "train"
+    motor_set: int = 0
+    radius_range: tuple[float, float] = (0.2, 0.42)
+    offset_range: float = math.pi / 8
+    min_seen: int = 10
+    near: float = ROI_RANGE[0]
+    far: float = ROI_RANGE[1]
+
+    @property
+    def sensor(self) -> SensorModel:
+        return SensorModel(near=self.near, far=self.far)
+
+    @property
+    def num_shards(self) -> int:
+        return math.ceil(self.samples / self.shard_size)
+
+
+#: Labels map onto this box: φ [0, 2π], θ [0, π], r [0, 0.5] m, α and β [-π/4, π/4].
+LABEL_BOX = five_parameter_box(max_radius=0.5)
+
+
+def draw_pose(rng: np.random.Generator, cfg: DatasetConfig) -> np.ndarray:
+    """Uniform direction, radius in ``radius_range``, small off-centre tilt and pan."""
+    phi = rng.uniform(0, 2 * math.pi)
+    theta = math.acos(rng.uniform(-1, 1))
+    r = rng.uniform(*cfg.radius_range)
+    alpha, beta = rng.uniform(-cfg.offset_range, cfg.offset_range, 2)
+    return np.array([phi, theta, r, alpha, beta])
+
+
+def make_sample(objects, index: int, cfg: DatasetConfig) -> dict:
+    """Sample ``index``: deterministic in (seed, index), whatever the worker or shard."""
+    rng = np.random.default_rng([cfg.seed, index])
+    motor = index % len(objects)
+    scanner, truth = object_assets(objects[motor], cfg.sensor, CoverageConfig(cfg.gt_points))
+    for _ in range(50):
+        params = draw_pose(rng, cfg)
+        points = scanner.scan(five_parameter_pose(*params), images=False).points
+        seen = seen_mask(points, truth.points, truth.seen_threshold)
+        if seen.sum() >= cfg.min_seen:
+            break
+    idx = exact_count_indices(len(truth.points), cfg.state_points, rng)
+    cloud = np.concatenate([truth.points[idx], seen[idx, None]], axis=1).astype(np.float32)
+    return {"cloud": cloud, "label": LABEL_BOX.to_unit(params).astype(np.float32),
+            "pose": params.astype(np.float32), "motor": motor,
+            "seen_threshold": truth.seen_threshold, "seen_points": int(seen.sum())}
+
+
+def _write_shard(args: tuple) -> str:
+    out, shard, cfg_dict = args
+    cfg = DatasetConfig(**cfg_dict)
+    path = Path(out) / f"shard_{shard:05d}.npz"
+    if path.exists():
+        return path.name
+    objects = motor_split(cfg.split, cfg.motors, cfg.motor_set)
+    first = shard * cfg.shard_size
+    rows = [make_sample(objects, i, cfg)
+            for i in range(first, min(first + cfg.shard_size, cfg.samples))]
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(
+        tmp, clouds=np.stack([r["cloud"] for r in rows]),
+        labels=np.stack([r["label"] for r in rows]), poses=np.stack([r["pose"] for r in rows]),
+        motors=np.array([r["motor"] for r in rows]),
+        seen_thresholds=np.array([r["seen_threshold"] for r in rows]),
+        sample_ids=np.arange(first, first + len(rows)))
+    os.replace(tmp, path)  # atomic: a shard is either complete or absent
+    return path.name
+
+
+def generate_dataset(out_dir: str | Path, cfg: DatasetConfig, workers: int = 2,
+                     progress: bool = True) -> Path:
+    """Write (or complete) the dataset in ``out_dir``; returns the manifest path."""
+    if cfg.samples < 1 or cfg.motors < 1:
+        raise ValueError("a dataset needs at least one motor and one sample")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = out / "manifest.json"
+    record = {**asdict(cfg), "label_box": {"low": LABEL_BOX.low, "high": LABEL_BOX.high},
+              "label_order": ["phi", "theta", "r", "alpha", "beta"],
+              "skip_rule": f"redraw poses whose scan sees < {cfg.min_seen} ground-truth points",
+              "sensor": cfg.sensor.to_dict(),
+              "motors_used": [o.name for o in motor_split(cfg.split, cfg.motors, cfg.motor_set)]}
+    if manifest.exists():
+        old = json.loads(manifest.read_text())
+        if {k: old.get(k) for k in asdict(cfg)} != json.loads(json.dumps(asdict(cfg))):
+            raise ValueError(f"{out} holds a dataset with other settings; use another folder")
+    manifest.write_text(json.dumps(record, indent=1) + "\n")
+    jobs = [(str(out), s, asdict(cfg)) for s in range(cfg.num_shards)]
+    bar = tqdm(total=len(jobs), desc="dataset shards", unit="shard", disable=not progress)
+    if workers > 1:
+        with get_context("forkserver").Pool(workers) as pool:
+            for _ in pool.imap_unordered(_write_shard, jobs):
+                bar.update(1)
+    else:
+        for job in jobs:
+            _write_shard(job)
+            bar.update(1)
+    bar.close()
+    return manifest
+
+
+def load_dataset(folder: str | Path) -> dict[str, np.ndarray]:
+    """All shards concatenated (clouds, labels, poses, motors, seen_thresholds, sample_ids)."""
+    shards = sorted(Path(folder).glob("shard_*[0-9].npz"))
+    if not shards:
+        raise FileNotFoundError(f"no dataset shards in {folder}")
+    parts = [dict(np.load(s)) for s in shards]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}

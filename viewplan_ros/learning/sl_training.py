@@ -1,0 +1,162 @@
+"""Supervised pose regression (SPEC §6): encoder + MLP head with tanh -> 5 pose parameters.
+
+Huber loss, Adam, learning rate 1e-3 decaying linearly to 0, batch 32, a validation split,
+optional early stopping. A run folder holds ``model.pt`` (weights-only state dict of the
+best validation epoch), ``model.yaml`` (how to rebuild it), ``log.csv`` and ``metrics.json``.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+from torch import nn
+from tqdm import tqdm
+
+from ..core.poses import five_parameter_pose, position_error, rotation_error
+from .encoders import build_encoder, count_parameters
+from .sl_dataset import LABEL_BOX, load_dataset
+
+DEFAULTS = {"epochs": 12, "batch_size": 32, "learning_rate": 1e-3, "val_fraction": 0.1,
+            "patience": 0, "seed": 0, "sizes": "cpu", "head": [256, 128], "huber_delta": 1.0,
+            "torch_threads": 2}
+
+
+class PoseRegressor(nn.Module):
+    """Cloud (B, N, 4) -> pose parameters in [-1, 1]^5; xyz scaled to unit size first."""
+
+    def __init__(self, encoder: str, sizes="cpu", head=(256, 128), in_channels: int = 4,
+                 xyz_scale: float = 10.0) -> None:
+        super().__init__()
+        scale = torch.ones(in_channels)
+        scale[:3] = xyz_scale
+        self.register_buffer("scale", scale, persistent=False)
+        self.encoder = build_encoder(encoder, in_channels, sizes)
+        layers, width = [], self.encoder.out_features
+        for h in head:
+            layers += [nn.Linear(width, h), nn.ReLU()]
+            width = h
+        layers += [nn.Linear(width, 5), nn.Tanh()]
+        self.head = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.encoder(x * self.scale))
+
+
+def pose_errors(pred_unit: np.ndarray, true_unit: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sample e_t [m] and e_ξ [rad] between predicted and true 5-parameter poses."""
+    e_t, e_r = [], []
+    for p, t in zip(label_params(pred_unit), label_params(true_unit)):
+        a, b = five_parameter_pose(*p), five_parameter_pose(*t)
+        e_t.append(position_error(a, b))
+        e_r.append(rotation_error(a, b))
+    return np.array(e_t), np.array(e_r)
+
+
+def label_params(unit: np.ndarray) -> np.ndarray:
+    return np.stack([LABEL_BOX.to_params(u) for u in np.atleast_2d(unit)])
+
+
+def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: dict | None = None,
+             progress: bool = True) -> dict:
+    """Train one regressor; returns the metrics (also written to metrics.json)."""
+    cfg = {**DEFAULTS, **(config or {})}
+    torch.manual_seed(int(cfg["seed"]))
+    torch.set_num_threads(int(cfg["torch_threads"]))
+    run = Path(run_dir)
+    run.mkdir(parents=True, exist_ok=True)
+    data = load_dataset(data_dir)
+    x = torch.from_numpy(data["clouds"])
+    y = torch.from_numpy(data["labels"])
+    rng = np.random.default_rng(int(cfg["seed"]))
+    perm = rng.permutation(len(x))
+    n_val = max(1, int(len(x) * float(cfg["val_fraction"])))
+    val_idx, train_idx = perm[:n_val], perm[n_val:]
+    model = PoseRegressor(encoder, cfg["sizes"], tuple(cfg["head"]))
+    optimiser = torch.optim.Adam(model.parameters(), lr=float(cfg["learning_rate"]))
+    batches = int(np.ceil(len(train_idx) / int(cfg["batch_size"])))
+    total = batches * int(cfg["epochs"])
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimiser, lambda s: max(0.0, 1 - s / total))
+    loss_fn = nn.HuberLoss(delta=float(cfg["huber_delta"]))
+    best, best_epoch, stale = float("inf"), -1, 0
+    start = time.perf_counter()
+    log = (run / "log.csv").open("w", newline="")
+    writer = csv.writer(log)
+    writer.writerow(["epoch", "train_loss", "val_loss", "seconds"])
+    bar = tqdm(total=total, desc=f"train-sl {encoder}", unit="batch", disable=not progress)
+    for epoch in range(int(cfg["epochs"])):
+        model.train()
+        order = rng.permutation(train_idx)
+        losses = []
+        for b in range(batches):
+            idx = order[b * int(cfg["batch_size"]):(b + 1) * int(cfg["batch_size"])]
+            loss = loss_fn(model(x[idx]), y[idx])
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            scheduler.step()
+            losses.append(loss.item())
+            bar.update(1)
+        val_loss = _evaluate_loss(model, x[val_idx], y[val_idx], loss_fn)
+        writer.writerow([epoch, np.mean(losses), val_loss, round(time.perf_counter() - start, 1)])
+        log.flush()
+        bar.set_postfix(train=f"{np.mean(losses):.4f}", val=f"{val_loss:.4f}")
+        if val_loss < best:
+            best, best_epoch, stale = val_loss, epoch, 0
+            torch.save(model.state_dict(), run / "model.pt")
+        else:
+            stale += 1
+            if int(cfg["patience"]) and stale >= int(cfg["patience"]):
+                break
+    bar.close()
+    log.close()
+    seconds = time.perf_counter() - start
+    model.load_state_dict(torch.load(run / "model.pt", weights_only=True))
+    pred = predict(model, x[val_idx])
+    e_t, e_r = pose_errors(pred, y[val_idx].numpy())
+    meta = {"encoder": encoder, "sizes": cfg["sizes"], "head": list(cfg["head"]),
+            "in_channels": 4, "state_points": int(x.shape[1])}
+    (run / "model.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    metrics = {"encoder": encoder, "parameters": count_parameters(model),
+               "train_seconds": round(seconds, 1), "best_epoch": best_epoch,
+               "val_loss": round(best, 5), "val_samples": int(n_val),
+               "val_position_error_m": round(float(e_t.mean()), 4),
+               "val_rotation_error_rad": round(float(e_r.mean()), 4)}
+    (run / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
+    return metrics
+
+
+def _evaluate_loss(model: nn.Module, x: torch.Tensor, y: torch.Tensor, loss_fn) -> float:
+    return float(loss_fn(torch.from_numpy(predict(model, x)), y))
+
+
+def predict(model: nn.Module, x: torch.Tensor, batch: int = 64) -> np.ndarray:
+    model.eval()
+    with torch.no_grad():
+        return torch.cat([model(x[i:i + batch]) for i in range(0, len(x), batch)]).numpy()
+
+
+def load_regressor(path: str | Path) -> tuple[PoseRegressor, dict]:
+    """Weights-only load; a missing, corrupt or mismatched file is a clear error."""
+    from .policy_io import CheckpointError
+
+    file = Path(path)
+    if file.is_dir():
+        file = file / "model.pt"
+    meta_file = file.with_suffix(".yaml")
+    if not file.is_file() or not meta_file.is_file():
+        raise CheckpointError(f"SL checkpoint not found: {file} (+ {meta_file.name})")
+    meta = yaml.safe_load(meta_file.read_text())
+    model = PoseRegressor(meta["encoder"], meta.get("sizes", "cpu"), tuple(meta["head"]),
+                          int(meta.get("in_channels", 4)))
+    try:
+        model.load_state_dict(torch.load(file, map_location="cpu", weights_only=True))
+    except Exception as exc:
+        raise CheckpointError(f"SL checkpoint {file} is corrupt or does not match "
+                              f"{meta_file.name}: {str(exc).splitlines()[0]}") from exc
+    model.eval()
+    return model, meta
