@@ -194,3 +194,36 @@ def test_evaluate_command_json_shape() -> None:
                 "rows"} <= set(r)
         assert len(r["rows"]) == 2 and len(r["mean_coverage_per_view"]) == 10
         assert r["objects"] == ["motor_0_0000"]
+
+
+# -- the planner node serving a checkpoint -----------------------------------------------------
+from test_nodes_inprocess import (  # noqa: E402  (fixtures and helpers of the node tests)
+    FAST_TRACKER, _capture_into_tracker, make_graph, sphere_path,
+)
+from viewplan_ros.nodes import interfaces as ifc  # noqa: E402
+from viewplan_ros.nodes.conversions import msg_to_pose  # noqa: E402
+from viewplan_ros.nodes.planner_node import PlannerNode  # noqa: E402
+from viewplan_ros.nodes.tracker_node import TrackerNode  # noqa: E402
+
+assert make_graph and sphere_path  # imported for pytest's fixture lookup
+
+
+def test_planner_serves_an_rl_checkpoint_through_next_view(make_graph, sphere_path, trained
+                                                           ) -> None:
+    checkpoint = str(trained / "final" / "policy.pt")
+    graph = make_graph({"mesh": sphere_path, "policy": "rl", "checkpoint": checkpoint,
+                        **FAST_TRACKER}, TrackerNode, PlannerNode)
+    _capture_into_tracker(graph, sphere_path)
+    plan = graph.next_view()
+    assert plan.header.frame_id == ifc.WORLD_FRAME and len(plan.poses) == 1
+    pose = msg_to_pose(plan.poses[0].pose)
+    expected = RLPolicy(checkpoint)
+    assert np.all(np.isfinite(pose.position)) and np.linalg.norm(pose.position) <= 1.0 + 1e-6
+    assert expected.max_radius == 1.0
+
+
+def test_planner_reports_a_missing_checkpoint(make_graph, tmp_path) -> None:
+    graph = make_graph({"policy": "rl", "checkpoint": str(tmp_path / "nope.pt")}, PlannerNode)
+    plan = graph.next_view()
+    assert not plan.poses and plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX)
+    assert "nope.pt" in plan.header.frame_id

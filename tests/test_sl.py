@@ -71,7 +71,7 @@ def test_pose_metric_known_answers() -> None:
 
 
 def test_tiny_training_beats_predicting_the_mean(dataset, tmp_path) -> None:
-    metrics = train_sl(dataset, "pcn", tmp_path, {"epochs": 15, "val_fraction": 0.2,
+    metrics = train_sl(dataset, "pcn", tmp_path, {"epochs": 80, "val_fraction": 0.1,
                                                   "torch_threads": 1}, progress=False)
     model, _ = load_regressor(tmp_path / "model.pt")
     data = load_dataset(dataset)

@@ -214,8 +214,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     results = []
     for name in policies:
         bar = None if args.json else tqdm(total=args.episodes, desc=name, unit="episode")
+        checkpoint = args.checkpoint_sl if name == "sl" else args.checkpoint
         result = evaluate_policy(name, objects, config, args.episodes, seed=args.seed,
-                                 checkpoint=args.checkpoint,
+                                 checkpoint=checkpoint, stochastic=args.stochastic,
                                  progress=(lambda k, n: bar.update(1)) if bar else None)
         if bar:
             bar.close()
@@ -387,8 +388,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--task", choices=("coverage", "roi"), default="coverage")
     ev.add_argument("--policy", action="append", help="random, greedy, heuristic, rl or sl "
                     "(repeat for several; default rl)")
-    ev.add_argument("--checkpoint", default=None,
-                    help="rl: policy.pt, sl: model.pt (default: the shipped ones)")
+    ev.add_argument("--checkpoint", default=None, help="rl: policy.pt (default: shipped)")
+    ev.add_argument("--checkpoint-sl", default=None, help="sl: model.pt (default: shipped)")
+    ev.add_argument("--stochastic", action="store_true",
+                    help="rl: sample actions from the policy (default: as the checkpoint says)")
     ev.add_argument("--motors", type=int, default=10, help="generated motors of --split")
     ev.add_argument("--split", choices=("train", "val", "test"), default="test")
     ev.add_argument("--motor-set", type=int, default=0, help="seed of the motor set")

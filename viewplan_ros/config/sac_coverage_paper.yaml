@@ -14,6 +14,6 @@ sac:
   tau: 0.01
   gamma: 0.9
   learning_starts: 10000
-  use_sde: true
+  use_sde: true                   # public code
   ent_coef: auto_0.1
   optimize_memory_usage: true

@@ -1,19 +1,20 @@
 # CPU default: SAC on the overall inspection with the V2 state, sized to train here (about
-# 7 steps/s on 2 cores). Paper and public-code settings: sac_coverage_paper.yaml.
+# 8 steps/s on 2 cores with 256 state points). Paper and public-code settings: sac_coverage_paper.yaml.
 algo: sac
 seed: 0
-task: {task: coverage, state: v2, state_points: 512, gt_points: 8192}
+task: {task: coverage, state: v2, state_points: 256, gt_points: 8192}
 motors: {set_seed: 0, train: 70, val: 5}
 meshes: []
 n_envs: 2
-total_timesteps: 10000
+total_timesteps: 8000
 torch_threads: 2
 encoder:
   name: pointnet
   sizes: {mlp1: [32], mlp2: [64, 128], tnet_mlp: [32, 64], tnet_head: [64]}
 bf16: true
 net_arch: [256, 256]
-share_features_extractor: true
+share_features_extractor: false   # shared: only the actor loss trains the encoder, and the
+                                  # deterministic policy came out state-independent
 checkpoint_every: 1000
 save_replay_buffer: true
 eval: {every: 1000, episodes: 15}
@@ -23,8 +24,8 @@ sac:
   batch_size: 64
   tau: 0.01
   gamma: 0.9
-  learning_starts: 500
-  use_sde: true
+  learning_starts: 1000
+  use_sde: false        # public code: gSDE; with SB3's log_std_init = -3 it barely explores
   ent_coef: auto_0.1
   train_freq: 1
   gradient_steps: 1

@@ -22,7 +22,8 @@ from .objects import ObjectSpec
 EVAL_POLICIES = BASELINE_POLICIES + ("rl", "sl")
 
 
-def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed: int):
+def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed: int,
+                    stochastic: bool = False):
     """``obs -> action`` for a policy name; baselines read what they need from the env."""
     if name == "sl":
         from .sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
@@ -41,7 +42,8 @@ def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed:
     if name == "rl":
         from .policy_io import DEFAULT_CHECKPOINTS, RLPolicy
 
-        policy = RLPolicy(checkpoint or DEFAULT_CHECKPOINTS[env.config.task], seed=seed)
+        policy = RLPolicy(checkpoint or DEFAULT_CHECKPOINTS[env.config.task], seed=seed,
+                          deterministic=False if stochastic else None)
         return policy.action
     if name not in BASELINE_POLICIES:
         raise ValueError(f"unknown policy {name!r}; choose one of {EVAL_POLICIES}")
@@ -60,11 +62,12 @@ def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed:
 
 
 def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, episodes: int,
-                    seed: int = 0, checkpoint: str | None = None, progress=None) -> dict:
+                    seed: int = 0, checkpoint: str | None = None, progress=None,
+                    stochastic: bool = False) -> dict:
     """Run ``episodes`` episodes (objects in turn) and summarise them."""
     env = InspectionEnv(objects, config)
     env.reset(seed=seed)
-    act = policy_function(name, env, checkpoint, seed)
+    act = policy_function(name, env, checkpoint, seed, stochastic)
     budget = config.reward.max_views
     rows = []
     start = time.perf_counter()
@@ -98,7 +101,8 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                        for i in range(budget)] for r in rows])
     successes = [r["views"] for r in rows if r["success"]]
     return {
-        "policy": name,
+        "policy": name + ("-sampled" if name == "rl" and not act.__self__.deterministic
+                          else "") if name == "rl" else name,
         "checkpoint": checkpoint,
         "task": config.task,
         "state": config.state,

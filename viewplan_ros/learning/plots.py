@@ -18,7 +18,7 @@ def plot_evaluations(files: list[Path], out: Path) -> Path:
     for file in files:
         data = json.loads(Path(file).read_text())
         for r in data.get("results", [data]):
-            label = r["policy"] + (f" ({r['state']})" if r.get("policy") == "rl" else "")
+            label = r["policy"] + (f" ({r['state']})" if r["policy"].startswith("rl") else "")
             results.append((label, r))
     if not results:
         raise ValueError("no evaluation results in the given files")

@@ -83,15 +83,22 @@ class RLPolicy(Policy):
 
     name = "rl"
 
-    def __init__(self, checkpoint: str | Path, seed: int = 0) -> None:
+    def __init__(self, checkpoint: str | Path, seed: int = 0,
+                 deterministic: bool | None = None) -> None:
+        """``deterministic``: take the mean action (True) or sample from the policy's
+        distribution as in training (False); None: what the checkpoint's ``policy.yaml``
+        says (``deterministic:``, chosen by validation when it was shipped; default True)."""
+        torch.manual_seed(seed)
         self.policy, self.meta = load_policy(checkpoint)
+        self.deterministic = (bool(self.meta.get("deterministic", True)) if deterministic is None
+                              else deterministic)
         self.shape = tuple(self.meta["observation_shape"])
         task = self.meta.get("task", {})
         self.max_radius = 0.5 if task.get("task") == "roi" else 1.0
         self.rng = np.random.default_rng(seed)
 
     def action(self, state: np.ndarray) -> np.ndarray:
-        """Deterministic action for a state, resampled to the trained point count."""
+        """Action for a state, resampled to the trained point count."""
         state = np.asarray(state, dtype=np.float32)
         if state.ndim != 2 or state.shape[1] != self.shape[1]:
             raise ValueError(f"rl policy expects a state of {self.shape[1]} columns "
@@ -100,7 +107,8 @@ class RLPolicy(Policy):
             state = state[exact_count_indices(len(state), self.shape[0],
                                               np.random.default_rng(0))]
         with torch.no_grad():
-            action, _ = self.policy.predict(np.clip(state, -2, 2), deterministic=True)
+            action, _ = self.policy.predict(np.clip(state, -2, 2),
+                                            deterministic=self.deterministic)
         return np.asarray(action, dtype=np.float64)
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:

@@ -18,7 +18,7 @@ from ..core.policies import PlanningRequest, Policy
 from ..core.poses import CameraPose, five_parameter_pose
 from ..core.trajectory import order_views
 from .sl_dataset import LABEL_BOX
-from .sl_training import load_regressor
+from .sl_training import load_regressor, predict
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
 DEFAULT_SL_CHECKPOINT = CHECKPOINT_DIR / "sl_pcn" / "model.pt"
@@ -40,8 +40,7 @@ class SLPolicy(Policy):
         if roi_mask.any() and not roi_mask[idx].any():  # keep the target in the input
             idx[: min(roi_mask.sum(), self.points)] = np.flatnonzero(roi_mask)[: self.points]
         x = np.concatenate([cloud_xyz[idx], roi_mask[idx, None]], axis=1).astype(np.float32)
-        with torch.no_grad():
-            unit = self.model(torch.from_numpy(x)[None])[0].numpy().astype(np.float64)
+        unit = predict(self.model, torch.from_numpy(x)[None])[0].astype(np.float64)
         return five_parameter_pose(*LABEL_BOX.to_params(unit))
 
     def plan_rois(self, cloud_xyz: np.ndarray, roi_masks: list[np.ndarray],

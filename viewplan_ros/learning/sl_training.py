@@ -21,17 +21,39 @@ from ..core.poses import five_parameter_pose, position_error, rotation_error
 from .encoders import build_encoder, count_parameters
 from .sl_dataset import LABEL_BOX, load_dataset
 
-DEFAULTS = {"epochs": 12, "batch_size": 32, "learning_rate": 1e-3, "val_fraction": 0.1,
+DEFAULTS = {"phi_encoding": "sincos", "points": 0, "bf16": False, "epochs": 12, "batch_size": 32, "learning_rate": 1e-3, "val_fraction": 0.1,
             "patience": 0, "seed": 0, "sizes": "cpu", "head": [256, 128], "huber_delta": 1.0,
             "torch_threads": 2}
 
 
+def encode_labels(unit: np.ndarray, phi_encoding: str) -> np.ndarray:
+    """Network targets from [-1, 1]^5 labels. ``sincos`` replaces the azimuth by (cos φ, sin φ):
+    the linear label jumps from -1 to 1 where φ wraps at 0 = 2π, so a regression to the
+    mean there points the camera at the opposite side of the object."""
+    if phi_encoding == "linear":
+        return unit
+    phi = (unit[:, :1] + 1.0) * np.pi
+    return np.concatenate([np.cos(phi), np.sin(phi), unit[:, 1:]], axis=1).astype(np.float32)
+
+
+def decode_outputs(out: np.ndarray, phi_encoding: str) -> np.ndarray:
+    """Network outputs back to [-1, 1]^5 labels."""
+    if phi_encoding == "linear":
+        return out
+    phi = np.mod(np.arctan2(out[:, 1:2], out[:, :1]), 2 * np.pi)
+    return np.concatenate([phi / np.pi - 1.0, out[:, 2:]], axis=1).astype(np.float32)
+
+
 class PoseRegressor(nn.Module):
-    """Cloud (B, N, 4) -> pose parameters in [-1, 1]^5; xyz scaled to unit size first."""
+    """Cloud (B, N, 4) -> pose outputs in [-1, 1] (5, or 6 with the sin/cos azimuth); xyz
+    scaled to unit size first."""
 
     def __init__(self, encoder: str, sizes="cpu", head=(256, 128), in_channels: int = 4,
-                 xyz_scale: float = 10.0) -> None:
+                 xyz_scale: float = 10.0, phi_encoding: str = "sincos") -> None:
         super().__init__()
+        if phi_encoding not in ("sincos", "linear"):
+            raise ValueError(f"phi_encoding must be 'sincos' or 'linear', got {phi_encoding!r}")
+        self.phi_encoding = phi_encoding
         scale = torch.ones(in_channels)
         scale[:3] = xyz_scale
         self.register_buffer("scale", scale, persistent=False)
@@ -40,7 +62,7 @@ class PoseRegressor(nn.Module):
         for h in head:
             layers += [nn.Linear(width, h), nn.ReLU()]
             width = h
-        layers += [nn.Linear(width, 5), nn.Tanh()]
+        layers += [nn.Linear(width, 6 if phi_encoding == "sincos" else 5), nn.Tanh()]
         self.head = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -71,12 +93,15 @@ def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: di
     run.mkdir(parents=True, exist_ok=True)
     data = load_dataset(data_dir)
     x = torch.from_numpy(data["clouds"])
-    y = torch.from_numpy(data["labels"])
+    y = torch.from_numpy(encode_labels(data["labels"], cfg["phi_encoding"]))
     rng = np.random.default_rng(int(cfg["seed"]))
+    if 0 < int(cfg["points"]) < x.shape[1]:  # a random subset of each cloud: unbiased, faster
+        x = x[:, np.sort(rng.permutation(x.shape[1])[:int(cfg["points"])])]
     perm = rng.permutation(len(x))
     n_val = max(1, int(len(x) * float(cfg["val_fraction"])))
     val_idx, train_idx = perm[:n_val], perm[n_val:]
-    model = PoseRegressor(encoder, cfg["sizes"], tuple(cfg["head"]))
+    model = PoseRegressor(encoder, cfg["sizes"], tuple(cfg["head"]),
+                          phi_encoding=cfg["phi_encoding"])
     optimiser = torch.optim.Adam(model.parameters(), lr=float(cfg["learning_rate"]))
     batches = int(np.ceil(len(train_idx) / int(cfg["batch_size"])))
     total = batches * int(cfg["epochs"])
@@ -94,7 +119,9 @@ def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: di
         losses = []
         for b in range(batches):
             idx = order[b * int(cfg["batch_size"]):(b + 1) * int(cfg["batch_size"])]
-            loss = loss_fn(model(x[idx]), y[idx])
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bool(cfg["bf16"])):
+                out = model(x[idx])
+            loss = loss_fn(out.float(), y[idx])
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -117,9 +144,10 @@ def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: di
     seconds = time.perf_counter() - start
     model.load_state_dict(torch.load(run / "model.pt", weights_only=True))
     pred = predict(model, x[val_idx])
-    e_t, e_r = pose_errors(pred, y[val_idx].numpy())
+    e_t, e_r = pose_errors(pred, data["labels"][val_idx])
     meta = {"encoder": encoder, "sizes": cfg["sizes"], "head": list(cfg["head"]),
-            "in_channels": 4, "state_points": int(x.shape[1])}
+            "in_channels": 4, "state_points": int(x.shape[1]),
+            "phi_encoding": cfg["phi_encoding"]}
     (run / "model.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     metrics = {"encoder": encoder, "parameters": count_parameters(model),
                "train_seconds": round(seconds, 1), "best_epoch": best_epoch,
@@ -131,13 +159,18 @@ def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: di
 
 
 def _evaluate_loss(model: nn.Module, x: torch.Tensor, y: torch.Tensor, loss_fn) -> float:
-    return float(loss_fn(torch.from_numpy(predict(model, x)), y))
+    return float(loss_fn(torch.from_numpy(raw_outputs(model, x)), y))
 
 
-def predict(model: nn.Module, x: torch.Tensor, batch: int = 64) -> np.ndarray:
+def raw_outputs(model: nn.Module, x: torch.Tensor, batch: int = 64) -> np.ndarray:
     model.eval()
     with torch.no_grad():
         return torch.cat([model(x[i:i + batch]) for i in range(0, len(x), batch)]).numpy()
+
+
+def predict(model: "PoseRegressor", x: torch.Tensor, batch: int = 64) -> np.ndarray:
+    """[-1, 1]^5 pose labels predicted for clouds (B, N, 4)."""
+    return decode_outputs(raw_outputs(model, x, batch), model.phi_encoding)
 
 
 def load_regressor(path: str | Path) -> tuple[PoseRegressor, dict]:
@@ -152,7 +185,8 @@ def load_regressor(path: str | Path) -> tuple[PoseRegressor, dict]:
         raise CheckpointError(f"SL checkpoint not found: {file} (+ {meta_file.name})")
     meta = yaml.safe_load(meta_file.read_text())
     model = PoseRegressor(meta["encoder"], meta.get("sizes", "cpu"), tuple(meta["head"]),
-                          int(meta.get("in_channels", 4)))
+                          int(meta.get("in_channels", 4)),
+                          phi_encoding=meta.get("phi_encoding", "linear"))
     try:
         model.load_state_dict(torch.load(file, map_location="cpu", weights_only=True))
     except Exception as exc:

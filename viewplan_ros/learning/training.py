@@ -175,7 +175,7 @@ class ValidationCallback(BaseCallback):
         super().__init__()
         self.env, self.run_dir, self.every, self.episodes = env, run_dir, every, episodes
         self.export = export
-        self.best = (-1.0, -1e9)
+        self.best = (-1.0, -1e9, -1.0)
         self.next_at = every
 
     def _on_step(self) -> bool:
@@ -197,7 +197,7 @@ class ValidationCallback(BaseCallback):
             if new:
                 writer.writerow(["timesteps", "success_rate", "mean_views", "final_coverage"])
             writer.writerow([self.model.num_timesteps, success, views, coverage])
-        score = (success, -views)
+        score = (success, -views, coverage)
         if score > self.best:
             self.best = score
             self.export(self.model, self.run_dir / "best")

@@ -46,6 +46,8 @@ class PlannerNode(Node):
         declare(self, "checkpoint", "", "rl: policy.pt to serve (empty: the shipped one for "
                 "the task)")
         declare(self, "task", "coverage", "rl: which shipped policy by default (coverage, roi)")
+        declare(self, "action_mode", "checkpoint", "rl: 'mean' action, 'sample' from the policy, "
+                "or as the checkpoint's policy.yaml says ('checkpoint')")
         declare(self, "target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once reached")
         declare(self, "max_views", 10, "view budget, the initial view included")
         declare(self, "max_radius", 1.0, "largest view radius R around the object centre [m]")
@@ -98,7 +100,11 @@ class PlannerNode(Node):
             from ..learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy
 
             checkpoint = get("checkpoint") or str(DEFAULT_CHECKPOINTS.get(get("task"), ""))
-            policy = RLPolicy(checkpoint, seed=int(get("seed")))
+            mode = get("action_mode")
+            if mode not in ("checkpoint", "mean", "sample"):
+                raise ValueError(f"unknown action_mode {mode!r}; use checkpoint, mean or sample")
+            policy = RLPolicy(checkpoint, seed=int(get("seed")),
+                              deterministic={"mean": True, "sample": False}.get(mode))
             with self._policy_lock:
                 self.policy, self.policy_error = policy, ""
             self.get_logger().info(f"policy rl ready ({checkpoint})")
@@ -116,7 +122,8 @@ class PlannerNode(Node):
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params}
-        if not ({"policy", "checkpoint", "task", "mesh", "motor_seed", "target_size", "seed"}
+        if not ({"policy", "checkpoint", "task", "action_mode", "mesh", "motor_seed",
+                 "target_size", "seed"}
                 & set(changes)):
             return SetParametersResult(successful=True)
         try:

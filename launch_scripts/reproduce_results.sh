@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# Remake the shipped policies and their evaluation reports (hours on 2 CPU cores; minutes
+# on a GPU with --device cuda). Each step can also be run alone; see README "Shipped
+# policies". Outputs: runs/ (training), viewplan_ros/checkpoints/ (what ships).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+bash launch_scripts/setup.sh
+source launch_scripts/env.sh
+CK=viewplan_ros/checkpoints
+REP=$CK/reports
+STEP="${1:-all}"
+
+ship() {  # ship RUN NAME: the best-on-validation policy of a run
+  mkdir -p "$CK/$2"
+  cp "runs/$1/best/policy.pt" "runs/$1/best/policy.yaml" "$CK/$2/"
+  cp "runs/$1/config.yaml" "$CK/$2/config.yaml"
+  cp "runs/$1/eval.csv" "$CK/$2/validation.csv"
+}
+
+if [[ $STEP == all || $STEP == train ]]; then
+  viewplan train --config sac_coverage_v2.yaml --run-dir runs/sac_coverage_v2
+  viewplan train --config sac_coverage_v1.yaml --run-dir runs/sac_coverage_v1 --timesteps 4000
+  viewplan train --config sac_roi.yaml --run-dir runs/sac_roi --timesteps 6000
+  ship sac_coverage_v2 sac_coverage_v2
+  ship sac_coverage_v1 sac_coverage_v1
+  ship sac_roi sac_roi
+fi
+
+if [[ $STEP == all || $STEP == sl ]]; then
+  viewplan dataset --motors 30 --samples 4000 --out datasets/sl_train
+  viewplan dataset --split test --motors 10 --samples 500 --seed 1 --out datasets/sl_test
+  viewplan sl-report --data datasets/sl_train --test-data datasets/sl_test --out runs/sl_report --epochs 12
+  mkdir -p "$REP" "$CK/sl_pointnet" "$CK/sl_pcn"
+  cp runs/sl_report/report.md runs/sl_report/report.json "$REP/"
+  mv "$REP/report.md" "$REP/sl_table.md"; mv "$REP/report.json" "$REP/sl_table.json"
+  cp runs/sl_report/pointnet_run0/model.* "$CK/sl_pointnet/"
+  cp runs/sl_report/pcn_run0/model.* "$CK/sl_pcn/"
+fi
+
+if [[ $STEP == all || $STEP == evaluate ]]; then
+  mkdir -p "$REP"
+  viewplan evaluate --task coverage --policy rl --policy greedy --policy heuristic \
+    --policy random --motors 20 --episodes 20 --out "$REP/coverage_v2.json"
+  viewplan evaluate --task coverage --state v1 --policy rl \
+    --checkpoint "$CK/sac_coverage_v1/policy.pt" --motors 20 --episodes 20 \
+    --out "$REP/coverage_v1.json"
+  viewplan evaluate --task coverage --policy rl --policy greedy --policy heuristic \
+    --motors 0 --mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
+    --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl --episodes 8 \
+    --out "$REP/coverage_real_meshes.json"
+  for n in 1 2 3; do
+    viewplan evaluate --task roi --n-rois $n --roi-points 150 --policy rl --policy sl \
+      --checkpoint-sl "$CK/sl_pointnet/model.pt" --policy greedy --policy heuristic \
+      --motors 20 --episodes 20 --out "$REP/roi_n${n}_150.json"
+  done
+  for m in 50 250; do
+    viewplan evaluate --task roi --n-rois 1 --roi-points $m --policy rl --policy sl \
+      --checkpoint-sl "$CK/sl_pointnet/model.pt" --motors 20 --episodes 20 \
+      --out "$REP/roi_n1_${m}.json"
+  done
+  viewplan plot --evals "$REP/coverage_v2.json" "$REP/coverage_v1.json" --out "$REP/coverage.png"
+  viewplan plot --evals "$REP/roi_n1_150.json" --out "$REP/roi_n1.png"
+  viewplan plot --evals "$REP/roi_n3_150.json" --out "$REP/roi_n3.png"
+fi
