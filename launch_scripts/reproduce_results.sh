@@ -11,11 +11,13 @@ CK=viewplan_ros/checkpoints
 REP=$CK/reports
 STEP="${1:-all}"
 
-ship() {  # ship RUN NAME: the best-on-validation policy of a run
+ship() {  # ship RUN NAME: a run's final policy, served with sampled actions (see README)
   mkdir -p "$CK/$2"
-  cp "runs/$1/best/policy.pt" "runs/$1/best/policy.yaml" "$CK/$2/"
+  cp "runs/$1/final/policy.pt" "runs/$1/final/policy.yaml" "$CK/$2/"
   cp "runs/$1/config.yaml" "$CK/$2/config.yaml"
   cp "runs/$1/eval.csv" "$CK/$2/validation.csv"
+  cp "runs/$1/training.json" "$CK/$2/training.json"
+  echo "deterministic: false  # chosen on validation: sampled actions reach the target, the mean action does not" >> "$CK/$2/policy.yaml"
 }
 
 if [[ $STEP == all || $STEP == train ]]; then

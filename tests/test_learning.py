@@ -193,7 +193,8 @@ def test_evaluate_command_json_shape() -> None:
         assert {"success_rate", "mean_views", "median_views", "mean_coverage_per_view",
                 "rows"} <= set(r)
         assert len(r["rows"]) == 2 and len(r["mean_coverage_per_view"]) == 10
-        assert r["objects"] == ["motor_0_0000"]
+        index = int(r["objects"][0].rsplit("_", 1)[1])
+        assert len(r["objects"]) == 1 and split_of(index) == "test"  # never a training motor
 
 
 # -- the planner node serving a checkpoint -----------------------------------------------------

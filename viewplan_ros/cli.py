@@ -216,7 +216,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         bar = None if args.json else tqdm(total=args.episodes, desc=name, unit="episode")
         checkpoint = args.checkpoint_sl if name == "sl" else args.checkpoint
         result = evaluate_policy(name, objects, config, args.episodes, seed=args.seed,
-                                 checkpoint=checkpoint, stochastic=args.stochastic,
+                                 checkpoint=checkpoint,
+                                 stochastic=True if args.stochastic else (
+                                     False if args.mean_action else None),
                                  progress=(lambda k, n: bar.update(1)) if bar else None)
         if bar:
             bar.close()
@@ -390,8 +392,11 @@ def build_parser() -> argparse.ArgumentParser:
                     "(repeat for several; default rl)")
     ev.add_argument("--checkpoint", default=None, help="rl: policy.pt (default: shipped)")
     ev.add_argument("--checkpoint-sl", default=None, help="sl: model.pt (default: shipped)")
-    ev.add_argument("--stochastic", action="store_true",
-                    help="rl: sample actions from the policy (default: as the checkpoint says)")
+    mode = ev.add_mutually_exclusive_group()
+    mode.add_argument("--stochastic", action="store_true",
+                      help="rl: sample actions from the policy (default: as the checkpoint says)")
+    mode.add_argument("--mean-action", action="store_true",
+                      help="rl: take the policy's mean action (default: as the checkpoint says)")
     ev.add_argument("--motors", type=int, default=10, help="generated motors of --split")
     ev.add_argument("--split", choices=("train", "val", "test"), default="test")
     ev.add_argument("--motor-set", type=int, default=0, help="seed of the motor set")

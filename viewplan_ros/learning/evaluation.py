@@ -23,7 +23,7 @@ EVAL_POLICIES = BASELINE_POLICIES + ("rl", "sl")
 
 
 def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed: int,
-                    stochastic: bool = False):
+                    stochastic: bool | None = None):
     """``obs -> action`` for a policy name; baselines read what they need from the env."""
     if name == "sl":
         from .sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
@@ -43,7 +43,7 @@ def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed:
         from .policy_io import DEFAULT_CHECKPOINTS, RLPolicy
 
         policy = RLPolicy(checkpoint or DEFAULT_CHECKPOINTS[env.config.task], seed=seed,
-                          deterministic=False if stochastic else None)
+                          deterministic=None if stochastic is None else not stochastic)
         return policy.action
     if name not in BASELINE_POLICIES:
         raise ValueError(f"unknown policy {name!r}; choose one of {EVAL_POLICIES}")
@@ -63,8 +63,11 @@ def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed:
 
 def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, episodes: int,
                     seed: int = 0, checkpoint: str | None = None, progress=None,
-                    stochastic: bool = False) -> dict:
-    """Run ``episodes`` episodes (objects in turn) and summarise them."""
+                    stochastic: bool | None = None) -> dict:
+    """Run ``episodes`` episodes (objects in turn) and summarise them.
+
+    ``stochastic`` (rl only): sample (True), mean action (False), as the checkpoint says (None).
+    """
     env = InspectionEnv(objects, config)
     env.reset(seed=seed)
     act = policy_function(name, env, checkpoint, seed, stochastic)
@@ -101,8 +104,8 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                        for i in range(budget)] for r in rows])
     successes = [r["views"] for r in rows if r["success"]]
     return {
-        "policy": name + ("-sampled" if name == "rl" and not act.__self__.deterministic
-                          else "") if name == "rl" else name,
+        "policy": (name + ("-mean" if act.__self__.deterministic else "-sampled")
+                   if name == "rl" else name),
         "checkpoint": checkpoint,
         "task": config.task,
         "state": config.state,

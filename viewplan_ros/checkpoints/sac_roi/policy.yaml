@@ -1,0 +1,35 @@
+algo: sac
+observation_shape:
+- 256
+- 4
+task:
+  task: roi
+  state: v2
+  state_points: 256
+  gt_points: 1024
+  roi_points: 150
+  roi_counts:
+  - 1
+  - 2
+  - 3
+encoder:
+  name: pointnet
+  sizes:
+    mlp1:
+    - 32
+    mlp2:
+    - 64
+    - 128
+    tnet_mlp:
+    - 32
+    - 64
+    tnet_head:
+    - 64
+bf16: true
+net_arch:
+- 256
+- 256
+share_features_extractor: false
+use_sde: false
+timesteps: 6000
+deterministic: false  # chosen on validation: sampled actions reach the target, the mean action does not
