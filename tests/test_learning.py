@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
+import gymnasium as gym
 from gymnasium.utils.env_checker import check_env
 
 from viewplan_ros.core.coverage import CoverageConfig
@@ -19,6 +20,7 @@ from viewplan_ros.learning.encoders import (
     ENCODERS, ball_query, build_encoder, count_parameters, farthest_point_sampling,
 )
 from viewplan_ros.learning.envs import InspectionEnv
+from viewplan_ros.learning.extractors import PointCloudExtractor, summarise_unseen
 from viewplan_ros.learning.evaluation import evaluate_policy
 from viewplan_ros.learning.objects import ObjectSpec, motor_split, split_of
 from viewplan_ros.learning.policy_io import CheckpointError, RLPolicy, load_policy
@@ -116,6 +118,19 @@ def test_farthest_point_sampling_and_ball_query() -> None:
     assert set(groups[0, 0].tolist()) == {0, 2}  # padded with the nearest point
 
 
+def test_unseen_summary_known_answer_and_v1_refusal() -> None:
+    """Centroid and direction of the d = -1 points, seen centroid, unseen fraction."""
+    state = torch.tensor([[[0.1, 0, 0, -1], [0.3, 0, 0, -1], [0, 0.2, 0, 1], [0, 0, 0, 0]]])
+    torch.testing.assert_close(summarise_unseen(state), torch.tensor(
+        [[0.2, 0, 0, 1, 0, 0, 0, 0.2, 0, 0.5]]))
+    assert torch.all(summarise_unseen(state[:, 2:])[0, :6] == 0)  # nothing unseen: zeros
+    space = gym.spaces.Box(-2, 2, (32, 4), np.float32)
+    extractor = PointCloudExtractor(space, sizes=TINY_SIZES, unseen_summary=True)
+    assert extractor(torch.zeros(2, 32, 4)).shape == (2, extractor.features_dim)
+    with pytest.raises(ValueError, match="d column"):
+        PointCloudExtractor(gym.spaces.Box(-2, 2, (32, 3), np.float32), unseen_summary=True)
+
+
 def _tiny_config(run_steps: int) -> dict:
     cfg = load_config("sac_coverage_v2.yaml")
     cfg.update(n_envs=1, total_timesteps=run_steps, checkpoint_every=10**6, torch_threads=1,
@@ -195,6 +210,19 @@ def test_evaluate_command_json_shape() -> None:
         assert len(r["rows"]) == 2 and len(r["mean_coverage_per_view"]) == 10
         index = int(r["objects"][0].rsplit("_", 1)[1])
         assert len(r["objects"]) == 1 and split_of(index) == "test"  # never a training motor
+
+
+def test_roi_evaluation_reports_first_view_cloud_metrics(motors) -> None:
+    """Every policy gets SL's single-shot metrics on the same RoIs; greedy's first view sees
+    most of a single RoI, so its Chamfer distance is small and its coverage high."""
+    config = TaskConfig.roi_task(1, 40, state_points=64, coverage=CoverageConfig(gt_points=400))
+    greedy = evaluate_policy("greedy", motors, config, 2, seed=3)
+    random = evaluate_policy("random", motors, config, 2, seed=3)
+    for result in (greedy, random):
+        assert {"first_view_roi_coverage", "first_view_chamfer_mm"} <= set(result["rows"][0])
+    assert greedy["mean_first_view_roi_coverage"] >= 80.0
+    assert greedy["mean_first_view_chamfer_mm"] < 40.0
+    assert [r["rois"] for r in greedy["rows"]] == [1, 1]
 
 
 # -- the planner node serving a checkpoint -----------------------------------------------------

@@ -14,7 +14,7 @@ from viewplan_ros.learning.objects import motor_split, object_assets
 from viewplan_ros.learning.sl_dataset import (
     LABEL_BOX, DatasetConfig, generate_dataset, load_dataset,
 )
-from viewplan_ros.learning.sl_eval import chamfer
+from viewplan_ros.core.coverage import chamfer
 from viewplan_ros.learning.sl_policy import SLPolicy
 from viewplan_ros.learning.sl_training import pose_errors, predict, train_sl, load_regressor
 

@@ -220,3 +220,11 @@ def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
         return np.zeros((0, 3))
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     return np.asarray(cloud.voxel_down_sample(voxel_size).points)
+
+
+def chamfer(a: np.ndarray, b: np.ndarray) -> float:
+    """Symmetric mean nearest-neighbour distance [m] between two clouds; inf when either is
+    empty (the SL metric between a target cloud and the cloud acquired from a pose)."""
+    if len(a) == 0 or len(b) == 0:
+        return float("inf")
+    return float(cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean())

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from ..core.coverage import chamfer, seen_mask
 from ..core.inspection import TaskConfig
 from ..core.policies import BASELINE_POLICIES, make_baseline_policy
 from ..core.poses import pose_to_five_parameters
@@ -92,12 +93,14 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
             coverages.append(info["coverage"])
             views.append([round(float(v), 4) for v in params])
             done = terminated or truncated
+        first_view = first_view_metrics(env) if config.task == "roi" else {}
         positions = [p.position for p in env.episode.poses if p is not None]
         length = float(sum(np.linalg.norm(b - a) for a, b in zip(positions[:-1], positions[1:])))
         rows.append({"episode": k, "object": info["object"], "success": bool(info["is_success"]),
                      "views": info["views"], "coverage_per_view": [round(c, 3) for c in coverages],
                      "final_coverage": round(coverages[-1], 3), "actions": views,
-                     "path_length_m": round(length, 4), "rois": len(env.episode.rois)})
+                     "path_length_m": round(length, 4), "rois": len(env.episode.rois),
+                     **first_view})
         if progress is not None:
             progress(k + 1, episodes)
     curve = np.array([[r["coverage_per_view"][min(i, len(r["coverage_per_view"]) - 1)]
@@ -120,6 +123,32 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
         "mean_final_coverage": round(float(np.mean([r["final_coverage"] for r in rows])), 3),
         "mean_path_length_m": round(float(np.mean([r["path_length_m"] for r in rows])), 4),
         "mean_coverage_per_view": [round(float(v), 3) for v in curve.mean(axis=0)],
+        **_first_view_summary(rows),
         "seconds": round(time.perf_counter() - start, 2),
         "rows": rows,
     }
+
+
+def first_view_metrics(env: InspectionEnv) -> dict:
+    """RoI task: what the first view alone reaches (SL's single-shot metrics, SPEC §6), for
+    every policy on the same RoIs: RoI coverage [%] and Chamfer distance [mm] between the RoI
+    points (target) and the ground-truth points that view acquires."""
+    pose = next((p for p in env.episode.poses if p is not None), None)
+    truth = env.episode.ground_truth
+    roi = np.unique(np.concatenate(env.episode.rois)) if env.episode.rois else np.zeros(0, int)
+    if pose is None or len(roi) == 0:
+        return {"first_view_roi_coverage": 0.0, "first_view_chamfer_mm": None}
+    seen = seen_mask(env.scanner.scan(pose, images=False).points, truth.points,
+                     truth.seen_threshold)
+    distance = chamfer(truth.points[roi], truth.points[seen])
+    return {"first_view_roi_coverage": round(100.0 * float(seen[roi].mean()), 2),
+            "first_view_chamfer_mm": round(1e3 * distance, 2) if np.isfinite(distance) else None}
+
+
+def _first_view_summary(rows: list[dict]) -> dict:
+    if not rows or "first_view_roi_coverage" not in rows[0]:
+        return {}
+    finite = [r["first_view_chamfer_mm"] for r in rows if r["first_view_chamfer_mm"] is not None]
+    return {"mean_first_view_roi_coverage": round(float(np.mean(
+                [r["first_view_roi_coverage"] for r in rows])), 2),
+            "mean_first_view_chamfer_mm": round(float(np.mean(finite)), 2) if finite else None}

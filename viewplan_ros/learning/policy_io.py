@@ -53,6 +53,7 @@ def load_policy(path: str | Path):
         features_extractor_class=PointCloudExtractor,
         features_extractor_kwargs={"encoder": encoder.get("name", "pointnet"),
                                    "sizes": encoder.get("sizes", "cpu"),
+                                   "unseen_summary": bool(encoder.get("unseen_summary", False)),
                                    "bf16": bool(meta.get("bf16", False))},
         share_features_extractor=bool(meta.get("share_features_extractor", True)),
         use_sde=bool(meta.get("use_sde", False)),

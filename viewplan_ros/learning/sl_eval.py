@@ -13,22 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 
-from ..core.coverage import seen_mask
+from ..core.coverage import chamfer, seen_mask
 from ..core.inspection import TaskConfig
 from ..core.rois import grow_rois
 from .objects import motor_split, object_assets
 from .sl_dataset import load_dataset
 from .sl_policy import SLPolicy
 from .sl_training import pose_errors, predict, train_sl
-
-
-def chamfer(a: np.ndarray, b: np.ndarray) -> float:
-    """Symmetric mean nearest-neighbour distance [m]; inf when a cloud is empty."""
-    if len(a) == 0 or len(b) == 0:
-        return float("inf")
-    return float(cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean())
 
 
 def roi_metrics(model_path: Path, motors: int = 10, rois_per_motor: int = 3,

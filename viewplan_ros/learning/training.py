@@ -99,6 +99,7 @@ def policy_kwargs(cfg: dict) -> dict:
         "features_extractor_class": PointCloudExtractor,
         "features_extractor_kwargs": {"encoder": enc.get("name", "pointnet"),
                                       "sizes": enc.get("sizes", "cpu"),
+                                      "unseen_summary": bool(enc.get("unseen_summary", False)),
                                       "bf16": bool(cfg.get("bf16", False))},
         "net_arch": list(cfg.get("net_arch", [256, 256])),
         "share_features_extractor": bool(cfg.get("share_features_extractor", True)),
