@@ -36,8 +36,8 @@ if [[ $STEP == all || $STEP == sl ]]; then
   mkdir -p "$REP" "$CK/sl_pointnet" "$CK/sl_pcn"
   cp runs/sl_report/report.md runs/sl_report/report.json "$REP/"
   mv "$REP/report.md" "$REP/sl_table.md"; mv "$REP/report.json" "$REP/sl_table.json"
-  cp runs/sl_report/pointnet_run0/model.* "$CK/sl_pointnet/"
-  cp runs/sl_report/pcn_run0/model.* "$CK/sl_pcn/"
+  cp runs/sl_report/pointnet_run0/{model.pt,model.yaml,log.csv,metrics.json} "$CK/sl_pointnet/"
+  cp runs/sl_report/pcn_run0/{model.pt,model.yaml,log.csv,metrics.json} "$CK/sl_pcn/"
 fi
 
 if [[ $STEP == all || $STEP == evaluate ]]; then

@@ -21,7 +21,7 @@ from .sl_dataset import LABEL_BOX
 from .sl_training import load_regressor, predict
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
-DEFAULT_SL_CHECKPOINT = CHECKPOINT_DIR / "sl_pcn" / "model.pt"
+DEFAULT_SL_CHECKPOINT = CHECKPOINT_DIR / "sl_pointnet" / "model.pt"  # best RoI coverage
 
 
 class SLPolicy(Policy):
