@@ -9,24 +9,27 @@ bash launch_scripts/setup.sh
 source launch_scripts/env.sh
 CK=viewplan_ros/checkpoints
 REP=$CK/reports
-STEP="${1:-all}"
+STEP="${1:-all}"  # all, train, sl, evaluate (= coverage + roi), coverage, roi
 
-ship() {  # ship RUN NAME: a run's final policy, served with sampled actions (see README)
+ship() {  # ship RUN NAME WHICH MODE: a run's best/ or final/ policy and its serving mode
   mkdir -p "$CK/$2"
-  cp "runs/$1/final/policy.pt" "runs/$1/final/policy.yaml" "$CK/$2/"
+  cp "runs/$1/$3/policy.pt" "runs/$1/$3/policy.yaml" "$CK/$2/"
   cp "runs/$1/config.yaml" "$CK/$2/config.yaml"
   cp "runs/$1/eval.csv" "$CK/$2/validation.csv"
   cp "runs/$1/training.json" "$CK/$2/training.json"
-  echo "deterministic: false  # chosen on validation: sampled actions reach the target, the mean action does not" >> "$CK/$2/policy.yaml"
+  echo "action_mode: $4  # chosen on validation motors (README, Shipped policies)" >> "$CK/$2/policy.yaml"
 }
 
 if [[ $STEP == all || $STEP == train ]]; then
+  # One training at a time: two 2-thread trainings on 2 cores run 10x slower, not 2x.
   viewplan train --config sac_coverage_v2.yaml --run-dir runs/sac_coverage_v2
+  viewplan train --config sac_roi.yaml --run-dir runs/sac_roi
+  viewplan train --config sac_coverage_v2_plain.yaml --run-dir runs/sac_coverage_v2_plain
   viewplan train --config sac_coverage_v1.yaml --run-dir runs/sac_coverage_v1 --timesteps 4000
-  viewplan train --config sac_roi.yaml --run-dir runs/sac_roi --timesteps 6000
-  ship sac_coverage_v2 sac_coverage_v2
-  ship sac_coverage_v1 sac_coverage_v1
-  ship sac_roi sac_roi
+  ship sac_coverage_v2 sac_coverage_v2 best critic
+  ship sac_roi sac_roi best critic
+  ship sac_coverage_v2_plain sac_coverage_v2_plain final sample
+  ship sac_coverage_v1 sac_coverage_v1 final sample
 fi
 
 if [[ $STEP == all || $STEP == sl ]]; then
@@ -40,28 +43,36 @@ if [[ $STEP == all || $STEP == sl ]]; then
   cp runs/sl_report/pcn_run0/{model.pt,model.yaml,log.csv,metrics.json} "$CK/sl_pcn/"
 fi
 
-if [[ $STEP == all || $STEP == evaluate ]]; then
-  mkdir -p "$REP"
-  viewplan evaluate --task coverage --policy rl --policy greedy --policy heuristic \
-    --policy random --motors 20 --episodes 20 --out "$REP/coverage_v2.json"
-  viewplan evaluate --task coverage --state v1 --policy rl \
-    --checkpoint "$CK/sac_coverage_v1/policy.pt" --motors 20 --episodes 20 \
+mkdir -p "$REP"
+EV="viewplan evaluate --motors 20 --episodes 20"
+if [[ $STEP == all || $STEP == evaluate || $STEP == coverage ]]; then
+  $EV --task coverage --policy rl --policy greedy --policy heuristic --policy random \
+    --out "$REP/coverage_v2.json"
+  for mode in mean sample; do
+    $EV --task coverage --policy rl --action-mode $mode --out "$REP/coverage_v2_$mode.json"
+  done
+  $EV --task coverage --policy rl --checkpoint "$CK/sac_coverage_v2_plain/policy.pt" \
+    --out "$REP/coverage_v2_plain.json"
+  $EV --task coverage --state v1 --policy rl --checkpoint "$CK/sac_coverage_v1/policy.pt" \
     --out "$REP/coverage_v1.json"
   viewplan evaluate --task coverage --policy rl --policy greedy --policy heuristic \
-    --motors 0 --mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
-    --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl --episodes 8 \
-    --out "$REP/coverage_real_meshes.json"
+    --policy random --motors 0 --mesh ../shared/meshes/featuretype.STL \
+    --mesh ../shared/meshes/idler_riser.STL --mesh ../shared/meshes/plate_holes.STL \
+    --mesh ../shared/meshes/teapot.stl --episodes 8 --out "$REP/coverage_real_meshes.json"
+  viewplan plot --evals "$REP/coverage_v2.json" "$REP/coverage_v2_plain.json" \
+    "$REP/coverage_v1.json" --out "$REP/coverage.png"
+  viewplan plot --evals "$REP/coverage_real_meshes.json" --out "$REP/coverage_real_meshes.png"
+fi
+
+if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   for n in 1 2 3; do
-    viewplan evaluate --task roi --n-rois $n --roi-points 150 --policy rl --policy sl \
-      --checkpoint-sl "$CK/sl_pointnet/model.pt" --policy greedy --policy heuristic \
-      --motors 20 --episodes 20 --out "$REP/roi_n${n}_150.json"
+    $EV --task roi --n-rois $n --roi-points 150 --policy rl --policy sl --policy greedy \
+      --policy heuristic --out "$REP/roi_n${n}_150.json"
   done
   for m in 50 250; do
-    viewplan evaluate --task roi --n-rois 1 --roi-points $m --policy rl --policy sl \
-      --checkpoint-sl "$CK/sl_pointnet/model.pt" --motors 20 --episodes 20 \
+    $EV --task roi --n-rois 1 --roi-points $m --policy rl --policy sl --policy greedy \
       --out "$REP/roi_n1_${m}.json"
   done
-  viewplan plot --evals "$REP/coverage_v2.json" "$REP/coverage_v1.json" --out "$REP/coverage.png"
   viewplan plot --evals "$REP/roi_n1_150.json" --out "$REP/roi_n1.png"
   viewplan plot --evals "$REP/roi_n3_150.json" --out "$REP/roi_n3.png"
 fi

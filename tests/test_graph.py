@@ -109,10 +109,11 @@ def test_killed_node_fails_clearly_and_restart_recovers(tmp_path) -> None:
 
 
 def test_launch_script_runs_an_inspection_and_stops_cleanly(tmp_path) -> None:
+    """The README's main job: the shipped RL policy inspects the default motor."""
     env = _env(next_domain_id())
     out = subprocess.run(
         [sys.executable, str(REPO / "launch_scripts" / "inspection_graph.py"), "--policy",
-         "heuristic", "--json", "--log-dir", str(tmp_path / "logs"), "--report-dir",
+         "rl", "--json", "--log-dir", str(tmp_path / "logs"), "--report-dir",
          str(tmp_path / "report")],
         capture_output=True, text=True, timeout=180, env=env, cwd=REPO)
     assert out.returncode == 0, out.stdout + out.stderr

@@ -196,6 +196,26 @@ def test_checkpoints_load_safely_and_fail_clearly(trained, tmp_path) -> None:
         load_policy(tmp_path / "missing" / "policy.pt")
 
 
+def test_critic_mode_picks_a_valued_candidate_reproducibly(trained) -> None:
+    """Best of the mean and 16 samples by the twin critics: in bounds, repeatable under a
+    seed, and never valued below the mean action it also considered."""
+    checkpoint = trained / "final" / "policy.pt"
+    state = np.random.default_rng(1).uniform(-0.1, 0.1, (64, 4)).astype(np.float32)
+    state[:, 3] = np.where(state[:, 0] > 0, -1, 1)
+    first, second = (RLPolicy(checkpoint, seed=3, mode="critic") for _ in range(2))
+    a = first.action(state)
+    assert np.array_equal(a, second.action(state)) and np.all(np.abs(a) <= 1)
+    policy = first.policy
+    obs, _ = policy.obs_to_tensor(state)
+    with torch.no_grad():
+        def value(action):
+            q = policy.critic(obs, torch.as_tensor(action, dtype=torch.float32)[None])
+            return float(torch.min(torch.cat(q, dim=1)))
+        assert value(a) >= value(RLPolicy(checkpoint, mode="mean").action(state)) - 1e-5
+    with pytest.raises(ValueError, match="unknown action mode"):
+        RLPolicy(checkpoint, mode="greedy")
+
+
 def test_evaluate_command_json_shape() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "viewplan_ros.cli", "evaluate", "--policy", "random", "--policy",

@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+from .core.policies import RL_ACTION_MODES
+
 
 def _add_object_args(parser: argparse.ArgumentParser) -> None:
     group = parser.add_mutually_exclusive_group()
@@ -217,8 +219,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         checkpoint = args.checkpoint_sl if name == "sl" else args.checkpoint
         result = evaluate_policy(name, objects, config, args.episodes, seed=args.seed,
                                  checkpoint=checkpoint,
-                                 stochastic=True if args.stochastic else (
-                                     False if args.mean_action else None),
+                                 action_mode=args.action_mode,
                                  progress=(lambda k, n: bar.update(1)) if bar else None)
         if bar:
             bar.close()
@@ -392,11 +393,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "(repeat for several; default rl)")
     ev.add_argument("--checkpoint", default=None, help="rl: policy.pt (default: shipped)")
     ev.add_argument("--checkpoint-sl", default=None, help="sl: model.pt (default: shipped)")
-    mode = ev.add_mutually_exclusive_group()
-    mode.add_argument("--stochastic", action="store_true",
-                      help="rl: sample actions from the policy (default: as the checkpoint says)")
-    mode.add_argument("--mean-action", action="store_true",
-                      help="rl: take the policy's mean action (default: as the checkpoint says)")
+    ev.add_argument("--action-mode", choices=RL_ACTION_MODES, default=None,
+                    help="rl: mean action, sample, or the candidate the critic values most "
+                    "(default: as the checkpoint says)")
     ev.add_argument("--motors", type=int, default=10, help="generated motors of --split")
     ev.add_argument("--split", choices=("train", "val", "test"), default="test")
     ev.add_argument("--motor-set", type=int, default=0, help="seed of the motor set")

@@ -5,7 +5,7 @@ base: sac_coverage_v2.yaml
 task: {task: coverage, state: v2, state_points: 2048, gt_points: 8192}
 motors: {set_seed: 0, train: 70, val: 15}
 total_timesteps: 75000            # paper
-encoder: {name: pcn, sizes: paper}
+encoder: {name: pcn, sizes: paper, unseen_summary: false}   # as the paper
 bf16: false
 sac:
   learning_rate: linear_7.3e-4    # public code (paper: 7.8e-5)

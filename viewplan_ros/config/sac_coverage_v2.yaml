@@ -11,6 +11,8 @@ torch_threads: 2
 encoder:
   name: pointnet
   sizes: {mlp1: [32], mlp2: [64, 128], tnet_mlp: [32, 64], tnet_head: [64]}
+  unseen_summary: true   # + centroid/direction of the unseen points: without it the actor's
+                         # mean action came out the same for every state (sac_coverage_v2_plain)
 bf16: true
 net_arch: [256, 256]
 share_features_extractor: false   # shared: only the actor loss trains the encoder, and the

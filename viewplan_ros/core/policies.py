@@ -153,6 +153,8 @@ class HeuristicPolicy(Policy):
 
 
 BASELINE_POLICIES = ("random", "greedy", "heuristic")
+#: How the learned (rl) policy turns a state into an action; see learning.policy_io.RLPolicy.
+RL_ACTION_MODES = ("mean", "sample", "critic")
 
 
 def make_baseline_policy(name: str, scanner: Scanner | None = None, seed: int | None = None) -> Policy:

@@ -24,7 +24,7 @@ EVAL_POLICIES = BASELINE_POLICIES + ("rl", "sl")
 
 
 def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed: int,
-                    stochastic: bool | None = None):
+                    action_mode: str | None = None):
     """``obs -> action`` for a policy name; baselines read what they need from the env."""
     if name == "sl":
         from .sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
@@ -44,7 +44,7 @@ def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed:
         from .policy_io import DEFAULT_CHECKPOINTS, RLPolicy
 
         policy = RLPolicy(checkpoint or DEFAULT_CHECKPOINTS[env.config.task], seed=seed,
-                          deterministic=None if stochastic is None else not stochastic)
+                          mode=action_mode)
         return policy.action
     if name not in BASELINE_POLICIES:
         raise ValueError(f"unknown policy {name!r}; choose one of {EVAL_POLICIES}")
@@ -64,14 +64,15 @@ def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed:
 
 def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, episodes: int,
                     seed: int = 0, checkpoint: str | None = None, progress=None,
-                    stochastic: bool | None = None) -> dict:
+                    action_mode: str | None = None) -> dict:
     """Run ``episodes`` episodes (objects in turn) and summarise them.
 
-    ``stochastic`` (rl only): sample (True), mean action (False), as the checkpoint says (None).
+    ``action_mode`` (rl only): mean, sample or critic (see RLPolicy); None: as the checkpoint
+    says. The result's policy name carries the mode (``rl-critic``).
     """
     env = InspectionEnv(objects, config)
     env.reset(seed=seed)
-    act = policy_function(name, env, checkpoint, seed, stochastic)
+    act = policy_function(name, env, checkpoint, seed, action_mode)
     budget = config.reward.max_views
     rows = []
     start = time.perf_counter()
@@ -107,8 +108,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                        for i in range(budget)] for r in rows])
     successes = [r["views"] for r in rows if r["success"]]
     return {
-        "policy": (name + ("-mean" if act.__self__.deterministic else "-sampled")
-                   if name == "rl" else name),
+        "policy": f"rl-{act.__self__.mode}" if name == "rl" else name,
         "checkpoint": checkpoint,
         "task": config.task,
         "state": config.state,

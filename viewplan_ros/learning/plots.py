@@ -18,7 +18,8 @@ def plot_evaluations(files: list[Path], out: Path) -> Path:
     for file in files:
         data = json.loads(Path(file).read_text())
         for r in data.get("results", [data]):
-            label = r["policy"] + (f" ({r['state']})" if r["policy"].startswith("rl") else "")
+            label = r["policy"] + (f" ({_checkpoint_name(r)})" if r["policy"].startswith("rl")
+                                   else "")
             results.append((label, r))
     if not results:
         raise ValueError("no evaluation results in the given files")
@@ -51,3 +52,9 @@ def plot_evaluations(files: list[Path], out: Path) -> Path:
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def _checkpoint_name(result: dict) -> str:
+    """Which trained policy: its checkpoint folder (sac_coverage_v2, …), else the state."""
+    return Path(result["checkpoint"]).parent.name if result.get("checkpoint") else (
+        f"shipped, {result['state']}")

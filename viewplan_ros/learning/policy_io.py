@@ -14,7 +14,7 @@ import torch
 import yaml
 
 from ..core.encodings import exact_count_indices
-from ..core.policies import PlanningRequest, Policy
+from ..core.policies import RL_ACTION_MODES, PlanningRequest, Policy
 from ..core.poses import CameraPose, spherical_box, spherical_pose
 from .extractors import PointCloudExtractor
 
@@ -79,24 +79,35 @@ def load_policy(path: str | Path):
     return policy, meta
 
 
+ACTION_MODES = RL_ACTION_MODES
+
+
 class RLPolicy(Policy):
     """A trained policy behind the planner interface: state in, one look-at view out."""
 
     name = "rl"
 
-    def __init__(self, checkpoint: str | Path, seed: int = 0,
-                 deterministic: bool | None = None) -> None:
-        """``deterministic``: take the mean action (True) or sample from the policy's
-        distribution as in training (False); None: what the checkpoint's ``policy.yaml``
-        says (``deterministic:``, chosen by validation when it was shipped; default True)."""
+    def __init__(self, checkpoint: str | Path, seed: int = 0, mode: str | None = None,
+                 candidates: int = 16) -> None:
+        """``mode``: ``mean`` takes the actor's mean action; ``sample`` draws from its
+        distribution as in training; ``critic`` draws ``candidates`` actions, adds the mean
+        and keeps the one SAC's critics value most (min of the twin Q estimates). The mean
+        of a briefly trained actor can repeat a view that gains nothing; the critic has
+        learned that such a view is worth little. None: the checkpoint's ``action_mode``
+        (chosen on validation when it was shipped; default mean)."""
         torch.manual_seed(seed)
         self.policy, self.meta = load_policy(checkpoint)
-        self.deterministic = (bool(self.meta.get("deterministic", True)) if deterministic is None
-                              else deterministic)
+        self.mode = mode or self.meta.get("action_mode") or (
+            "mean" if self.meta.get("deterministic", True) else "sample")
+        if self.mode not in ACTION_MODES:
+            raise ValueError(f"unknown action mode {self.mode!r}; use one of {ACTION_MODES}")
+        if self.mode == "critic" and not hasattr(self.policy, "critic"):
+            raise ValueError(f"action mode 'critic' needs a SAC checkpoint ({checkpoint} is "
+                             f"{self.meta.get('algo', 'sac')})")
+        self.candidates = int(candidates)
         self.shape = tuple(self.meta["observation_shape"])
         task = self.meta.get("task", {})
         self.max_radius = 0.5 if task.get("task") == "roi" else 1.0
-        self.rng = np.random.default_rng(seed)
 
     def action(self, state: np.ndarray) -> np.ndarray:
         """Action for a state, resampled to the trained point count."""
@@ -107,10 +118,21 @@ class RLPolicy(Policy):
         if len(state) != self.shape[0]:
             state = state[exact_count_indices(len(state), self.shape[0],
                                               np.random.default_rng(0))]
+        state = np.clip(state, -2, 2)
         with torch.no_grad():
-            action, _ = self.policy.predict(np.clip(state, -2, 2),
-                                            deterministic=self.deterministic)
+            if self.mode == "critic":
+                return self._critic_choice(state)
+            action, _ = self.policy.predict(state, deterministic=self.mode == "mean")
         return np.asarray(action, dtype=np.float64)
+
+    def _critic_choice(self, state: np.ndarray) -> np.ndarray:
+        obs, _ = self.policy.obs_to_tensor(state)
+        mean = self.policy.actor(obs, deterministic=True)
+        samples = self.policy.actor(obs.repeat(self.candidates, 1, 1), deterministic=False)
+        actions = torch.cat([mean, samples])
+        q_values = torch.cat(self.policy.critic(obs.repeat(len(actions), 1, 1), actions), dim=1)
+        best = int(q_values.min(dim=1).values.argmax())
+        return actions[best].cpu().numpy().astype(np.float64)
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         box = spherical_box(min(self.max_radius, request.box.high[2]))

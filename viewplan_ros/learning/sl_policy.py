@@ -3,7 +3,8 @@
 For each RoI still short of the target, the regressor sees the object's state points with
 d = 1 on that RoI (the SL encoding) and predicts a 5-parameter pose; the poses are then
 ordered by nearest neighbour + 2-opt over the camera positions and returned together.
-Calling it again after the views were taken re-plans only the RoIs that fell short.
+Calling it again after the views were taken re-plans only the RoIs that fell short, for
+their still unseen points.
 """
 from __future__ import annotations
 
@@ -71,6 +72,9 @@ class SLPolicy(Policy):
             seen = np.count_nonzero(required & (d > 0.5))
             if required.any() and 100.0 * seen / required.sum() >= self.target:
                 continue  # this RoI is done
-            masks.append(near)
+            unseen = required & (d < -0.5)
+            # Re-planning aims at what is still unseen: the whole RoI again would give the
+            # same pose, and a view already taken gains nothing.
+            masks.append(unseen if seen and unseen.any() else near)
         start = request.start_position
         return self.plan_rois(xyz, masks, start)

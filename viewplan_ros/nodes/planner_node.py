@@ -47,7 +47,8 @@ class PlannerNode(Node):
                 "the task)")
         declare(self, "task", "coverage", "rl: which shipped policy by default (coverage, roi)")
         declare(self, "action_mode", "checkpoint", "rl: 'mean' action, 'sample' from the policy, "
-                "or as the checkpoint's policy.yaml says ('checkpoint')")
+                "'critic' (best of sampled candidates by SAC's critics), or as the checkpoint's "
+                "policy.yaml says ('checkpoint')")
         declare(self, "target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once reached")
         declare(self, "max_views", 10, "view budget, the initial view included")
         declare(self, "max_radius", 1.0, "largest view radius R around the object centre [m]")
@@ -97,14 +98,15 @@ class PlannerNode(Node):
             self.get_logger().info(f"policy sl ready ({checkpoint})")
             return
         if name == "rl":
-            from ..learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy
+            from ..learning.policy_io import ACTION_MODES, DEFAULT_CHECKPOINTS, RLPolicy
 
             checkpoint = get("checkpoint") or str(DEFAULT_CHECKPOINTS.get(get("task"), ""))
             mode = get("action_mode")
-            if mode not in ("checkpoint", "mean", "sample"):
-                raise ValueError(f"unknown action_mode {mode!r}; use checkpoint, mean or sample")
+            if mode not in ("checkpoint",) + ACTION_MODES:
+                raise ValueError(f"unknown action_mode {mode!r}; use checkpoint or one of "
+                                 f"{ACTION_MODES}")
             policy = RLPolicy(checkpoint, seed=int(get("seed")),
-                              deterministic={"mean": True, "sample": False}.get(mode))
+                              mode=None if mode == "checkpoint" else mode)
             with self._policy_lock:
                 self.policy, self.policy_error = policy, ""
             self.get_logger().info(f"policy rl ready ({checkpoint})")

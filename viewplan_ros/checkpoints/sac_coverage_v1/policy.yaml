@@ -27,4 +27,4 @@ net_arch:
 share_features_extractor: false
 use_sde: false
 timesteps: 4000
-deterministic: false  # chosen on validation: sampled actions reach the target, the mean action does not
+action_mode: sample  # chosen on validation: the mean action is the same view for every state

@@ -12,7 +12,7 @@ motors:
 meshes: []
 n_envs: 2
 total_timesteps: 8000
-torch_threads: 1
+torch_threads: 2
 encoder:
   name: pointnet
   sizes:
@@ -26,6 +26,7 @@ encoder:
     - 64
     tnet_head:
     - 64
+  unseen_summary: true
 bf16: true
 net_arch:
 - 256

@@ -20,11 +20,12 @@ encoder:
     - 64
     tnet_head:
     - 64
+  unseen_summary: true
 bf16: true
 net_arch:
 - 256
 - 256
 share_features_extractor: false
 use_sde: false
-timesteps: 8000
-deterministic: false  # chosen on validation: sampled actions reach the target, the mean action does not
+timesteps: 7000
+action_mode: critic  # chosen on validation motors (README, Shipped policies)

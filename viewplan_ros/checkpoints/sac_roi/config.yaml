@@ -17,7 +17,7 @@ motors:
 meshes: []
 n_envs: 2
 total_timesteps: 6000
-torch_threads: 1
+torch_threads: 2
 encoder:
   name: pointnet
   sizes:
@@ -31,6 +31,7 @@ encoder:
     - 64
     tnet_head:
     - 64
+  unseen_summary: true
 bf16: true
 net_arch:
 - 256

@@ -1,0 +1,87 @@
+"""The checkpoints we ship: they load, they are the ones the planner serves by default, they
+react to the state, and the default coverage policy inspects a test motor it never saw."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from viewplan_ros.core.coverage import CoverageConfig, seen_mask
+from viewplan_ros.core.inspection import TaskConfig
+from viewplan_ros.core.rois import grow_rois
+from viewplan_ros.learning.evaluation import evaluate_policy
+from viewplan_ros.learning.objects import motor_split, object_assets
+from viewplan_ros.learning.policy_io import CHECKPOINT_DIR, DEFAULT_CHECKPOINTS, RLPolicy
+from viewplan_ros.learning.sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
+
+RL_CHECKPOINTS = sorted(CHECKPOINT_DIR.glob("sac_*/policy.pt"))
+SL_CHECKPOINTS = sorted(CHECKPOINT_DIR.glob("sl_*/model.pt"))
+
+
+def test_every_shipped_checkpoint_comes_with_what_remakes_it() -> None:
+    assert {p.parent.name for p in RL_CHECKPOINTS} >= {"sac_coverage_v2", "sac_coverage_v1",
+                                                       "sac_roi"}
+    assert {p.parent.name for p in SL_CHECKPOINTS} >= {"sl_pointnet", "sl_pcn"}
+    for path in RL_CHECKPOINTS:
+        for name in ("policy.yaml", "config.yaml", "validation.csv", "training.json"):
+            assert (path.parent / name).is_file(), path.parent / name
+    for path in SL_CHECKPOINTS:
+        assert (path.parent / "model.yaml").is_file() and (path.parent / "metrics.json").is_file()
+    assert all(Path(p).is_file() for p in DEFAULT_CHECKPOINTS.values())
+    assert Path(DEFAULT_SL_CHECKPOINT).is_file()
+
+
+def _state_unseen_on(side: float, rest: float = 1.0) -> np.ndarray:
+    """A 256-point V2 state of a 0.1 m sphere, unseen only on the ``side`` of x; the other
+    points get d = ``rest`` (1: seen, coverage task; 0: not required, RoI task)."""
+    rng = np.random.default_rng(0)
+    xyz = rng.normal(size=(256, 3))
+    xyz = 0.1 * xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
+    d = np.where(side * xyz[:, 0] > 0.05, -1.0, rest)
+    return np.concatenate([xyz, d[:, None]], axis=1).astype(np.float32)
+
+
+@pytest.mark.parametrize("path", RL_CHECKPOINTS, ids=lambda p: p.parent.name)
+def test_shipped_rl_policies_load_and_act(path: Path) -> None:
+    policy = RLPolicy(path, seed=0)
+    channels = int(yaml.safe_load(path.with_suffix(".yaml").read_text())
+                   ["observation_shape"][1])
+    action = policy.action(_state_unseen_on(1.0)[:, :channels])
+    assert action.shape == (3,) and np.all(np.abs(action) <= 1.0)
+
+
+@pytest.mark.parametrize("task", sorted(DEFAULT_CHECKPOINTS))
+def test_default_rl_policies_aim_where_the_work_is(task: str) -> None:
+    """The served policies' mean action depends on the state: unseen points on +x and on -x
+    give views on different sides (the failure mode of the first policies we trained)."""
+    policy = RLPolicy(DEFAULT_CHECKPOINTS[task], seed=0, mode="mean")
+    rest = 0.0 if task == "roi" else 1.0
+    phi = [policy.action(_state_unseen_on(s, rest))[0] for s in (1.0, -1.0)]
+    assert abs(phi[0] - phi[1]) > 0.2, phi
+
+
+def test_default_coverage_policy_inspects_unseen_test_motors() -> None:
+    """Two test motors, the served mode: at least 85 % coverage within the 10-view budget
+    (greedy, which knows the mesh, reaches 90 % in 4 views; random about 60 % in 10)."""
+    config = TaskConfig()
+    result = evaluate_policy("rl", motor_split("test", 2), config, 2, seed=0)
+    assert result["mean_final_coverage"] >= 85.0, result["mean_final_coverage"]
+
+
+@pytest.mark.parametrize("path", SL_CHECKPOINTS, ids=lambda p: p.parent.name)
+def test_shipped_sl_regressors_see_a_test_rois(path: Path) -> None:
+    """The predicted pose sees part of a 150-point RoI on a test motor (75 % on average)."""
+    config = TaskConfig.roi_task(1, 150, coverage=CoverageConfig(gt_points=1024))
+    scanner, truth = object_assets(motor_split("test", 1)[0], config.sensor, config.coverage)
+    policy = SLPolicy(path)
+    seen_shares = []
+    for roi in grow_rois(truth.points, 3, 150, np.random.default_rng(1)):
+        mask = np.zeros(len(truth.points), dtype=bool)
+        mask[roi] = True
+        pose = policy.predict_pose(truth.points, mask)
+        assert np.all(np.isfinite(pose.position))
+        scan = scanner.scan(pose, images=False).points
+        seen_shares.append(seen_mask(scan, truth.points, truth.seen_threshold)[roi].mean())
+    assert np.mean(seen_shares) > 0.3, seen_shares
