@@ -10,6 +10,7 @@ import yaml
 
 from viewplan_ros.core.coverage import CoverageConfig, seen_mask
 from viewplan_ros.core.inspection import TaskConfig
+from viewplan_ros.core.poses import spherical_box, spherical_pose
 from viewplan_ros.core.rois import grow_rois
 from viewplan_ros.learning.evaluation import evaluate_policy
 from viewplan_ros.learning.objects import motor_split, object_assets
@@ -54,12 +55,16 @@ def test_shipped_rl_policies_load_and_act(path: Path) -> None:
 
 @pytest.mark.parametrize("task", sorted(DEFAULT_CHECKPOINTS))
 def test_default_rl_policies_aim_where_the_work_is(task: str) -> None:
-    """The served policies' mean action depends on the state: unseen points on +x and on -x
-    give views on different sides (the failure mode of the first policies we trained)."""
-    policy = RLPolicy(DEFAULT_CHECKPOINTS[task], seed=0, mode="mean")
+    """Served as shipped, the policies put the camera on the side of the unseen points: +x
+    when they lie on +x, -x when on -x (the first policies we trained chose one view
+    whatever the state)."""
     rest = 0.0 if task == "roi" else 1.0
-    phi = [policy.action(_state_unseen_on(s, rest))[0] for s in (1.0, -1.0)]
-    assert abs(phi[0] - phi[1]) > 0.2, phi
+    for side in (1.0, -1.0):
+        policy = RLPolicy(DEFAULT_CHECKPOINTS[task], seed=0)
+        phi, theta, r = spherical_box(policy.max_radius).to_params(
+            policy.action(_state_unseen_on(side, rest)))
+        camera = spherical_pose(phi, theta, max(r, 0.05), np.zeros(3)).position
+        assert np.sign(camera[0]) == side, (task, side, camera)
 
 
 def test_default_coverage_policy_inspects_unseen_test_motors() -> None:

@@ -95,7 +95,7 @@ class RLPolicy(Policy):
         of a briefly trained actor can repeat a view that gains nothing; the critic has
         learned that such a view is worth little. None: the checkpoint's ``action_mode``
         (chosen on validation when it was shipped; default mean)."""
-        torch.manual_seed(seed)
+        self.generator = torch.Generator().manual_seed(seed)  # this policy's own draws
         self.policy, self.meta = load_policy(checkpoint)
         self.mode = mode or self.meta.get("action_mode") or (
             "mean" if self.meta.get("deterministic", True) else "sample")
@@ -122,13 +122,29 @@ class RLPolicy(Policy):
         with torch.no_grad():
             if self.mode == "critic":
                 return self._critic_choice(state)
+            if self.mode == "sample" and self._own_draws:
+                obs, _ = self.policy.obs_to_tensor(state)
+                return self._draw(obs, 1)[0].numpy().astype(np.float64)
             action, _ = self.policy.predict(state, deterministic=self.mode == "mean")
         return np.asarray(action, dtype=np.float64)
+
+    @property
+    def _own_draws(self) -> bool:
+        """SAC without gSDE: a squashed Gaussian we can sample with our own generator."""
+        return hasattr(self.policy, "actor") and not getattr(self.policy, "use_sde", False)
+
+    def _draw(self, obs: torch.Tensor, count: int) -> torch.Tensor:
+        """``count`` actions tanh(μ + σ ε) for one observation, ε from this policy's
+        generator, so two planners with the same seed plan the same views."""
+        mean, log_std, _ = self.policy.actor.get_action_dist_params(obs)
+        noise = torch.randn((count, mean.shape[1]), generator=self.generator)
+        return torch.tanh(mean + log_std.exp() * noise)
 
     def _critic_choice(self, state: np.ndarray) -> np.ndarray:
         obs, _ = self.policy.obs_to_tensor(state)
         mean = self.policy.actor(obs, deterministic=True)
-        samples = self.policy.actor(obs.repeat(self.candidates, 1, 1), deterministic=False)
+        samples = (self._draw(obs, self.candidates) if self._own_draws else
+                   self.policy.actor(obs.repeat(self.candidates, 1, 1), deterministic=False))
         actions = torch.cat([mean, samples])
         q_values = torch.cat(self.policy.critic(obs.repeat(len(actions), 1, 1), actions), dim=1)
         best = int(q_values.min(dim=1).values.argmax())
