@@ -26,10 +26,11 @@ def _env_steps_per_second(vec, steps: int) -> float:
 
 def bench_learning(state_points: int = 512, env_steps: int = 100, train_steps: int = 30,
                    encoders: tuple[str, ...] = ("pointnet", "pcn", "pointnet2")) -> dict:
-    objects = motor_split("train", 4)
+    # One motor: each process builds a motor's scanner and ground truth once (about 1 s), and
+    # with several motors that build, not the stepping, would dominate a short timing.
+    objects = motor_split("train", 1)
     config = TaskConfig(state_points=state_points, coverage=CoverageConfig(gt_points=8192))
-    for spec in objects:  # build caches outside the timing (each process builds its own)
-        InspectionEnv([spec], config).reset(seed=0)
+    InspectionEnv(objects, config).reset(seed=0)
     single = DummyVecEnv([make_env_fn(objects, config, 0)])
     result = {"state_points": state_points,
               "env_steps_per_s_1_process": round(_env_steps_per_second(single, env_steps), 1)}
