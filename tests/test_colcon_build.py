@@ -119,3 +119,15 @@ def test_installed_cli_runs(install: Path) -> None:
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "usage: viewplan" in out.stdout
+
+
+def test_install_carries_the_bundled_object_configs_and_checkpoints(install: Path) -> None:
+    """``ros2 run viewplan_ros planner_node --ros-args -p policy:=rl`` needs the shipped
+    checkpoints (two folders down) in the installed package, not only in the source tree."""
+    package = _site_packages(install) / PACKAGE
+    source = REPO / PACKAGE
+    for pattern in ("data/*", "config/*.yaml", "checkpoints/*/*"):
+        wanted = sorted(p.relative_to(source) for p in source.glob(pattern) if p.is_file())
+        assert wanted, pattern
+        missing = [str(p) for p in wanted if not (package / p).is_file()]
+        assert not missing, f"not installed: {missing}"

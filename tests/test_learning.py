@@ -6,6 +6,7 @@ import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -24,7 +25,7 @@ from viewplan_ros.learning.extractors import PointCloudExtractor, summarise_unse
 from viewplan_ros.learning.evaluation import evaluate_policy
 from viewplan_ros.learning.objects import ObjectSpec, motor_split, split_of
 from viewplan_ros.learning.policy_io import CheckpointError, RLPolicy, load_policy
-from viewplan_ros.learning.training import load_config, train
+from viewplan_ros.learning.training import ValidationCallback, load_config, train
 
 REPO = Path(__file__).resolve().parent.parent
 TINY_TASK = TaskConfig(state_points=64, coverage=CoverageConfig(gt_points=600))
@@ -168,6 +169,18 @@ def test_training_resumes_from_its_checkpoint(trained) -> None:
     before = json.loads((trained / "training.json").read_text())["timesteps"]
     train(_tiny_config(before + 50), trained, device="cpu", resume=True, progress=False)
     assert json.loads((trained / "training.json").read_text())["timesteps"] == before + 50
+
+
+def test_validation_after_resume_continues_where_it_stopped(tmp_path) -> None:
+    """Resumed at 6,000 steps: next evaluation at 7,000, and the best score so far comes from
+    eval.csv, so a worse policy does not replace best/."""
+    (tmp_path / "best").mkdir()
+    (tmp_path / "eval.csv").write_text("timesteps,success_rate,mean_views,final_coverage\n"
+                                       "5000,0.7,3.9,90.4\n6000,0.6,4.0,91.0\n")
+    callback = ValidationCallback(None, tmp_path, every=1000, episodes=1, export=None)
+    callback.model = SimpleNamespace(num_timesteps=6000)
+    callback._on_training_start()
+    assert callback.next_at == 7000 and callback.best == (0.7, -3.9, 90.4)
 
 
 def test_checkpoints_load_safely_and_fail_clearly(trained, tmp_path) -> None:

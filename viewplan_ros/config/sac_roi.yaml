@@ -4,4 +4,4 @@
 base: sac_coverage_v2.yaml
 task: {task: roi, state: v2, state_points: 256, gt_points: 1024, roi_points: 150,
        roi_counts: [1, 2, 3]}
-total_timesteps: 6000
+total_timesteps: 12000   # 6000 reached 75 % on single RoIs; 12000 chosen on validation

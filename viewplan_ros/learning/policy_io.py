@@ -146,7 +146,10 @@ class RLPolicy(Policy):
         samples = (self._draw(obs, self.candidates) if self._own_draws else
                    self.policy.actor(obs.repeat(self.candidates, 1, 1), deterministic=False))
         actions = torch.cat([mean, samples])
-        q_values = torch.cat(self.policy.critic(obs.repeat(len(actions), 1, 1), actions), dim=1)
+        critic = self.policy.critic  # features once, not once per candidate
+        features = critic.extract_features(obs, critic.features_extractor).expand(len(actions), -1)
+        q_values = torch.cat([q(torch.cat([features, actions], dim=1))
+                              for q in critic.q_networks], dim=1)
         best = int(q_values.min(dim=1).values.argmax())
         return actions[best].cpu().numpy().astype(np.float64)
 

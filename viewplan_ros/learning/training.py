@@ -179,6 +179,21 @@ class ValidationCallback(BaseCallback):
         self.best = (-1.0, -1e9, -1.0)
         self.next_at = every
 
+    def _on_training_start(self) -> None:
+        """On resume: the next evaluation is the next multiple of ``every`` (not one per step
+        to catch up), and ``best/`` is only replaced by a policy better than every earlier
+        evaluation in eval.csv."""
+        done = int(self.model.num_timesteps)
+        self.next_at = (done // self.every + 1) * self.every
+        path = self.run_dir / "eval.csv"
+        if done and path.is_file() and (self.run_dir / "best").is_dir():
+            with path.open(newline="") as f:
+                for row in csv.DictReader(f):
+                    if int(row["timesteps"]) <= done:
+                        self.best = max(self.best, (float(row["success_rate"]),
+                                                    -float(row["mean_views"]),
+                                                    float(row["final_coverage"])))
+
     def _on_step(self) -> bool:
         if self.model.num_timesteps < self.next_at:
             return True

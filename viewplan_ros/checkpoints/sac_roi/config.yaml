@@ -16,7 +16,7 @@ motors:
   val: 5
 meshes: []
 n_envs: 2
-total_timesteps: 6000
+total_timesteps: 12000
 torch_threads: 2
 encoder:
   name: pointnet

@@ -32,5 +32,5 @@ net_arch:
 - 256
 share_features_extractor: false
 use_sde: false
-timesteps: 5000
+timesteps: 12000
 action_mode: critic  # chosen on validation motors (README, Shipped policies)
