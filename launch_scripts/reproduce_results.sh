@@ -26,7 +26,7 @@ if [[ $STEP == all || $STEP == train ]]; then
   viewplan train --config sac_roi.yaml --run-dir runs/sac_roi
   viewplan train --config sac_coverage_v2_plain.yaml --run-dir runs/sac_coverage_v2_plain
   viewplan train --config sac_coverage_v1.yaml --run-dir runs/sac_coverage_v1 --timesteps 4000
-  ship sac_coverage_v2 sac_coverage_v2 best critic
+  ship sac_coverage_v2 sac_coverage_v2 best critic  # best on validation: 11,000 steps
   ship sac_roi sac_roi final critic
   ship sac_coverage_v2_plain sac_coverage_v2_plain final sample
   ship sac_coverage_v1 sac_coverage_v1 final sample

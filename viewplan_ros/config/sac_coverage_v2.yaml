@@ -6,7 +6,7 @@ task: {task: coverage, state: v2, state_points: 256, gt_points: 8192}
 motors: {set_seed: 0, train: 70, val: 5}
 meshes: []
 n_envs: 2
-total_timesteps: 8000
+total_timesteps: 16000   # the shipped policy: best on validation, at 11000 steps
 torch_threads: 2
 encoder:
   name: pointnet

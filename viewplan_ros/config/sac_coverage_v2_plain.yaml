@@ -2,3 +2,4 @@
 # as in the paper; the V1 comparison uses the same network (sac_coverage_v1.yaml).
 base: sac_coverage_v2.yaml
 encoder: {unseen_summary: false}
+total_timesteps: 8000

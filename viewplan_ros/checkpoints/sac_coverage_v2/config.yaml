@@ -11,7 +11,7 @@ motors:
   val: 5
 meshes: []
 n_envs: 2
-total_timesteps: 8000
+total_timesteps: 16000
 torch_threads: 2
 encoder:
   name: pointnet

@@ -27,5 +27,5 @@ net_arch:
 - 256
 share_features_extractor: false
 use_sde: false
-timesteps: 7000
+timesteps: 11000
 action_mode: critic  # chosen on validation motors (README, Shipped policies)
