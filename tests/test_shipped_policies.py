@@ -8,14 +8,13 @@ import numpy as np
 import pytest
 import yaml
 
-from viewplan_ros.core.coverage import CoverageConfig, seen_mask
 from viewplan_ros.core.inspection import TaskConfig
 from viewplan_ros.core.poses import spherical_box, spherical_pose
-from viewplan_ros.core.rois import grow_rois
 from viewplan_ros.learning.evaluation import evaluate_policy
-from viewplan_ros.learning.objects import motor_split, object_assets
+from viewplan_ros.learning.objects import motor_split
 from viewplan_ros.learning.policy_io import CHECKPOINT_DIR, DEFAULT_CHECKPOINTS, RLPolicy
-from viewplan_ros.learning.sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
+from viewplan_ros.learning.sl_eval import roi_metrics
+from viewplan_ros.learning.sl_policy import DEFAULT_SL_CHECKPOINT
 
 RL_CHECKPOINTS = sorted(CHECKPOINT_DIR.glob("sac_*/policy.pt"))
 SL_CHECKPOINTS = sorted(CHECKPOINT_DIR.glob("sl_*/model.pt"))
@@ -78,15 +77,5 @@ def test_default_coverage_policy_inspects_unseen_test_motors() -> None:
 @pytest.mark.parametrize("path", SL_CHECKPOINTS, ids=lambda p: p.parent.name)
 def test_shipped_sl_regressors_see_a_test_rois(path: Path) -> None:
     """The predicted pose sees part of a 150-point RoI on a test motor (75 % on average)."""
-    config = TaskConfig.roi_task(1, 150, coverage=CoverageConfig(gt_points=1024))
-    scanner, truth = object_assets(motor_split("test", 1)[0], config.sensor, config.coverage)
-    policy = SLPolicy(path)
-    seen_shares = []
-    for roi in grow_rois(truth.points, 3, 150, np.random.default_rng(1)):
-        mask = np.zeros(len(truth.points), dtype=bool)
-        mask[roi] = True
-        pose = policy.predict_pose(truth.points, mask)
-        assert np.all(np.isfinite(pose.position))
-        scan = scanner.scan(pose, images=False).points
-        seen_shares.append(seen_mask(scan, truth.points, truth.seen_threshold)[roi].mean())
-    assert np.mean(seen_shares) > 0.3, seen_shares
+    metrics = roi_metrics(path, motors=1, rois_per_motor=3, roi_points=150, seed=1)
+    assert metrics["roi_coverage_mean"] > 30.0, metrics

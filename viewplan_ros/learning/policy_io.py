@@ -79,9 +79,6 @@ def load_policy(path: str | Path):
     return policy, meta
 
 
-ACTION_MODES = RL_ACTION_MODES
-
-
 class RLPolicy(Policy):
     """A trained policy behind the planner interface: state in, one look-at view out."""
 
@@ -99,8 +96,8 @@ class RLPolicy(Policy):
         self.policy, self.meta = load_policy(checkpoint)
         self.mode = mode or self.meta.get("action_mode") or (
             "mean" if self.meta.get("deterministic", True) else "sample")
-        if self.mode not in ACTION_MODES:
-            raise ValueError(f"unknown action mode {self.mode!r}; use one of {ACTION_MODES}")
+        if self.mode not in RL_ACTION_MODES:
+            raise ValueError(f"unknown action mode {self.mode!r}; use one of {RL_ACTION_MODES}")
         if self.mode == "critic" and not hasattr(self.policy, "critic"):
             raise ValueError(f"action mode 'critic' needs a SAC checkpoint ({checkpoint} is "
                              f"{self.meta.get('algo', 'sac')})")

@@ -21,7 +21,9 @@ from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
-from ..core.policies import BASELINE_POLICIES, PlanningRequest, Policy, make_baseline_policy
+from ..core.policies import (
+    BASELINE_POLICIES, RL_ACTION_MODES, PlanningRequest, Policy, make_baseline_policy,
+)
 from ..core.poses import spherical_box
 from . import interfaces as ifc
 from .common import (
@@ -98,13 +100,13 @@ class PlannerNode(Node):
             self.get_logger().info(f"policy sl ready ({checkpoint})")
             return
         if name == "rl":
-            from ..learning.policy_io import ACTION_MODES, DEFAULT_CHECKPOINTS, RLPolicy
+            from ..learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy
 
             checkpoint = get("checkpoint") or str(DEFAULT_CHECKPOINTS.get(get("task"), ""))
             mode = get("action_mode")
-            if mode not in ("checkpoint",) + ACTION_MODES:
+            if mode not in ("checkpoint",) + RL_ACTION_MODES:
                 raise ValueError(f"unknown action_mode {mode!r}; use checkpoint or one of "
-                                 f"{ACTION_MODES}")
+                                 f"{RL_ACTION_MODES}")
             policy = RLPolicy(checkpoint, seed=int(get("seed")),
                               mode=None if mode == "checkpoint" else mode)
             with self._policy_lock:
