@@ -225,6 +225,10 @@ def test_critic_mode_picks_a_valued_candidate_reproducibly(trained) -> None:
             q = policy.critic(obs, torch.as_tensor(action, dtype=torch.float32)[None])
             return float(torch.min(torch.cat(q, dim=1)))
         assert value(a) >= value(RLPolicy(checkpoint, mode="mean").action(state)) - 1e-5
+        # the same seed draws the same 16 candidates: the choice is the best valued of them
+        replay = RLPolicy(checkpoint, seed=3, mode="critic")
+        candidates = replay._draw(obs, replay.candidates)
+        assert value(a) >= max(value(c.numpy()) for c in candidates) - 1e-5
     with pytest.raises(ValueError, match="unknown action mode"):
         RLPolicy(checkpoint, mode="greedy")
 
@@ -266,6 +270,7 @@ from viewplan_ros.nodes import interfaces as ifc  # noqa: E402
 from viewplan_ros.nodes.conversions import msg_to_pose  # noqa: E402
 from viewplan_ros.nodes.planner_node import PlannerNode  # noqa: E402
 from viewplan_ros.nodes.tracker_node import TrackerNode  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 
 assert make_graph and sphere_path  # imported for pytest's fixture lookup
 
@@ -282,6 +287,19 @@ def test_planner_serves_an_rl_checkpoint_through_next_view(make_graph, sphere_pa
     expected = RLPolicy(checkpoint)
     assert np.all(np.isfinite(pose.position)) and np.linalg.norm(pose.position) <= 1.0 + 1e-6
     assert expected.max_radius == 1.0
+
+
+def test_planner_refuses_an_unknown_action_mode_and_keeps_serving(make_graph, trained
+                                                                   ) -> None:
+    checkpoint = str(trained / "final" / "policy.pt")
+    graph = make_graph({"policy": "rl", "checkpoint": checkpoint}, PlannerNode)
+    planner = graph.nodes[0]
+    served = planner.policy
+    result = planner.set_parameters([Parameter("action_mode", value="telepathy")])[0]
+    assert not result.successful and "telepathy" in result.reason
+    assert planner.policy is served and planner.policy.mode == "mean"
+    assert planner.set_parameters([Parameter("action_mode", value="critic")])[0].successful
+    assert planner.policy.mode == "critic"
 
 
 def test_planner_reports_a_missing_checkpoint(make_graph, tmp_path) -> None:
