@@ -2,12 +2,15 @@
 react to the state, and the default coverage policy inspects a test motor it never saw."""
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from conftest import REPO
 from viewplan_ros.core.inspection import TaskConfig
 from viewplan_ros.core.poses import spherical_box, spherical_pose
 from viewplan_ros.learning.evaluation import evaluate_policy
@@ -79,3 +82,43 @@ def test_shipped_sl_regressors_see_a_test_rois(path: Path) -> None:
     """The predicted pose sees part of a 150-point RoI on a test motor (75 % on average)."""
     metrics = roi_metrics(path, motors=1, rois_per_motor=3, roi_points=150, seed=1)
     assert metrics["roi_coverage_mean"] > 30.0, metrics
+
+
+# -- lean loading: the same actions, without the compiler -------------------------------
+def _fixed_state() -> np.ndarray:
+    rng = np.random.default_rng(0)
+    xyz = rng.normal(size=(256, 3))
+    xyz = 0.1 * xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
+    d = np.where(xyz[:, 0] > 0.05, -1.0, 1.0)
+    return np.concatenate([xyz, d[:, None]], axis=1).astype(np.float32)
+
+
+#: Actions of the shipped coverage policy on _fixed_state() as it loaded before the lean
+#: import (seed 0; critic: two calls in turn). bf16 inference: float32 differs by 2e-4.
+SHIPPED_ACTIONS = {
+    "mean": [[0.4275169372558594, -0.0003726482391357422, -0.0956835150718689]] * 2,
+    "critic": [[-0.9040583372116089, 0.15882441401481628, -0.07211991399526596],
+               [-0.9679780006408691, -0.24732816219329834, -0.1321554332971573]],
+}
+
+
+@pytest.mark.parametrize("mode", sorted(SHIPPED_ACTIONS))
+def test_shipped_coverage_policy_acts_as_before(mode: str) -> None:
+    from viewplan_ros.learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy
+
+    policy = RLPolicy(DEFAULT_CHECKPOINTS["coverage"], seed=0, mode=mode)
+    state = _fixed_state()
+    actions = [policy.action(state) for _ in SHIPPED_ACTIONS[mode]]
+    np.testing.assert_allclose(actions, SHIPPED_ACTIONS[mode], atol=5e-5)
+
+
+def test_loading_a_policy_does_not_import_the_compiler() -> None:
+    """torch._dynamo (+ sympy) came with SB3's Adam optimizers: ~1 s of a planner's start."""
+    code = ("import sys, numpy as np\n"
+            "from viewplan_ros.learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy\n"
+            "p = RLPolicy(DEFAULT_CHECKPOINTS['coverage'])\n"
+            "p.action(np.zeros((256, 4), np.float32))\n"
+            "print(sorted(m for m in ('torch._dynamo', 'sympy') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
+                         text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

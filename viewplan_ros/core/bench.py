@@ -5,11 +5,13 @@ import statistics
 import time
 
 import numpy as np
+import open3d as o3d
 import trimesh
 
 from .inspection import InspectionEpisode, TaskConfig
 from .poses import spherical_pose
-from .scanner import EmbreeScanner, Scanner
+from .scanner import EmbreeScanner, Scanner, raycasting_scene
+from .sensor import SensorModel
 
 
 def _varied_views(count: int, seed: int) -> list[tuple[float, float, float]]:
@@ -21,13 +23,32 @@ def _varied_views(count: int, seed: int) -> list[tuple[float, float, float]]:
     ]
 
 
+class _BareCast:
+    """Open3D's cast alone on the scan's rays (built outside the timing): the floor a scan
+    cannot beat, measured beside it so that a loaded machine moves both figures alike."""
+
+    def __init__(self, mesh: trimesh.Trimesh, sensor: SensorModel) -> None:
+        self._scene = raycasting_scene(mesh)
+        self._dirs = sensor.ray_directions().astype(np.float32)
+        self._rays = np.empty((len(self._dirs), 6), dtype=np.float32)
+        self.ms(np.zeros(3), np.eye(3))  # builds the BVH
+
+    def ms(self, position: np.ndarray, rotation: np.ndarray) -> float:
+        self._rays[:, :3] = position
+        self._rays[:, 3:] = self._dirs @ rotation.T.astype(np.float32)
+        start = time.perf_counter()
+        self._scene.cast_rays(o3d.core.Tensor.from_numpy(self._rays))
+        return 1e3 * (time.perf_counter() - start)
+
+
 def bench_scan(mesh: trimesh.Trimesh, repeats: int = 30, seed: int = 0) -> dict:
     """Median ms of one full-resolution scan (Open3D and trimesh+embreex, same rays, points
-    only; Open3D also with depth and shading images) and of one coverage-and-state update
-    (V2, m = 2048)."""
+    only; Open3D also with depth and shading images, and its bare cast on the same rays) and
+    of one coverage-and-state update (V2, m = 2048)."""
     scanner = Scanner(mesh)
+    bare = _BareCast(mesh, scanner.sensor)
     views = [spherical_pose(*v) for v in _varied_views(repeats, seed)]
-    open3d_ms, with_images_ms, points = [], [], []
+    open3d_ms, with_images_ms, cast_ms, points = [], [], [], []
     scans = []
     for pose in views:
         start = time.perf_counter()
@@ -36,6 +57,7 @@ def bench_scan(mesh: trimesh.Trimesh, repeats: int = 30, seed: int = 0) -> dict:
         start = time.perf_counter()
         scanner.scan(pose, images=True)
         with_images_ms.append(1e3 * (time.perf_counter() - start))
+        cast_ms.append(bare.ms(pose.position, pose.rotation))
         points.append(scan.num_points)
         scans.append(scan)
     result = {
@@ -45,6 +67,7 @@ def bench_scan(mesh: trimesh.Trimesh, repeats: int = 30, seed: int = 0) -> dict:
         "median_points_per_scan": int(statistics.median(points)),
         "scan_open3d_ms": round(statistics.median(open3d_ms), 2),
         "scan_open3d_with_images_ms": round(statistics.median(with_images_ms), 2),
+        "cast_open3d_only_ms": round(statistics.median(cast_ms), 2),
     }
     try:
         embree = EmbreeScanner(mesh)

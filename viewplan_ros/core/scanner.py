@@ -37,31 +37,70 @@ class ScanResult:
         return (self.points - self.pose.position) @ self.pose.rotation
 
 
+def raycasting_scene(mesh: trimesh.Trimesh) -> o3d.t.geometry.RaycastingScene:
+    """Open3D scene of the mesh (float32 vertices); its BVH is built on the first cast."""
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
+        o3d.core.Tensor(np.ascontiguousarray(mesh.faces, dtype=np.uint32)),
+    )
+    return scene
+
+
+class _RayGrid:
+    """Per-optics ray setup, built once: camera-frame directions with a homogeneous 1 column
+    (one 4 x 6 product then writes origins and directions of every ray) and the ray buffer,
+    whose last rows are the inside-object probes, so that one cast serves both."""
+
+    def __init__(self, sensor: SensorModel, probe_dirs: np.ndarray) -> None:
+        dirs = sensor.ray_directions().astype(np.float32)
+        self.pixels = len(dirs)
+        self.dirs_h = np.ones((self.pixels, 4), dtype=np.float32)
+        self.dirs_h[:, :3] = dirs
+        self.z_of_direction = dirs[:, 2].astype(np.float64)
+        self.rays = np.empty((self.pixels + len(probe_dirs), 6), dtype=np.float32)
+        self.rays[self.pixels:, 3:] = probe_dirs
+        self.transform = np.zeros((4, 6), dtype=np.float32)
+
+    def set_pose(self, pose: CameraPose) -> np.ndarray:
+        """Fill the buffer for ``pose``: pixel rays [o, R d], probes from the same origin."""
+        self.transform[:3, 3:] = pose.rotation.T
+        self.transform[3, :3] = pose.position
+        np.matmul(self.dirs_h, self.transform, out=self.rays[: self.pixels])
+        self.rays[self.pixels:, :3] = pose.position
+        return self.rays
+
+
 class Scanner:
     """Simulated depth camera over one mesh (Open3D ``RaycastingScene``).
 
     The BVH is built lazily by Open3D on the first cast, so the constructor casts once to
-    keep that cost (15-290 ms) out of the first real acquisition.
+    keep that cost (15-290 ms) out of the first real acquisition. ``seed`` seeds this
+    scanner's own generator for the depth noise (``SensorModel.depth_noise_std``); see
+    :meth:`seed`. One scanner reuses one ray buffer: do not scan from two threads at once.
     """
 
     #: Probe rays used to detect a camera placed inside a closed object.
     _INSIDE_PROBES = 26
+    #: Ray grids kept for sensors other than the scanner's own (planners' scaled sensors).
+    _GRID_CACHE = 4
 
-    def __init__(self, mesh: trimesh.Trimesh, sensor: SensorModel | None = None) -> None:
+    def __init__(self, mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
+                 seed: int | None = 0) -> None:
         if len(mesh.faces) == 0:
             raise ValueError("cannot scan a mesh without triangles")
         self.mesh = mesh
         self.sensor = sensor or SensorModel()
-        self._scene = o3d.t.geometry.RaycastingScene()
-        self._scene.add_triangles(
-            o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
-            o3d.core.Tensor(np.ascontiguousarray(mesh.faces, dtype=np.uint32)),
-        )
-        self._directions_cam32 = self.sensor.ray_directions().astype(np.float32)
-        self._z_of_direction = self._directions_cam32[:, 2].astype(np.float64)
-        self._rays = np.empty((len(self._directions_cam32), 6), dtype=np.float32)
+        self._rng = np.random.default_rng(seed)
+        self._scene = raycasting_scene(mesh)
         self._probe_dirs = fibonacci_sphere(self._INSIDE_PROBES)
+        self._grid = _RayGrid(self.sensor, self._probe_dirs)
+        self._other_grids: dict[tuple, _RayGrid] = {}
         self.cast_rays(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]))  # warm the BVH up
+
+    def seed(self, seed: int | None) -> None:
+        """Restart the depth-noise generator: the same seed gives the same noisy scans."""
+        self._rng = np.random.default_rng(seed)
 
     def cast_rays(self, origins: np.ndarray, directions: np.ndarray) -> dict[str, np.ndarray]:
         """First hits of arbitrary unit rays: distance (inf on miss), normal, triangle id."""
@@ -79,11 +118,26 @@ class Scanner:
         """True when the point sees only back faces all around (inside a closed solid)."""
         origins = np.broadcast_to(np.asarray(position, dtype=np.float64), self._probe_dirs.shape)
         hits = self.cast_rays(origins, self._probe_dirs)
-        hit = np.isfinite(hits["t_hit"])
-        if not np.all(hit):
+        return self._probes_inside(hits["t_hit"], hits["normals"])
+
+    def _probes_inside(self, t_hit: np.ndarray, normals: np.ndarray) -> bool:
+        """The inside test on the probe rays' hits (all hit, over 90 % of them back faces)."""
+        if not np.all(np.isfinite(t_hit)):
             return False
-        back = np.einsum("ij,ij->i", hits["normals"], self._probe_dirs) > 0.0
+        back = np.einsum("ij,ij->i", normals, self._probe_dirs) > 0.0
         return bool(np.mean(back) > 0.9)
+
+    def _ray_grid(self, sensor: SensorModel) -> _RayGrid:
+        """The ray setup of ``sensor``'s optics (noise and range do not change the rays)."""
+        key = (sensor.width, sensor.height, sensor.fov_x_deg, sensor.fov_y_deg)
+        own = self.sensor
+        if key == (own.width, own.height, own.fov_x_deg, own.fov_y_deg):
+            return self._grid
+        grid = self._other_grids.pop(key, None) or _RayGrid(sensor, self._probe_dirs)
+        self._other_grids[key] = grid  # most recently used last
+        while len(self._other_grids) > self._GRID_CACHE:
+            del self._other_grids[next(iter(self._other_grids))]
+        return grid
 
     def scan(
         self, pose: CameraPose, sensor: SensorModel | None = None, images: bool = True
@@ -91,37 +145,42 @@ class Scanner:
         """Acquire from ``pose``; a camera inside the object returns an empty scan.
 
         ``images=False`` skips the depth and shading images (``None`` in the result): the
-        learning environments and planners need only the points.
+        learning environments and planners need only the points. With
+        ``sensor.depth_noise_std > 0`` each returned range gets Gaussian noise from this
+        scanner's generator (points and depth move along their rays; the range test uses
+        the true range, so the set of returning pixels does not depend on the noise).
 
-        Work stays in float32 on a preallocated ray buffer and touches only the hits: the
-        cast itself is ~5 ms of a 430 x 300 scan, so array bookkeeping would dominate.
+        One cast per scan (the inside-object probes ride in the same buffer, filled by one
+        matrix product, see ``_RayGrid``); afterwards only the hits are touched. Open3D's
+        cast is most of the time (about 11 ms of a 430 x 300 scan on 2 cores).
         """
         sensor = sensor or self.sensor
-        if sensor == self.sensor:
-            dirs_cam, z_of_dir, rays = self._directions_cam32, self._z_of_direction, self._rays
-        else:
-            dirs_cam = sensor.ray_directions().astype(np.float32)
-            z_of_dir = dirs_cam[:, 2]
-            rays = np.empty((len(dirs_cam), 6), dtype=np.float32)
-        if self.is_inside(pose.position):
-            return _empty_scan(pose, sensor, inside=True)
-        np.matmul(dirs_cam, pose.rotation.T.astype(np.float32), out=rays[:, 3:])
-        rays[:, :3] = pose.position
+        grid = self._ray_grid(sensor)
+        rays = grid.set_pose(pose)
         hits = self._scene.cast_rays(o3d.core.Tensor.from_numpy(rays))
-        distance = hits["t_hit"].numpy()
-        valid = (distance >= sensor.near) & (distance <= sensor.far)  # inf (miss) fails too
-        pixel_index = np.flatnonzero(valid)
-        dist = distance[pixel_index].astype(np.float64)
+        t_hit = hits["t_hit"].numpy()
+        n = grid.pixels
+        if self._probes_inside(t_hit[n:], hits["primitive_normals"].numpy()[n:]):
+            return _empty_scan(pose, sensor, inside=True)
+        distance = t_hit[:n]
+        pixel_index = np.flatnonzero((distance >= sensor.near) & (distance <= sensor.far))
+        dist = distance[pixel_index].astype(np.float64)  # inf (miss) fails the test above
+        if sensor.depth_noise_std > 0.0:
+            dist += self._rng.normal(0.0, sensor.depth_noise_std, len(dist))
+            np.maximum(dist, 0.0, out=dist)  # a range is never negative
         dirs_hit = rays[pixel_index, 3:].astype(np.float64)
-        points = pose.position + dirs_hit * dist[:, None]
-        shape = (sensor.height, sensor.width)
         if not images:
-            return ScanResult(pose, points, None, None, pixel_index, sensor)
-        depth = np.full(len(distance), np.nan)
-        depth[pixel_index] = dist * z_of_dir[pixel_index]
+            dirs_hit *= dist[:, None]  # in place: the directions are not needed any more
+            dirs_hit += pose.position
+            return ScanResult(pose, dirs_hit, None, None, pixel_index, sensor)
+        points = dirs_hit * dist[:, None]
+        points += pose.position
+        shape = (sensor.height, sensor.width)
+        depth = np.full(n, np.nan)
+        depth[pixel_index] = dist * grid.z_of_direction[pixel_index]
         normals = hits["primitive_normals"].numpy()[pixel_index]
         cos = np.abs(np.einsum("ij,ij->i", normals, dirs_hit))
-        intensity = np.zeros(len(distance), dtype=np.uint8)
+        intensity = np.zeros(n, dtype=np.uint8)
         intensity[pixel_index] = (40.0 + 215.0 * cos).astype(np.uint8)
         return ScanResult(
             pose=pose,

@@ -2,9 +2,21 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
+
+#: Largest image side [px]: beyond any depth camera we model; a bigger value is a typo.
+MAX_WIDTH = 4096
+MAX_HEIGHT = 4096
+#: Largest image [px]: 2448 x 2048, the biggest common industrial structured-light camera
+#: (Zivid 2+). Rays cost time and memory per pixel (width 100000 took 10 s and 1.9 GB per
+#: scan), so a bad parameter is refused rather than stalling every node that scans.
+MAX_PIXELS = 2448 * 2048
+#: Farthest working-range end [m] (also bounds ``near``): inspection cells are a few metres.
+MAX_FAR = 10.0
+#: Largest Gaussian range noise [m]: a depth camera this noisy would not be used to inspect.
+MAX_DEPTH_NOISE_STD = 0.05
 
 
 @dataclass(frozen=True)
@@ -13,7 +25,10 @@ class SensorModel:
 
     Angles are full opening angles in degrees; ranges are metres measured along each ray
     (distance from the focal point to the hit), so a hit counts as in range when
-    ``near <= distance <= far``.
+    ``near <= distance <= far``. ``depth_noise_std`` is the standard deviation [m] of a
+    Gaussian error added to each returned range (0: ideal sensor), applied by the scanner
+    after the range test. Limits: the module's ``MAX_*`` constants (nodes declare
+    their parameter ranges from them).
     """
 
     width: int = 430
@@ -22,12 +37,19 @@ class SensorModel:
     fov_y_deg: float = 25.0
     near: float = 0.30
     far: float = 0.50
+    depth_noise_std: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("width", "height"):
+        for name, limit in (("width", MAX_WIDTH), ("height", MAX_HEIGHT)):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value <= 0:
                 raise ValueError(f"sensor {name} must be a positive integer, got {value!r}")
+            if value > limit:
+                raise ValueError(f"sensor {name} must be <= {limit} px (MAX_{name.upper()}), "
+                                 f"got {value!r}")
+        if self.width * self.height > MAX_PIXELS:
+            raise ValueError(f"sensor {self.width} x {self.height} = {self.width * self.height} "
+                             f"px exceeds MAX_PIXELS = {MAX_PIXELS} (2448 x 2048)")
         for name in ("fov_x_deg", "fov_y_deg"):
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.0 < value < 180.0):
@@ -38,6 +60,15 @@ class SensorModel:
             raise ValueError(f"sensor near must be >= 0 m, got {self.near!r}")
         if not self.near < self.far:
             raise ValueError(f"sensor near ({self.near} m) must be smaller than far ({self.far} m)")
+        if self.far > MAX_FAR:
+            raise ValueError(f"sensor far must be <= {MAX_FAR} m (MAX_FAR), got {self.far!r}")
+        noise = self.depth_noise_std
+        if isinstance(noise, bool) or not isinstance(noise, (int, float, np.integer,
+                                                             np.floating)):
+            raise ValueError(f"sensor depth_noise_std must be a number [m], got {noise!r}")
+        if not (math.isfinite(noise) and 0.0 <= noise <= MAX_DEPTH_NOISE_STD):
+            raise ValueError(f"sensor depth_noise_std must be finite and in [0, "
+                             f"{MAX_DEPTH_NOISE_STD}] m (MAX_DEPTH_NOISE_STD), got {noise!r}")
 
     @property
     def fx(self) -> float:
@@ -72,18 +103,13 @@ class SensorModel:
         return dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
 
     def scaled(self, factor: float) -> "SensorModel":
-        """Same optics at a lower resolution: cheap candidate scans for planners."""
-        return SensorModel(
-            width=max(1, int(round(self.width * factor))),
-            height=max(1, int(round(self.height * factor))),
-            fov_x_deg=self.fov_x_deg,
-            fov_y_deg=self.fov_y_deg,
-            near=self.near,
-            far=self.far,
-        )
+        """Same optics (and noise) at a lower resolution: cheap candidate scans for planners."""
+        return replace(self, width=max(1, int(round(self.width * factor))),
+                       height=max(1, int(round(self.height * factor))))
 
     def with_range(self, near: float, far: float) -> "SensorModel":
-        return SensorModel(self.width, self.height, self.fov_x_deg, self.fov_y_deg, near, far)
+        """Same camera with another working range (e.g. the RoI task's closer views)."""
+        return replace(self, near=near, far=far)
 
     def to_dict(self) -> dict:
         return asdict(self)

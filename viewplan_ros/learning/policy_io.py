@@ -14,6 +14,7 @@ import torch
 import yaml
 
 from ..core.encodings import exact_count_indices
+from ..core.inspection import COVERAGE_MAX_RADIUS, ROI_MAX_RADIUS
 from ..core.policies import RL_ACTION_MODES, PlanningRequest, Policy
 from ..core.poses import CameraPose, spherical_box, spherical_pose
 from .extractors import PointCloudExtractor
@@ -29,8 +30,29 @@ class CheckpointError(ValueError):
     """A checkpoint that is missing, corrupt or does not fit its description."""
 
 
+class _NoOptimizer:
+    """Stands in for Adam in a policy that only acts.
+
+    SB3 builds an optimizer per network, and constructing any ``torch.optim`` optimizer
+    imports ``torch._dynamo`` (and sympy): about 1 s warm and 1.5-3 s from a cold disk, a
+    third of a planner's start. A loaded policy never trains (``policy.pt`` holds no
+    optimizer state), so nothing is lost; training resumes from SB3 checkpoints instead.
+    """
+
+    def __init__(self, params, **kwargs) -> None:
+        self.param_groups: list[dict] = []
+        self.defaults = dict(kwargs)
+
+    def zero_grad(self, set_to_none: bool = True) -> None:
+        """Nothing to reset."""
+
+    def step(self, closure=None) -> None:
+        raise RuntimeError("a policy loaded with load_policy only acts; it cannot be trained")
+
+
 def load_policy(path: str | Path):
-    """(SB3 policy in eval mode, metadata) from ``policy.pt`` + ``policy.yaml``."""
+    """(SB3 policy in eval mode, metadata) from ``policy.pt`` + ``policy.yaml``; the policy
+    acts but has no optimizer (see ``_NoOptimizer``)."""
     file = Path(path)
     if file.is_dir():
         file = file / "policy.pt"
@@ -57,6 +79,7 @@ def load_policy(path: str | Path):
                                    "bf16": bool(meta.get("bf16", False))},
         share_features_extractor=bool(meta.get("share_features_extractor", True)),
         use_sde=bool(meta.get("use_sde", False)),
+        optimizer_class=_NoOptimizer,
     )
     if algo == "sac":
         from stable_baselines3.sac.policies import SACPolicy as policy_class
@@ -104,7 +127,12 @@ class RLPolicy(Policy):
         self.candidates = int(candidates)
         self.shape = tuple(self.meta["observation_shape"])
         task = self.meta.get("task", {})
-        self.max_radius = 0.5 if task.get("task") == "roi" else 1.0
+        self.max_radius = ROI_MAX_RADIUS if task.get("task") == "roi" else COVERAGE_MAX_RADIUS
+
+    @property
+    def label(self) -> str:
+        """``rl-<mode>``: how it acts is part of what is evaluated."""
+        return f"rl-{self.mode}"
 
     def action(self, state: np.ndarray) -> np.ndarray:
         """Action for a state, resampled to the trained point count."""
