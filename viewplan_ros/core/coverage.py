@@ -171,12 +171,6 @@ class CoverageTracker:
         targets = self.ground_truth.points[idx]
         return idx[seen_mask(points, targets, self.ground_truth.seen_threshold)]
 
-    def gain_of(self, points: np.ndarray) -> float:
-        """ΔΨ that a cloud would bring, without changing the state (greedy planning)."""
-        unseen = np.flatnonzero(~self.seen & self.required)
-        newly = self.seen_by(points, unseen)
-        return 100.0 * len(newly) / float(np.count_nonzero(self.required))
-
     def update(self, points: np.ndarray) -> CoverageUpdate:
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if len(points) and not np.all(np.isfinite(points)):

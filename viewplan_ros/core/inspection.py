@@ -6,9 +6,9 @@ class, so the figures they report are computed in one place.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
 from .coverage import CoverageConfig, CoverageTracker, CoverageUpdate, GroundTruth
 from .encodings import encode_v1, encode_v2, exact_count_indices, state_indices
@@ -17,11 +17,19 @@ from .reward import RewardConfig
 from .rois import grow_rois
 from .sensor import ROI_RANGE, SensorModel
 
+if TYPE_CHECKING:  # trimesh costs 0.7 s to import: nodes that only plan never pay for it
+    import trimesh
+
 TASKS = ("coverage", "roi")
+STATES = ("v1", "v2")
+# The tasks' constants, here and nowhere else (the sensor's RoI range is sensor.ROI_RANGE,
+# the RoI view budget reward.roi_view_budget).
 #: RoI task ground truth: 1024 points, so a 150-point RoI is about 15 % of the surface
 #: (the paper's 14.6 %); RoI sizes are counted in ground-truth points.
 ROI_GT_POINTS = 1024
-STATES = ("v1", "v2")
+#: Largest view radius R around the object centre [m]: overall inspection, RoI inspection.
+COVERAGE_MAX_RADIUS = 1.0
+ROI_MAX_RADIUS = 0.5
 
 
 @dataclass(frozen=True)
@@ -33,7 +41,7 @@ class TaskConfig:
     state_points: int = 2048
     num_rois: int = 1
     roi_points: int = 150
-    max_radius: float = 1.0
+    max_radius: float = COVERAGE_MAX_RADIUS
     initial_view: tuple[float, float, float] | None = INITIAL_VIEW
     sensor: SensorModel = field(default_factory=SensorModel)
     coverage: CoverageConfig = field(default_factory=CoverageConfig)
@@ -51,30 +59,61 @@ class TaskConfig:
 
     @classmethod
     def roi_task(cls, num_rois: int = 1, roi_points: int = 150, **kwargs) -> "TaskConfig":
-        """RoI defaults: working range 0.15-0.30 m, R = 0.5 m, RoI reward and budget,
-        ground truth of ROI_GT_POINTS.
+        """RoI defaults: working range ROI_RANGE (unless a sensor is given), R =
+        ROI_MAX_RADIUS, RoI reward and budget, ground truth of ROI_GT_POINTS.
 
         No fixed initial acquisition: from r = 0.47 m nothing lies in the 0.15-0.30 m range,
         and the RoIs come from an overall inspection already made, so every view is planned.
         """
-        sensor = kwargs.pop("sensor", SensorModel()).with_range(*ROI_RANGE)
+        sensor = kwargs.pop("sensor", None) or SensorModel().with_range(*ROI_RANGE)
         kwargs.setdefault("initial_view", None)
         kwargs.setdefault("coverage", CoverageConfig(gt_points=ROI_GT_POINTS))
         return cls(
             task="roi",
             num_rois=num_rois,
             roi_points=roi_points,
-            max_radius=0.5,
+            max_radius=ROI_MAX_RADIUS,
             sensor=sensor,
             reward=RewardConfig.roi(num_rois),
             **kwargs,
         )
+
+    @classmethod
+    def from_flat(cls, task: str = "coverage", state: str = "v2", state_points: int = 2048,
+                  gt_points: int = 0, n_rois: int = 1, roi_points: int = 150,
+                  max_views: int | None = None, target_coverage: float | None = None,
+                  sensor: SensorModel | None = None, **kwargs) -> "TaskConfig":
+        """The task from the flat values that node parameters, command lines and training
+        configs hold; 0 or None means the task's default (ground truth, budget, target,
+        sensor range). The one constructor all of them call, so they cannot disagree."""
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; choose one of {TASKS}")
+        if gt_points:
+            kwargs["coverage"] = CoverageConfig(gt_points=int(gt_points))
+        if sensor is not None:
+            kwargs["sensor"] = sensor
+        common = dict(state=state, state_points=int(state_points), **kwargs)
+        if task == "roi":
+            config = cls.roi_task(int(n_rois), int(roi_points), **common)
+        else:
+            config = cls(task=task, **common)
+        if max_views is not None and max_views != 0:
+            config = config.with_budget(int(max_views))
+        if target_coverage is not None:
+            config = config.with_target(float(target_coverage))
+        return config
+
+    @classmethod
+    def default_sensor(cls, task: str) -> SensorModel:
+        """The sensor (working range) a task uses unless told otherwise."""
+        return cls.from_flat(task).sensor
 
     @property
     def action_box(self) -> ParameterBox:
         return spherical_box(self.max_radius)
 
     def with_budget(self, max_views: int) -> "TaskConfig":
+        """The same task with another view budget (>= 1, checked by RewardConfig)."""
         return replace(self, reward=replace(self.reward, max_views=max_views))
 
     def with_target(self, target_coverage: float) -> "TaskConfig":
@@ -103,6 +142,12 @@ class InspectionEpisode:
         self.tracker = CoverageTracker(ground_truth, voxel_size=self.config.coverage.voxel_size)
         self._given_rois = rois
         self.reset(seed=0)
+
+    @property
+    def rois_given(self) -> bool:
+        """True when the RoIs came from outside (a detector), not grown per episode: a reset
+        keeps them."""
+        return self._given_rois is not None
 
     @classmethod
     def from_mesh(

@@ -11,10 +11,6 @@ from .mesh_io import load_mesh, prepare_mesh
 DEFAULT_MOTOR = Path(__file__).resolve().parent.parent / "data" / "default_motor.stl"
 
 
-def default_motor_path() -> Path:
-    return DEFAULT_MOTOR
-
-
 def load_object(
     mesh: str | Path | None = None,
     motor_seed: int | None = None,

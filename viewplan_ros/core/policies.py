@@ -9,12 +9,10 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from typing import TYPE_CHECKING
-
-from .coverage import seen_mask
 from .poses import (
     CameraPose, ParameterBox, angles_from_direction, fibonacci_sphere, spherical_box,
     spherical_pose,
@@ -44,6 +42,14 @@ class Policy(ABC):
     """Proposes the next camera pose(s); several where a policy plans a sequence."""
 
     name = "policy"
+
+    @property
+    def label(self) -> str:
+        """Name in reports (a learned policy adds how it acts, e.g. ``rl-critic``)."""
+        return self.name
+
+    def reset(self) -> None:
+        """A new inspection starts: forget what was planned in the last one."""
 
     @abstractmethod
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
@@ -94,6 +100,8 @@ class GreedyPolicy(Policy):
         self.resolution_factor = resolution_factor
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
+        from .coverage import seen_mask
+
         if len(request.uncovered) == 0:
             raise ValueError("greedy policy needs the uncovered cloud; it is empty")
         sensor = request.sensor.scaled(self.resolution_factor)
@@ -114,9 +122,9 @@ class HeuristicPolicy(Policy):
 
     Looks from the direction whose 35-degree cone around the centre holds the most unseen
     points, at a radius that puts the nearest surface in that direction just beyond the
-    near bound. Directions near views it already proposed in this inspection count less,
-    so points hidden from one side (occluded) do not trap it in one view. Needs only the
-    tracker's V2 state, so it runs on a real cell too.
+    near bound. Directions near views it already proposed in this inspection (since the
+    last :meth:`reset`) count less, so points hidden from one side (occluded) do not trap
+    it in one view. Needs only the tracker's V2 state, so it runs on a real cell too.
     """
 
     name = "heuristic"
@@ -128,12 +136,13 @@ class HeuristicPolicy(Policy):
         self.revisit_weight = revisit_weight
         self._tried: list[np.ndarray] = []
 
+    def reset(self) -> None:
+        self._tried = []
+
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         state = np.asarray(request.state)
         if state.ndim != 2 or state.shape[1] < 4:
             raise ValueError("heuristic policy needs the V2 state (x, y, z, d); got V1 or none")
-        if request.views_taken <= 1:  # a new inspection
-            self._tried = []
         rel = state[:, :3] - request.centre
         unit = rel / np.maximum(np.linalg.norm(rel, axis=1, keepdims=True), 1e-9)
         unseen = state[:, 3] < -0.5
@@ -152,19 +161,78 @@ class HeuristicPolicy(Policy):
         return [spherical_pose(phi, theta, r, request.centre)]
 
 
-BASELINE_POLICIES = ("random", "greedy", "heuristic")
 #: How the learned (rl) policy turns a state into an action; see learning.policy_io.RLPolicy.
 RL_ACTION_MODES = ("mean", "sample", "critic")
 
 
-def make_baseline_policy(name: str, scanner: Scanner | None = None, seed: int | None = None) -> Policy:
-    """Build a mesh-free or simulation baseline by name; a clear error for unknown names."""
-    if name == "random":
-        return RandomPolicy(seed)
-    if name == "heuristic":
-        return HeuristicPolicy()
-    if name == "greedy":
-        if scanner is None:
-            raise ValueError("greedy policy needs a scanner over the object's mesh")
-        return GreedyPolicy(scanner)
-    raise ValueError(f"unknown policy {name!r}; choose one of {BASELINE_POLICIES}")
+@dataclass(frozen=True)
+class PolicyOptions:
+    """Everything a policy factory may need; each entry uses only what it declares.
+
+    :param task: ``coverage`` or ``roi``: picks the shipped checkpoint of learned policies.
+    :param scanner: a simulated scanner over the object (entries with ``needs_scanner``).
+    :param checkpoint: weights to serve (empty/None: the shipped one for the task).
+    :param action_mode: rl only: ``mean``, ``sample``, ``critic`` or None (as shipped).
+    """
+
+    task: str = "coverage"
+    seed: int = 0
+    scanner: Scanner | None = None
+    checkpoint: str | None = None
+    action_mode: str | None = None
+    target_coverage: float = 90.0
+
+
+@dataclass(frozen=True)
+class PolicyEntry:
+    """One registered policy: how to build it and what it needs."""
+
+    factory: Callable[[PolicyOptions], Policy]
+    description: str
+    needs_scanner: bool = False
+    needs_checkpoint: bool = False
+    tasks: tuple[str, ...] = ("coverage", "roi")
+
+
+def _rl(options: PolicyOptions) -> Policy:
+    from ..learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy  # torch: only when asked
+
+    return RLPolicy(options.checkpoint or DEFAULT_CHECKPOINTS[options.task], seed=options.seed,
+                    mode=options.action_mode)
+
+
+def _sl(options: PolicyOptions) -> Policy:
+    from ..learning.sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
+
+    return SLPolicy(options.checkpoint or DEFAULT_SL_CHECKPOINT, options.target_coverage)
+
+
+def _greedy(options: PolicyOptions) -> Policy:
+    if options.scanner is None:
+        raise ValueError("greedy policy needs a scanner over the object's mesh")
+    return GreedyPolicy(options.scanner)
+
+
+#: The one list of policies: planner node, ``viewplan inspect`` and ``viewplan evaluate``
+#: all build through it. Adding a policy = one Policy class + one entry here.
+POLICIES: dict[str, PolicyEntry] = {
+    "rl": PolicyEntry(_rl, "shipped SAC policy (or --checkpoint)", needs_checkpoint=True),
+    "sl": PolicyEntry(_sl, "supervised pose regression, one view per RoI",
+                      needs_checkpoint=True, tasks=("roi",)),
+    "heuristic": PolicyEntry(lambda o: HeuristicPolicy(), "mesh-free: faces the unseen points"),
+    "greedy": PolicyEntry(_greedy, "simulation reference: knows the mesh", needs_scanner=True),
+    "random": PolicyEntry(lambda o: RandomPolicy(o.seed), "uniform actions (paper benchmark)"),
+}
+POLICY_NAMES = tuple(POLICIES)
+
+
+def policy_entry(name: str) -> PolicyEntry:
+    """The registry entry of ``name``; a clear error that lists the known names."""
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}; choose one of {POLICY_NAMES}")
+    return POLICIES[name]
+
+
+def make_policy(name: str, options: PolicyOptions | None = None) -> Policy:
+    """Build a registered policy by name (the only way callers build one)."""
+    return policy_entry(name).factory(options or PolicyOptions())

@@ -4,8 +4,6 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-import numpy as np
-
 from .inspection import InspectionEpisode
 from .policies import PlanningRequest, Policy
 from .poses import CameraPose
@@ -39,9 +37,10 @@ def run_inspection(
     """Initial acquisition, then views from ``policy`` until Ψ* or the budget."""
     config = episode.config
     summary = InspectionSummary(
-        object_name, policy.name, config.task, config.reward.target_coverage,
+        object_name, policy.label, config.task, config.reward.target_coverage,
         config.reward.max_views,
     )
+    policy.reset()
     initial = episode.initial_pose()
     pending: list[CameraPose] = [initial] if initial is not None else []
     while not episode.done:
@@ -61,9 +60,3 @@ def run_inspection(
         if on_view is not None:
             on_view(record)
     return summary
-
-
-def coverage_curve(summary: InspectionSummary, max_views: int) -> np.ndarray:
-    """Ψ after views 1..max_views, held at its last value once the inspection stopped."""
-    values = summary.coverages or [0.0]
-    return np.array([values[min(i, len(values) - 1)] for i in range(max_views)])

@@ -1,65 +1,24 @@
 """Evaluate policies on the core: success rate, views to target, coverage per view.
 
 Every policy runs through the same :class:`InspectionEnv` on the same objects and seeds, so
-learned and baseline policies are compared on identical episodes. Baselines that plan
-poses (greedy, heuristic) are turned into the env's (φ, θ, r) actions exactly (their poses
-are look-at views).
+learned and baseline policies are compared on identical episodes; each plans camera poses
+through the policy registry, exactly as it would in the planner node.
 """
 from __future__ import annotations
 
 import statistics
 import time
+from dataclasses import replace
 
 import numpy as np
 
 from ..core.coverage import chamfer, seen_mask
 from ..core.inspection import TaskConfig
-from ..core.policies import BASELINE_POLICIES, make_baseline_policy
+from ..core.policies import PolicyOptions, make_policy, policy_entry
 from ..core.poses import pose_to_five_parameters
 from ..core.runner import planning_request
 from .envs import InspectionEnv
 from .objects import ObjectSpec
-
-EVAL_POLICIES = BASELINE_POLICIES + ("rl", "sl")
-
-
-def policy_function(name: str, env: InspectionEnv, checkpoint: str | None, seed: int,
-                    action_mode: str | None = None):
-    """``obs -> action`` for a policy name; baselines read what they need from the env."""
-    if name == "sl":
-        from .sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
-
-        planner = SLPolicy(checkpoint or DEFAULT_SL_CHECKPOINT,
-                           env.config.reward.target_coverage)
-        queue: list = []
-
-        def plan_pose(_obs: np.ndarray):
-            if not queue:
-                queue.extend(planner.plan(planning_request(env.episode)))
-            return queue.pop(0)
-
-        plan_pose.reset = queue.clear  # a new episode drops what is left of the old plan
-        return plan_pose
-    if name == "rl":
-        from .policy_io import DEFAULT_CHECKPOINTS, RLPolicy
-
-        policy = RLPolicy(checkpoint or DEFAULT_CHECKPOINTS[env.config.task], seed=seed,
-                          mode=action_mode)
-        return policy.action
-    if name not in BASELINE_POLICIES:
-        raise ValueError(f"unknown policy {name!r}; choose one of {EVAL_POLICIES}")
-    holder: dict = {}
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        if name == "random":
-            return env.np_random.uniform(-1, 1, 3)
-        if holder.get("scanner") is not env.scanner:
-            holder["scanner"] = env.scanner
-            holder["policy"] = make_baseline_policy(name, env.scanner, seed=seed)
-        pose = holder["policy"].plan(planning_request(env.episode))[0]
-        return env.box.to_unit(pose_to_five_parameters(pose, env.episode.centre)[:3])
-
-    return act
 
 
 def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, episodes: int,
@@ -67,32 +26,45 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                     action_mode: str | None = None) -> dict:
     """Run ``episodes`` episodes (objects in turn) and summarise them.
 
-    ``action_mode`` (rl only): mean, sample or critic (see RLPolicy); None: as the checkpoint
-    says. The result's policy name carries the mode (``rl-critic``).
+    Every policy comes from the registry and plans poses from the same planning request
+    the planner node builds; ``action_mode`` (rl only): mean, sample or critic (see
+    RLPolicy), None: as the checkpoint says. The result's policy name is the policy's label
+    (``rl-critic``).
     """
+    if episodes < 1:
+        raise ValueError(f"need at least one episode, got {episodes}")
+    entry = policy_entry(name)
+    if config.task not in entry.tasks:
+        raise ValueError(f"policy {name!r} plans only the {' / '.join(entry.tasks)} task, "
+                         f"not {config.task!r}")
     env = InspectionEnv(objects, config)
     env.reset(seed=seed)
-    act = policy_function(name, env, checkpoint, seed, action_mode)
+    options = PolicyOptions(task=config.task, seed=seed, checkpoint=checkpoint,
+                            action_mode=action_mode,
+                            target_coverage=config.reward.target_coverage)
+    policy, built_for = None, None
     budget = config.reward.max_views
     rows = []
     start = time.perf_counter()
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k, options={"object_index": k % len(objects)})
-        if hasattr(act, "reset"):
-            act.reset()
+        if policy is None or (entry.needs_scanner and built_for is not env.scanner):
+            policy = make_policy(name, replace(options, scanner=env.scanner))
+            built_for = env.scanner
+        policy.reset()
         coverages, views = [info["coverage"]], []
+        pending: list = []
         done = False
         while not done:
-            if name == "sl":
-                pose = act(obs)
-                obs, _, terminated, truncated, info = env.step_pose(pose)
-                params = pose_to_five_parameters(pose, env.episode.centre)[:3]
-            else:
-                action = act(obs)
-                obs, _, terminated, truncated, info = env.step(action)
-                params = env.box.to_params(action)
+            if not pending:
+                pending = list(policy.plan(planning_request(env.episode)))
+                if not pending:
+                    break
+            pose = pending.pop(0)
+            obs, _, terminated, truncated, info = env.step_pose(pose)
             coverages.append(info["coverage"])
-            views.append([round(float(v), 4) for v in params])
+            views.append([round(float(v), 4)
+                          for v in pose_to_five_parameters(pose, env.episode.centre)[:3]])
             done = terminated or truncated
         first_view = first_view_metrics(env) if config.task == "roi" else {}
         positions = [p.position for p in env.episode.poses if p is not None]
@@ -108,7 +80,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                        for i in range(budget)] for r in rows])
     successes = [r["views"] for r in rows if r["success"]]
     return {
-        "policy": f"rl-{act.__self__.mode}" if name == "rl" else name,
+        "policy": policy.label,
         "checkpoint": checkpoint,
         "task": config.task,
         "state": config.state,

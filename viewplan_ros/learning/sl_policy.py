@@ -18,10 +18,10 @@ from ..core.encodings import exact_count_indices
 from ..core.policies import PlanningRequest, Policy
 from ..core.poses import CameraPose, five_parameter_pose
 from ..core.trajectory import order_views
+from .policy_io import CHECKPOINT_DIR
 from .sl_dataset import LABEL_BOX
 from .sl_training import load_regressor, predict
 
-CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
 DEFAULT_SL_CHECKPOINT = CHECKPOINT_DIR / "sl_pointnet" / "model.pt"  # best RoI coverage
 
 

@@ -1,0 +1,117 @@
+"""One place for each thing: the policy registry, the task built from flat values, the CLI."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from viewplan_ros.cli import build_parser
+from viewplan_ros.core.inspection import (
+    COVERAGE_MAX_RADIUS, ROI_GT_POINTS, ROI_MAX_RADIUS, InspectionEpisode, TaskConfig,
+)
+from viewplan_ros.core.policies import (
+    POLICIES, POLICY_NAMES, HeuristicPolicy, PlanningRequest, PolicyOptions, make_policy,
+)
+from viewplan_ros.core.reward import roi_view_budget
+from viewplan_ros.core.sensor import ROI_RANGE, SensorModel
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _choices(*argv: str) -> tuple:
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command").choices[argv[0]]
+    return tuple(next(a for a in sub._actions if a.dest == argv[1]).choices)
+
+
+def test_policy_names_exist_once_and_every_front_end_offers_them() -> None:
+    assert POLICY_NAMES == tuple(POLICIES)
+    assert _choices("inspect", "policy") == POLICY_NAMES
+    assert _choices("evaluate", "policy") == POLICY_NAMES
+    assert _choices("bench", "policy") == POLICY_NAMES
+    with pytest.raises(ValueError, match="telepathy.*rl"):
+        make_policy("telepathy")
+
+
+def test_registry_builds_every_mesh_free_policy_and_says_what_greedy_needs() -> None:
+    for name, entry in POLICIES.items():
+        if entry.needs_scanner or entry.needs_checkpoint:
+            continue
+        assert make_policy(name, PolicyOptions(seed=1)).name == name
+    with pytest.raises(ValueError, match="scanner"):
+        make_policy("greedy")
+
+
+def test_heuristic_reset_forgets_the_last_inspection() -> None:
+    rng = np.random.default_rng(0)
+    xyz = rng.normal(size=(400, 3)) * 0.05
+    state = np.column_stack([xyz, -np.ones(len(xyz))])
+    request = PlanningRequest(state=state)
+    policy = HeuristicPolicy()
+    first = policy.plan(request)[0].position
+    second = policy.plan(request)[0].position  # the same unseen points: a revisit counts less
+    assert not np.allclose(first, second)
+    policy.reset()
+    np.testing.assert_allclose(policy.plan(request)[0].position, first)
+
+
+def test_task_from_flat_values_has_the_task_defaults() -> None:
+    roi = TaskConfig.from_flat("roi", n_rois=3, gt_points=0, max_views=0)
+    assert (roi.sensor.near, roi.sensor.far) == ROI_RANGE
+    assert roi.max_radius == ROI_MAX_RADIUS and roi.initial_view is None
+    assert roi.coverage.gt_points == ROI_GT_POINTS
+    assert roi.reward.max_views == roi_view_budget(3) == 8
+    coverage = TaskConfig.from_flat("coverage", max_views=None, target_coverage=None)
+    assert coverage == TaskConfig()
+    assert coverage.max_radius == COVERAGE_MAX_RADIUS
+    custom = TaskConfig.from_flat("roi", sensor=SensorModel(near=0.1, far=0.2), max_views=2,
+                                  target_coverage=80.0)
+    assert (custom.sensor.near, custom.reward.max_views, custom.reward.target_coverage) == (
+        0.1, 2, 80.0)
+    for bad in ({"max_views": -1}, {"target_coverage": 0.0}, {"n_rois": 0}):
+        with pytest.raises(ValueError):
+            TaskConfig.from_flat("roi", **bad)
+    with pytest.raises(ValueError, match="unknown task"):
+        TaskConfig.from_flat("survey")
+
+
+def test_episode_says_whether_its_rois_were_given(sphere) -> None:
+    from viewplan_ros.core.coverage import CoverageConfig, GroundTruth
+
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=300))
+    config = TaskConfig.roi_task(1, 20, state_points=64)
+    assert not InspectionEpisode(truth, config).rois_given
+    given = InspectionEpisode(truth, config, rois=[np.arange(10)])
+    assert given.rois_given
+    given.reset(seed=3)
+    assert list(given.rois[0]) == list(range(10))
+
+
+def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
+    from viewplan_ros.learning.evaluation import evaluate_policy
+    from viewplan_ros.learning.objects import motor_split
+
+    objects = motor_split("test", 1)
+    with pytest.raises(ValueError, match="at least one episode"):
+        evaluate_policy("heuristic", objects, TaskConfig(), 0)
+    with pytest.raises(ValueError, match="roi"):
+        evaluate_policy("sl", objects, TaskConfig(), 1)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["evaluate", "--episodes", "0"], "must be >= 1"),
+    (["evaluate", "--budget", "-2"], "must be >= 1"),
+    (["inspect", "--backend", "core", "--budget", "0"], "must be >= 1"),
+    (["inspect", "--policy", "telepathy"], "invalid choice"),
+    (["inspect", "--target", "nan"], "must lie in (0, 100]"),
+    (["inspect", "--task", "roi", "--n-rois", "0"], "must be >= 1"),
+    (["generate-motors", "--count", "0", "--out", "x"], "must be >= 1"),
+])
+def test_cli_refuses_counts_below_one_with_the_reason(argv, message) -> None:
+    out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", *argv], cwd=REPO,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and message in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr
