@@ -22,10 +22,10 @@ ship() {  # ship RUN NAME WHICH MODE: a run's best/ or final/ policy and its ser
 
 if [[ $STEP == all || $STEP == train ]]; then
   # One training at a time: two 2-thread trainings on 2 cores run 10x slower, not 2x.
-  viewplan train --config sac_coverage_v2.yaml --run-dir runs/sac_coverage_v2
-  viewplan train --config sac_roi.yaml --run-dir runs/sac_roi
-  viewplan train --config sac_coverage_v2_plain.yaml --run-dir runs/sac_coverage_v2_plain
-  viewplan train --config sac_coverage_v1.yaml --run-dir runs/sac_coverage_v1 --timesteps 4000
+  viewplan train --overwrite --config sac_coverage_v2.yaml --run-dir runs/sac_coverage_v2
+  viewplan train --overwrite --config sac_roi.yaml --run-dir runs/sac_roi
+  viewplan train --overwrite --config sac_coverage_v2_plain.yaml --run-dir runs/sac_coverage_v2_plain
+  viewplan train --overwrite --config sac_coverage_v1.yaml --run-dir runs/sac_coverage_v1 --timesteps 4000
   ship sac_coverage_v2 sac_coverage_v2 best critic  # best on validation: 11,000 steps
   ship sac_roi sac_roi final critic
   ship sac_coverage_v2_plain sac_coverage_v2_plain final sample

@@ -263,16 +263,12 @@ def test_roi_evaluation_reports_first_view_cloud_metrics(motors) -> None:
 
 
 # -- the planner node serving a checkpoint -----------------------------------------------------
-from test_nodes_inprocess import (  # noqa: E402  (fixtures and helpers of the node tests)
-    FAST_TRACKER, _capture_into_tracker, make_graph, sphere_path,
-)
+from test_nodes_inprocess import FAST_TRACKER, _capture_into_tracker  # noqa: E402
 from viewplan_ros.nodes import interfaces as ifc  # noqa: E402
 from viewplan_ros.nodes.conversions import msg_to_pose  # noqa: E402
 from viewplan_ros.nodes.planner_node import PlannerNode  # noqa: E402
 from viewplan_ros.nodes.tracker_node import TrackerNode  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-
-assert make_graph and sphere_path  # imported for pytest's fixture lookup
 
 
 def test_planner_serves_an_rl_checkpoint_through_next_view(make_graph, sphere_path, trained

@@ -3,7 +3,9 @@
 Each sample is the object's ground truth subsampled to m points with d = 1 where the scan
 from the pose sees the point, and the 5-parameter pose (φ, θ, r, α, β) mapped to [-1, 1].
 Shards are plain ``.npz`` files (numpy alone opens them) written atomically, so an
-interrupted run resumes by skipping finished shards. ``manifest.json`` records seeds,
+interrupted run resumes by skipping finished shards; Ctrl-C is handled by the parent alone
+(the pool workers ignore SIGINT), which stops the workers, removes their unfinished
+temporary files and lets KeyboardInterrupt through. ``manifest.json`` records seeds,
 sensor, workspace and the skip rule.
 
 Skip rule: a pose whose scan sees fewer than ``min_seen`` ground-truth points (default 10,
@@ -14,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
@@ -23,7 +26,7 @@ from tqdm import tqdm
 
 from ..core.coverage import CoverageConfig, seen_mask
 from ..core.encodings import exact_count_indices
-from ..core.inspection import ROI_GT_POINTS
+from ..core.inspection import ROI_GT_POINTS, ROI_MAX_RADIUS
 from ..core.poses import five_parameter_box, five_parameter_pose
 from ..core.sensor import ROI_RANGE, SensorModel
 from .objects import motor_split, object_assets
@@ -57,7 +60,7 @@ class DatasetConfig:
 
 
 #: Labels map onto this box: φ [0, 2π], θ [0, π], r [0, 0.5] m, α and β [-π/4, π/4].
-LABEL_BOX = five_parameter_box(max_radius=0.5)
+LABEL_BOX = five_parameter_box(max_radius=ROI_MAX_RADIUS)
 
 
 def draw_pose(rng: np.random.Generator, cfg: DatasetConfig) -> np.ndarray:
@@ -127,17 +130,37 @@ def generate_dataset(out_dir: str | Path, cfg: DatasetConfig, workers: int = 2,
             raise ValueError(f"{out} holds a dataset with other settings; use another folder")
     manifest.write_text(json.dumps(record, indent=1) + "\n")
     jobs = [(str(out), s, asdict(cfg)) for s in range(cfg.num_shards)]
+    _remove_partial_shards(out)  # left by a run killed harder than Ctrl-C
     bar = tqdm(total=len(jobs), desc="dataset shards", unit="shard", disable=not progress)
-    if workers > 1:
-        with get_context("forkserver").Pool(workers) as pool:
-            for _ in pool.imap_unordered(_write_shard, jobs):
+    try:
+        if workers > 1:
+            # leaving the block terminates the workers and waits for them, so no worker is
+            # still writing when the partial files are removed below
+            with get_context("forkserver").Pool(workers, initializer=_ignore_sigint) as pool:
+                for _ in pool.imap_unordered(_write_shard, jobs):
+                    bar.update(1)
+        else:
+            for job in jobs:
+                _write_shard(job)
                 bar.update(1)
-    else:
-        for job in jobs:
-            _write_shard(job)
-            bar.update(1)
-    bar.close()
+    except BaseException:
+        _remove_partial_shards(out)
+        raise
+    finally:
+        bar.close()
     return manifest
+
+
+def _ignore_sigint() -> None:
+    """Pool initializer: Ctrl-C reaches the whole process group, and only the parent should
+    act on it (each worker would otherwise print its own KeyboardInterrupt traceback)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _remove_partial_shards(out: Path) -> None:
+    """Temporary files of shards whose writing was cut short (never read as shards)."""
+    for tmp in out.glob("shard_*.tmp.npz"):
+        tmp.unlink(missing_ok=True)
 
 
 def load_dataset(folder: str | Path) -> dict[str, np.ndarray]:

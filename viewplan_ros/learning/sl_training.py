@@ -21,9 +21,32 @@ from ..core.poses import five_parameter_pose, position_error, rotation_error
 from .encoders import build_encoder, count_parameters
 from .sl_dataset import LABEL_BOX, load_dataset
 
-DEFAULTS = {"phi_encoding": "sincos", "points": 0, "bf16": False, "epochs": 12, "batch_size": 32, "learning_rate": 1e-3, "val_fraction": 0.1,
-            "patience": 0, "seed": 0, "sizes": "cpu", "head": [256, 128], "huber_delta": 1.0,
+#: Every key an SL config may set (plus ``data``, the dataset folder, read by the command).
+DEFAULTS = {"phi_encoding": "sincos", "points": 0, "bf16": False, "epochs": 12,
+            "batch_size": 32, "learning_rate": 1e-3, "val_fraction": 0.1, "patience": 0,
+            "seed": 0, "sizes": "cpu", "head": [256, 128], "huber_delta": 1.0,
             "torch_threads": 2}
+SL_CONFIG_KEYS = frozenset(DEFAULTS) | {"data"}
+
+
+def check_sl_config(cfg: dict, source: str | Path = "(as given to train_sl)") -> None:
+    """Refuse keys train_sl does not read: a typo would silently train with the default."""
+    from .training import ConfigError, unknown_key_problems
+
+    problems = unknown_key_problems(cfg, SL_CONFIG_KEYS)
+    if problems:
+        raise ConfigError(f"SL config {source}: " + "; ".join(problems))
+
+
+def load_sl_config(path: str | Path) -> dict:
+    """An SL config (a file, or a name in the shipped config folder), checked: broken YAML
+    and unknown keys are errors naming the file."""
+    from .training import read_yaml, resolve_config_path
+
+    file = resolve_config_path(path, "SL config")
+    cfg = read_yaml(file, "SL config")
+    check_sl_config(cfg, file)
+    return cfg
 
 
 def encode_labels(unit: np.ndarray, phi_encoding: str) -> np.ndarray:
@@ -86,6 +109,7 @@ def label_params(unit: np.ndarray) -> np.ndarray:
 def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: dict | None = None,
              progress: bool = True) -> dict:
     """Train one regressor; returns the metrics (also written to metrics.json)."""
+    check_sl_config(config or {})
     cfg = {**DEFAULTS, **(config or {})}
     torch.manual_seed(int(cfg["seed"]))
     torch.set_num_threads(int(cfg["torch_threads"]))
@@ -174,7 +198,8 @@ def predict(model: "PoseRegressor", x: torch.Tensor, batch: int = 64) -> np.ndar
 
 
 def load_regressor(path: str | Path) -> tuple[PoseRegressor, dict]:
-    """Weights-only load; a missing, corrupt or mismatched file is a clear error."""
+    """Weights-only load; a missing, corrupt or mismatched file is a CheckpointError (which
+    the planner reports) rather than a KeyError or TypeError that would stop it."""
     from .policy_io import CheckpointError
 
     file = Path(path)
@@ -183,10 +208,14 @@ def load_regressor(path: str | Path) -> tuple[PoseRegressor, dict]:
     meta_file = file.with_suffix(".yaml")
     if not file.is_file() or not meta_file.is_file():
         raise CheckpointError(f"SL checkpoint not found: {file} (+ {meta_file.name})")
-    meta = yaml.safe_load(meta_file.read_text())
-    model = PoseRegressor(meta["encoder"], meta.get("sizes", "cpu"), tuple(meta["head"]),
-                          int(meta.get("in_channels", 4)),
-                          phi_encoding=meta.get("phi_encoding", "linear"))
+    meta = _read_model_yaml(meta_file, CheckpointError)
+    try:
+        model = PoseRegressor(meta["encoder"], meta.get("sizes", "cpu"), tuple(meta["head"]),
+                              int(meta.get("in_channels", 4)),
+                              phi_encoding=meta.get("phi_encoding", "linear"))
+    except (TypeError, ValueError, KeyError) as exc:
+        raise CheckpointError(f"SL checkpoint description {meta_file} does not describe a "
+                              f"regressor: {exc}") from exc
     try:
         model.load_state_dict(torch.load(file, map_location="cpu", weights_only=True))
     except Exception as exc:
@@ -194,3 +223,23 @@ def load_regressor(path: str | Path) -> tuple[PoseRegressor, dict]:
                               f"{meta_file.name}: {str(exc).splitlines()[0]}") from exc
     model.eval()
     return model, meta
+
+
+def _read_model_yaml(meta_file: Path, error: type[Exception]) -> dict:
+    """``model.yaml`` as a mapping holding ``encoder`` and ``head``, or ``error`` naming the
+    file and what is wrong with it."""
+    try:
+        meta = yaml.safe_load(meta_file.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f", line {mark.line + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise error(f"SL checkpoint description {meta_file}{where} is unreadable: "
+                    f"{problem}") from None
+    if not isinstance(meta, dict):
+        raise error(f"SL checkpoint description {meta_file} is not a mapping "
+                    f"(got {type(meta).__name__})")
+    missing = [key for key in ("encoder", "head") if key not in meta]
+    if missing:
+        raise error(f"SL checkpoint description {meta_file} lacks {', '.join(missing)}")
+    return meta

@@ -1,18 +1,30 @@
 """RL training with Stable-Baselines3 (SAC default, PPO): YAML config in, checkpoints out.
 
-A run folder holds ``config.yaml`` (as used), ``progress.csv`` and TensorBoard events,
-``checkpoints/`` (SB3 zips, for resuming), ``eval.csv`` (validation motors), and the
-exported policy ``policy.pt`` + ``policy.yaml`` (weights-only state dict and what is needed
-to rebuild the network), which the planner node serves.
+A run folder holds ``config.yaml`` (as used), ``progress.csv``, ``monitor.monitor.csv`` and
+TensorBoard events, ``checkpoints/`` (SB3 zips and the replay buffer, for resuming),
+``eval.csv`` (validation motors), ``training.json``, and the exported policies ``final/``
+and ``best/`` (``policy.pt`` + ``policy.yaml``: weights-only state dict and what is needed
+to rebuild the network), which the planner node serves. A new run refuses a folder that
+holds results unless told to resume or to overwrite them (:class:`RunFolderError`).
+
+Run folders are trusted input: ``--resume`` unpickles the SB3 zips and the replay buffer,
+which can run arbitrary code, so only resume runs you made yourself. (The exported
+``policy.pt`` is read weights-only and is safe to take from others.)
+
+Configs are checked against :data:`CONFIG_SCHEMA` when loaded: a misspelt key is an error
+naming the key, the closest known one and the file, not a silently ignored setting.
 """
 from __future__ import annotations
 
 import copy
 import csv
+import difflib
+import inspect
 import json
 import os
+import shutil
 import time
-from dataclasses import asdict, replace
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -21,32 +33,136 @@ import yaml
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import get_linear_fn
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 from tqdm import tqdm
 
-from ..core.coverage import CoverageConfig
 from ..core.inspection import TaskConfig
 from .envs import InspectionEnv
 from .extractors import PointCloudExtractor
-from .objects import mesh_objects, motor_split
+from .objects import SPLITS, mesh_objects, motor_split
 
 ALGOS = {"sac": SAC, "ppo": PPO}
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 
 
-def load_config(path: str | Path) -> dict:
-    """A YAML training config; ``base:`` names another config (same folder) it extends."""
+class ConfigError(ValueError):
+    """A training or SL config that cannot be read or holds keys nothing reads."""
+
+
+class RunFolderError(ValueError):
+    """A run folder that does not fit the request: results a fresh run would clobber, or
+    nothing to resume from."""
+
+
+# The keys a training config may hold: what train, task_config, object_list, policy_kwargs
+# and export_policy read. Anything else is a typo that would otherwise be ignored silently.
+TOP_LEVEL_KEYS = frozenset({
+    "algo", "seed", "total_timesteps", "torch_threads", "n_envs", "meshes", "bf16",
+    "net_arch", "share_features_extractor", "checkpoint_every", "save_replay_buffer"})
+#: task_config's own keys, plus the TaskConfig fields it passes through (not the nested
+#: configs, which it builds itself, nor num_rois, which it reads as n_rois).
+TASK_KEYS = frozenset({"task", "max_views", "gt_points", "n_rois", "roi_points", "roi_counts"}
+                      | {f.name for f in fields(TaskConfig)}
+                      - {"num_rois", "sensor", "coverage", "reward"})
+#: SB3 constructor parameters that train sets itself, and where to set them instead.
+SET_BY_TRAIN = {"policy": "train (MlpPolicy)", "env": "train (the config's motors)",
+                "policy_kwargs": "train (encoder, net_arch, share_features_extractor)",
+                "seed": "train (use the top-level 'seed')", "device": "train (--device)",
+                "verbose": "train", "self": "train", "_init_setup_model": "train"}
+
+
+def _constructor_keys(cls) -> frozenset[str]:
+    """Keyword parameters of an SB3 algorithm a config section may set."""
+    return frozenset(name for name, p in inspect.signature(cls.__init__).parameters.items()
+                     if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+                     and name not in SET_BY_TRAIN)
+
+
+#: Section name -> the keys it may hold (``sac:`` and ``ppo:`` from the SB3 constructors).
+CONFIG_SCHEMA: dict[str, frozenset[str]] = {
+    "task": TASK_KEYS,
+    "motors": frozenset({"set_seed", *SPLITS}),
+    "encoder": frozenset({"name", "sizes", "unseen_summary"}),
+    "eval": frozenset({"every", "episodes"}),
+    **{name: _constructor_keys(cls) for name, cls in ALGOS.items()},
+}
+
+
+def unknown_key_problems(mapping: dict, known, prefix: str = "",
+                         reserved: dict[str, str] | None = None) -> list[str]:
+    """One line per key of ``mapping`` not in ``known``, with the closest known key."""
+    problems = []
+    for key in mapping:
+        if key in known:
+            continue
+        name = f"{prefix}{key}"
+        if reserved and key in reserved:
+            problems.append(f"{name!r} is set by {reserved[key]}")
+            continue
+        close = difflib.get_close_matches(str(key), sorted(known), n=1)
+        hint = f" (did you mean {prefix + close[0]!r}?)" if close else ""
+        problems.append(f"unknown key {name!r}{hint}")
+    return problems
+
+
+def validate_config(cfg: dict, source: str | Path = "training config") -> None:
+    """Refuse keys no part of training reads, naming them and ``source``."""
+    problems = unknown_key_problems(cfg, TOP_LEVEL_KEYS | set(CONFIG_SCHEMA))
+    for section, known in CONFIG_SCHEMA.items():
+        if section not in cfg:
+            continue
+        value = cfg[section]
+        if not isinstance(value, dict):
+            problems.append(f"{section!r} must be a mapping, got {type(value).__name__}")
+            continue
+        reserved = SET_BY_TRAIN if section in ALGOS else None
+        problems += unknown_key_problems(value, known, f"{section}.", reserved)
+    algo = cfg.get("algo", "sac")
+    if algo not in ALGOS:
+        problems.append(f"unknown algo {algo!r}; choose one of {sorted(ALGOS)}")
+    if problems:
+        raise ConfigError(f"training config {source}: " + "; ".join(problems))
+
+
+def read_yaml(file: str | Path, what: str = "config") -> dict:
+    """A YAML mapping from ``file``; broken YAML is a ConfigError naming file and line
+    rather than a parser traceback."""
+    file = Path(file)
+    try:
+        data = yaml.safe_load(file.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+        where = f", line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{what} {file}{where}: not valid YAML ({problem})") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{what} {file} is not a mapping of keys to values "
+                          f"(got a {type(data).__name__})")
+    return data
+
+
+def resolve_config_path(path: str | Path, what: str = "training config") -> Path:
+    """``path`` as given, or the file of that name in the shipped config folder."""
     file = Path(path)
     if not file.exists() and (CONFIG_DIR / file).exists():
         file = CONFIG_DIR / file
     if not file.exists():
-        raise FileNotFoundError(f"training config not found: {path}")
-    data = yaml.safe_load(file.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ValueError(f"training config {file} is not a mapping")
+        raise FileNotFoundError(f"{what} not found: {path}")
+    return file
+
+
+def load_config(path: str | Path) -> dict:
+    """A YAML training config; ``base:`` names another config (same folder) it extends.
+
+    Each file is validated on its own, so an error names the file the bad key is in; the
+    merged config is the union of valid files and so valid too."""
+    file = resolve_config_path(path)
+    data = read_yaml(file, "training config")
     base = data.pop("base", None)
+    validate_config(data, file)
     if base:
         merged = load_config(file.parent / base)
         _deep_update(merged, data)
@@ -63,17 +179,10 @@ def _deep_update(target: dict, update: dict) -> None:
 
 
 def task_config(cfg: dict) -> TaskConfig:
+    """The task of a training config's ``task:`` section (flat values, as nodes hold them)."""
     task = dict(cfg.get("task", {}))
     task.pop("roi_counts", None)  # drawn per episode by the environment
-    name = task.pop("task", "coverage")
-    budget = task.pop("max_views", None)
-    coverage = CoverageConfig(gt_points=int(task.pop("gt_points", 8192)))
-    if name == "roi":
-        config = TaskConfig.roi_task(int(task.pop("n_rois", 1)),
-                                     int(task.pop("roi_points", 150)), coverage=coverage, **task)
-    else:
-        config = TaskConfig(task=name, coverage=coverage, **task)
-    return config.with_budget(int(budget)) if budget else config
+    return TaskConfig.from_flat(**task)
 
 
 def object_list(cfg: dict, split: str) -> list:
@@ -240,13 +349,18 @@ def export_policy(model, out_dir: Path, cfg: dict) -> Path:
 
 
 def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = False,
-          total_timesteps: int | None = None, progress: bool = True) -> Path:
-    """Train per ``cfg`` into ``run_dir``; returns the exported final policy's path."""
+          total_timesteps: int | None = None, progress: bool = True,
+          overwrite: bool = False) -> Path:
+    """Train per ``cfg`` into ``run_dir``; returns the exported final policy's path.
+
+    A folder with results of an earlier run is refused unless ``resume`` (continue from its
+    latest checkpoint, which must exist) or ``overwrite`` (remove that run's outputs first,
+    and only those); both checks come before anything is written."""
+    validate_config(cfg, "(as given to train)")
     run = Path(run_dir)
-    run.mkdir(parents=True, exist_ok=True)
     algo = cfg.get("algo", "sac")
-    if algo not in ALGOS:
-        raise ValueError(f"unknown algorithm {algo!r}; choose one of {sorted(ALGOS)}")
+    latest = prepare_run_folder(run, resume, overwrite)
+    run.mkdir(parents=True, exist_ok=True)
     total = int(total_timesteps or cfg.get("total_timesteps", 10_000))
     seed = int(cfg.get("seed", 0))
     torch.set_num_threads(int(cfg.get("torch_threads", max(1, os.cpu_count() or 1))))
@@ -262,7 +376,6 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
     vec = VecMonitor(vec, filename=str(run / "monitor"))
     vec.seed(seed)
     checkpoints = run / "checkpoints"
-    latest = _latest_checkpoint(checkpoints) if resume else None
     cls = ALGOS[algo]
     if latest is not None:
         model = cls.load(latest, env=vec, device=device)
@@ -301,6 +414,51 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
     return out
 
 
+#: What a run writes into its folder (names or glob patterns): what ``overwrite`` removes,
+#: and what makes a fresh run refuse the folder. Nothing else is touched.
+RUN_OUTPUTS = ("config.yaml", "checkpoints", "final", "best", "eval.csv", "progress.csv",
+               "monitor.monitor.csv", "monitor.csv", "training.json", "events.out.tfevents.*")
+
+
+def run_outputs(run: Path) -> list[Path]:
+    """The outputs of an earlier run present in ``run`` (empty for a new folder)."""
+    if not run.is_dir():
+        return []
+    return sorted({p for pattern in RUN_OUTPUTS for p in run.glob(pattern)})
+
+
+def prepare_run_folder(run: Path, resume: bool, overwrite: bool) -> Path | None:
+    """The checkpoint to resume from, or None for a fresh run in a folder made ready for it.
+
+    Refuses (RunFolderError) rather than mixing runs: a fresh run over old results would
+    keep stale checkpoints that a later ``--resume`` picks up, and best/ and eval.csv of a
+    run it has nothing to do with."""
+    if run.exists() and not run.is_dir():
+        raise RunFolderError(f"run folder {run} is a file")
+    if resume and overwrite:
+        raise RunFolderError("resume and overwrite exclude each other: --resume continues "
+                             f"the run in {run}, --overwrite discards it")
+    if resume:
+        latest = _latest_checkpoint(run / "checkpoints")
+        if latest is None:
+            raise RunFolderError(f"no checkpoint to resume from in {run / 'checkpoints'}; "
+                                 "drop --resume to start a new run")
+        return latest
+    found = run_outputs(run)
+    if found and not overwrite:
+        names = ", ".join(p.name for p in found)
+        raise RunFolderError(f"run folder {run} already holds results ({names}): use --resume "
+                             "to continue or --overwrite to start afresh")
+    for path in found:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+    return None
+
+
 def _latest_checkpoint(folder: Path) -> Path | None:
-    zips = sorted(folder.glob("*_steps.zip"), key=lambda p: int(p.stem.split("_")[-2]))
-    return zips[-1] if zips else None
+    """The SB3 zip with the most steps (``<algo>_<steps>_steps.zip``), if any."""
+    zips = [(int(p.stem.split("_")[-2]), p) for p in folder.glob("*_steps.zip")
+            if p.stem.count("_") >= 2 and p.stem.split("_")[-2].isdigit()]
+    return max(zips)[1] if zips else None

@@ -1,0 +1,225 @@
+"""Learning inputs that are wrong or would destroy work get a clear error, never a silent
+default: run folders that hold results, config typos, broken YAML, broken SL checkpoints,
+and Ctrl-C in the dataset command."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from test_learning import _tiny_config as tiny_run_config
+from viewplan_ros.learning.policy_io import CheckpointError
+from viewplan_ros.learning.sl_dataset import load_dataset
+from viewplan_ros.learning import sl_training, training
+from viewplan_ros.learning.sl_training import load_regressor, train_sl
+from viewplan_ros.learning.training import CONFIG_DIR, load_config, train
+
+REPO = Path(__file__).resolve().parent.parent
+def _tiny_config(steps: int = 50) -> dict:
+    """test_learning's tiny run (one motor, no validation), too short for a gradient step."""
+    return tiny_run_config(steps)
+
+
+def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
+    """Every path under ``folder`` with its size and modification time."""
+    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in sorted(folder.rglob("*"))}
+
+
+def _old_results(run: Path) -> None:
+    """What an earlier run leaves behind, plus a file of the user's own."""
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "checkpoints" / "sac_99000_steps.zip").write_bytes(b"old")
+    (run / "checkpoints" / "replay_buffer.pkl").write_bytes(b"old")
+    for name in ("best", "final"):
+        (run / name).mkdir()
+        (run / name / "policy.pt").write_bytes(b"old")
+    for name in ("config.yaml", "eval.csv", "progress.csv", "monitor.monitor.csv",
+                 "training.json", "events.out.tfevents.1.host.1.0"):
+        (run / name).write_text("old\n")
+    (run / "notes.txt").write_text("my notes\n")
+
+
+# -- 1. run folders ------------------------------------------------------------------------
+
+def test_train_refuses_a_run_folder_with_results(tmp_path) -> None:
+    _old_results(tmp_path)
+    before = _snapshot(tmp_path)
+    with pytest.raises(ValueError, match="--resume to continue or --overwrite") as err:
+        train(_tiny_config(), tmp_path, device="cpu", progress=False)
+    assert type(err.value).__name__ == "RunFolderError" and str(tmp_path) in str(err.value)
+    assert _snapshot(tmp_path) == before  # checked before anything is written
+
+
+def test_train_overwrite_removes_only_what_a_run_writes(tmp_path) -> None:
+    _old_results(tmp_path)
+    train(_tiny_config(50), tmp_path, device="cpu", progress=False, overwrite=True)
+    assert json.loads((tmp_path / "training.json").read_text())["timesteps"] == 50
+    assert not (tmp_path / "checkpoints" / "sac_99000_steps.zip").exists()
+    assert not (tmp_path / "checkpoints" / "replay_buffer.pkl").exists()
+    assert not (tmp_path / "best").exists() and not (tmp_path / "eval.csv").exists()
+    assert not (tmp_path / "events.out.tfevents.1.host.1.0").exists()
+    assert (tmp_path / "final" / "policy.pt").read_bytes() != b"old"
+    assert (tmp_path / "notes.txt").read_text() == "my notes\n"
+
+
+def test_resume_without_a_checkpoint_is_an_error(tmp_path) -> None:
+    (tmp_path / "notes.txt").write_text("my notes\n")
+    before = _snapshot(tmp_path)
+    with pytest.raises(ValueError, match="no checkpoint"):
+        train(_tiny_config(), tmp_path, device="cpu", resume=True, progress=False)
+    assert _snapshot(tmp_path) == before
+    with pytest.raises(ValueError, match="no checkpoint"):
+        train(_tiny_config(), tmp_path / "new", device="cpu", resume=True, progress=False)
+    assert not (tmp_path / "new").exists()
+
+
+# -- 2. configs ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, key, hint", [
+    ("total_timestep: 50\n", "total_timestep", "total_timesteps"),
+    ("task: {task: coverage, state_point: 64}\n", "task.state_point", "state_points"),
+    ("encoder: {name: pcn, unseen_sumary: true}\n", "encoder.unseen_sumary", "unseen_summary"),
+    ("motors: {trian: 3}\n", "motors.trian", "train"),
+    ("eval: {every: 10, episode: 2}\n", "eval.episode", "episodes"),
+    ("sac: {learning_rat: 0.001}\n", "sac.learning_rat", "learning_rate"),
+    ("ppo: {n_step: 64}\n", "ppo.n_step", "n_steps"),
+    ("sac: {seed: 3}\n", "sac.seed", "top-level"),
+    ("task: 5\n", "task", "mapping"),
+], ids=["top", "task", "encoder", "motors", "eval", "sac", "ppo", "sac-reserved", "section"])
+def test_config_typos_are_refused_with_key_hint_and_file(tmp_path, text, key, hint) -> None:
+    file = tmp_path / "typo.yaml"
+    file.write_text("algo: sac\n" + text)
+    with pytest.raises(ValueError) as err:
+        load_config(file)
+    message = str(err.value)
+    assert repr(key) in message and hint in message and str(file) in message, message
+
+
+def test_config_typo_in_a_base_names_the_base_file(tmp_path) -> None:
+    (tmp_path / "base.yaml").write_text("algo: sac\nchekpoint_every: 10\n")
+    (tmp_path / "child.yaml").write_text("base: base.yaml\nseed: 1\n")
+    with pytest.raises(ValueError, match=r"base\.yaml.*checkpoint_every"):
+        load_config(tmp_path / "child.yaml")
+
+
+@pytest.mark.parametrize("path", sorted(CONFIG_DIR.glob("sac_*.yaml"))
+                         + sorted(CONFIG_DIR.glob("ppo_*.yaml"))
+                         + sorted((REPO / "viewplan_ros" / "checkpoints").glob("*/config.yaml")),
+                         ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_shipped_configs_pass(path) -> None:
+    cfg = load_config(path)
+    assert cfg["algo"] in ("sac", "ppo") and "base" not in cfg
+
+
+def test_sl_config_keys_are_checked(tmp_path) -> None:
+    cfg = sl_training.load_sl_config("sl_cpu.yaml")
+    assert cfg["epochs"] == 16
+    with pytest.raises(ValueError, match=r"'epoch'.*'epochs'"):
+        train_sl(tmp_path / "no_data", "pcn", tmp_path / "run", {"epoch": 3}, progress=False)
+    assert not (tmp_path / "run").exists()
+    (tmp_path / "sl.yaml").write_text("data: somewhere\nbatch_sise: 8\n")
+    with pytest.raises(ValueError, match=r"sl\.yaml.*'batch_sise'.*'batch_size'"):
+        sl_training.load_sl_config(tmp_path / "sl.yaml")
+
+
+@pytest.mark.parametrize("module, loader", [(training, "load_config"),
+                                            (sl_training, "load_sl_config")], ids=["rl", "sl"])
+def test_malformed_or_non_mapping_yaml_names_file_and_line(tmp_path, module, loader) -> None:
+    loader = getattr(module, loader)
+    bad = tmp_path / "broken.yaml"
+    bad.write_text("algo: sac\nseed: 0\ntask: {state: v2\n")
+    with pytest.raises(ValueError, match=r"broken\.yaml.*line \d+"):
+        loader(bad)
+    listed = tmp_path / "listed.yaml"
+    listed.write_text("- algo\n- sac\n")
+    with pytest.raises(ValueError, match=r"listed\.yaml.*mapping"):
+        loader(listed)
+
+
+# -- 3. SL checkpoints ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("text, message", [
+    ("{}\n", "encoder"),
+    ("- encoder\n- head\n", "mapping"),
+    ("encoder: pcn\nsizes: cpu\n", "head"),
+    ("head: [8]\n", "encoder"),
+    ("encoder: [pcn\n", "line"),
+    ("encoder: nonet\nhead: [8]\n", "nonet"),
+], ids=["empty", "list", "no-head", "no-encoder", "unreadable", "unknown-encoder"])
+def test_broken_sl_model_yaml_is_a_checkpoint_error(tmp_path, text, message) -> None:
+    (tmp_path / "model.pt").write_bytes(b"weights")
+    (tmp_path / "model.yaml").write_text(text)
+    with pytest.raises(CheckpointError, match="model.yaml") as err:
+        load_regressor(tmp_path / "model.pt")
+    assert message in str(err.value), str(err.value)
+
+
+# -- 4. Ctrl-C in `viewplan dataset` -------------------------------------------------------
+
+def _dataset_command(out: Path) -> list[str]:
+    return [sys.executable, "-m", "viewplan_ros.cli", "dataset", "--motors", "2",
+            "--samples", "40", "--shard-size", "10", "--workers", "2", "--state-points", "64",
+            "--out", str(out)]
+
+
+def _env() -> dict[str, str]:
+    """launch_scripts/env.sh: the venv first on PATH."""
+    return dict(os.environ, PATH=f"{REPO / '.venv' / 'bin'}{os.pathsep}{os.environ['PATH']}")
+
+
+def _interrupt_after_first_shard(out: Path) -> subprocess.CompletedProcess | None:
+    """Ctrl-C as a terminal sends it: SIGINT to the whole process group, pool workers
+    included. None if the run finished before the signal could land."""
+    proc = subprocess.Popen(_dataset_command(out), cwd=REPO, env=_env(), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    deadline = time.monotonic() + 120
+    while not list(out.glob("shard_*[0-9].npz")) and proc.poll() is None:
+        assert time.monotonic() < deadline, "no shard written in 120 s"
+        time.sleep(0.01)
+    finished = proc.poll() is not None or len(list(out.glob("shard_*[0-9].npz"))) == 4
+    if not finished:
+        os.killpg(proc.pid, signal.SIGINT)
+    try:
+        stdout, stderr = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise AssertionError("the dataset command did not stop after Ctrl-C")
+    if finished:
+        return None
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+
+
+def test_ctrl_c_in_dataset_stops_cleanly_and_resumes(tmp_path) -> None:
+    for attempt in range(3):  # a fast machine may finish all shards before the signal
+        out = tmp_path / f"data{attempt}"
+        result = _interrupt_after_first_shard(out)
+        if result is not None:
+            break
+    else:
+        pytest.skip("the dataset finished before Ctrl-C could land, three times")
+    stderr = result.stderr
+    assert "PoolWorker" not in stderr, stderr  # workers ignore SIGINT: no traceback from them
+    if result.returncode == 130:  # cli.main catches KeyboardInterrupt: a clean stop
+        assert "Traceback" not in stderr, stderr
+    else:  # a cli.main that does not catch it: the parent's KeyboardInterrupt, nothing else
+        assert result.returncode == -signal.SIGINT, (result.returncode, stderr)
+        assert stderr.rstrip().endswith("KeyboardInterrupt") and "generate_dataset" in stderr
+    assert not list(out.glob("*.tmp*")), list(out.iterdir())  # no half-written shard
+    for shard in out.glob("shard_*.npz"):
+        assert len(np.load(shard)["labels"]) == 10  # every shard left is whole
+    again = subprocess.run(_dataset_command(out), cwd=REPO, env=_env(), text=True,
+                           capture_output=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    data = load_dataset(out)
+    assert sorted(data["sample_ids"].tolist()) == list(range(40))
+    assert yaml.safe_load((out / "manifest.json").read_text())["samples"] == 40
