@@ -48,3 +48,34 @@ def next_domain_id() -> int:
 def ros_domain() -> int:
     """A fresh ROS_DOMAIN_ID for this test."""
     return next_domain_id()
+
+
+# -- in-process node graphs (harness in test_nodes_inprocess.py) -----------------------------
+@pytest.fixture
+def sphere_path(tmp_path: Path) -> Path:
+    """An icosphere of radius 0.08 m as an STL file (the in-process node tests' object)."""
+    path = tmp_path / "sphere.stl"
+    trimesh.creation.icosphere(subdivisions=4, radius=0.08).export(path)
+    return path
+
+
+@pytest.fixture
+def make_graph(ros_domain: int):
+    """``make_graph(params, NodeClass, ...)``: a started in-process graph (one rclpy context
+    on this test's domain), shut down after the test."""
+    from test_nodes_inprocess import Graph
+
+    graphs: list = []
+
+    def make(params: dict, *node_classes):
+        assert not graphs, "one graph per test (one domain)"
+        graph = Graph(ros_domain, params)
+        graphs.append(graph)
+        for node_class in node_classes:
+            graph.add(node_class)
+        graph.start()
+        return graph
+
+    yield make
+    for graph in graphs:
+        graph.close()

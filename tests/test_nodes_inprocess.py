@@ -13,12 +13,11 @@ import math
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
 import numpy as np
 import pytest
 import rclpy
-import trimesh
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
@@ -194,32 +193,6 @@ class Graph:
 
     def now(self) -> Time:
         return self.client.get_clock().now().to_msg()
-
-
-@pytest.fixture
-def sphere_path(tmp_path: Path) -> Path:
-    path = tmp_path / "sphere.stl"
-    trimesh.creation.icosphere(subdivisions=4, radius=RADIUS).export(path)
-    return path
-
-
-@pytest.fixture
-def make_graph(ros_domain: int) -> Iterator[Callable[..., Graph]]:
-    """``make_graph(params, NodeClass, ...)``: a started graph, shut down after the test."""
-    graphs: list[Graph] = []
-
-    def make(params: dict[str, Any], *node_classes: type[Node]) -> Graph:
-        assert not graphs, "one graph per test (one domain)"
-        graph = Graph(ros_domain, params)
-        graphs.append(graph)
-        for node_class in node_classes:
-            graph.add(node_class)
-        graph.start()
-        return graph
-
-    yield make
-    for graph in graphs:
-        graph.close()
 
 
 # -- helpers ---------------------------------------------------------------------------------

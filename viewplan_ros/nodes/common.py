@@ -1,32 +1,121 @@
-"""Plumbing the four nodes share: parameter declaration, object loading, clean spinning."""
+"""Plumbing the nodes share: parameter declaration with ranges, object loading, guarded
+callbacks, service calls with timeouts, clean spinning."""
 from __future__ import annotations
 
+import functools
 import json
+import math
 import sys
 import threading
+import time
 from typing import Any, Callable
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult,
+)
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import (
     ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor,
 )
 from rclpy.node import Node
 
-from ..core.sensor import SensorModel
+from ..core.sensor import MAX_DEPTH_NOISE_STD, MAX_FAR, MAX_HEIGHT, MAX_WIDTH, SensorModel
+
+#: The largest integer a parameter range can hold (int64).
+INT_MAX = 2**63 - 1
+#: Seeds: numpy accepts any non-negative integer; keep them in int32 for other tools.
+SEED_RANGE = (0, 2**31 - 1)
+
+
+class ParameterRules:
+    """Declares a node's parameters with ranges (rclpy refuses values outside them itself)
+    and keeps what a range cannot say: string choices and per-parameter checks.
+
+    Values given at start-up (``-p name:=value``) are checked too: a node started with a
+    bad value fails with the reason instead of running with it.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self._checks: dict[str, Callable[[Any], str | None]] = {}
+
+    def declare(self, name: str, default: Any, description: str,
+                range: tuple[float, float] | None = None,
+                choices: tuple[str, ...] | None = None,
+                check: Callable[[Any], str | None] | None = None) -> Any:
+        """Declare ``name``; ``range`` is inclusive; ``check(value)`` returns a reason to
+        refuse or None. Returns the value the node starts with."""
+        descriptor = ParameterDescriptor(description=description)
+        if range is not None:
+            low, high = range
+            if isinstance(default, bool) or not isinstance(default, (int, float)):
+                raise TypeError(f"parameter {name}: a range needs a numeric default")
+            if isinstance(default, int):
+                descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                         step=0)]
+            else:
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=float(low), to_value=float(high), step=0.0)]
+            descriptor.additional_constraints = f"{low} <= {name} <= {high}"
+        if choices is not None:
+            descriptor.additional_constraints = f"one of {', '.join(choices)}"
+            previous = check
+            check = functools.partial(_choice_check, name, choices, previous)
+        if check is not None:
+            self._checks[name] = check
+        value = self.node.declare_parameter(name, default, descriptor).value
+        reason = self._checks[name](value) if name in self._checks else None
+        if reason:
+            raise InvalidParameterValueException(name, value, reason)
+        return value
+
+    def refusal(self, params) -> SetParametersResult | None:
+        """The refusal of a parameter change that breaks a choice or check, else None."""
+        for param in params:
+            check = self._checks.get(param.name)
+            reason = check(param.value) if check else None
+            if reason:
+                self.node.get_logger().error(f"parameter {param.name} refused: {reason}")
+                return SetParametersResult(successful=False, reason=f"{param.name}: {reason}")
+        return None
+
+
+def _choice_check(name: str, choices: tuple[str, ...], then: Callable | None,
+                  value: Any) -> str | None:
+    if value not in choices:
+        return f"{value!r} is not one of {list(choices)}"
+    return then(value) if then else None
+
+
+def finite_vector(length: int, positive_last: bool = False) -> Callable[[Any], str | None]:
+    """A check for a fixed-length list of finite numbers (e.g. a (φ, θ, r) view)."""
+    def check(value: Any) -> str | None:
+        values = list(value) if isinstance(value, (list, tuple)) else None
+        if values is None or len(values) != length:
+            return f"needs {length} numbers, got {value!r}"
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            return f"needs finite numbers, got {values}"
+        if positive_last and not values[-1] > 0:
+            return f"the last entry (a radius) must be > 0, got {values[-1]}"
+        return None
+    return check
 
 
 def declare(node: Node, name: str, default: Any, description: str) -> Any:
-    """Declare a parameter with a description (shown by `ros2 param describe`)."""
+    """Declare a free-form parameter with a description (``ros2 param describe``); numeric
+    parameters go through :class:`ParameterRules` with a range instead."""
     return node.declare_parameter(
         name, default, ParameterDescriptor(description=description)
     ).value
 
 
-def declare_object_parameters(node: Node) -> None:
-    declare(node, "mesh", "", "mesh file to inspect (STL/PLY/OBJ); empty: bundled default motor")
-    declare(node, "motor_seed", -1, "generate a starter motor with this seed instead (-1: off)")
-    declare(node, "target_size", 0.0, "scale the largest extent to this many metres (0: as is)")
+def declare_object_parameters(rules: ParameterRules) -> None:
+    rules.declare("mesh", "", "mesh file to inspect (STL/PLY/OBJ); empty: bundled default motor")
+    rules.declare("motor_seed", -1, "generate a starter motor with this seed instead (-1: off)",
+                  range=(-1, SEED_RANGE[1]))
+    rules.declare("target_size", 0.0, "scale the largest extent to this many metres (0: as is)",
+                  range=(0.0, 10.0))
 
 
 def _getter(node: Node, overrides: dict | None) -> Callable[[str], Any]:
@@ -47,38 +136,82 @@ def object_from_parameters(node: Node, overrides: dict | None = None):
                        float(get("target_size")) or None)
 
 
-def declare_sensor_parameters(node: Node, near: float = 0.30, far: float = 0.50) -> None:
-    defaults = SensorModel(near=near, far=far)
-    declare(node, "width", defaults.width, "image width [px]")
-    declare(node, "height", defaults.height, "image height [px]")
-    declare(node, "fov_x_deg", defaults.fov_x_deg, "horizontal opening angle [deg]")
-    declare(node, "fov_y_deg", defaults.fov_y_deg, "vertical opening angle [deg]")
-    declare(node, "near", defaults.near, "working range start, along the ray [m]")
-    declare(node, "far", defaults.far, "working range end, along the ray [m]")
+#: Sensor parameters; changing one rebuilds what depends on the sensor model.
+SENSOR_PARAMETERS = ("width", "height", "fov_x_deg", "fov_y_deg", "near", "far",
+                     "depth_noise_std")
+
+
+def declare_sensor_parameters(rules: ParameterRules) -> None:
+    """The sensor model's parameters with the core's limits (sensor.MAX_*) as ranges."""
+    defaults = SensorModel()
+    rules.declare("width", defaults.width, "image width [px]", range=(1, MAX_WIDTH))
+    rules.declare("height", defaults.height, "image height [px]", range=(1, MAX_HEIGHT))
+    rules.declare("fov_x_deg", defaults.fov_x_deg, "horizontal opening angle [deg]",
+                  range=(0.1, 179.0))
+    rules.declare("fov_y_deg", defaults.fov_y_deg, "vertical opening angle [deg]",
+                  range=(0.1, 179.0))
+    rules.declare("near", defaults.near, "working range start, along the ray [m]",
+                  range=(0.0, MAX_FAR))
+    rules.declare("far", defaults.far, "working range end, along the ray [m]",
+                  range=(0.001, MAX_FAR))
+    rules.declare("depth_noise_std", defaults.depth_noise_std,
+                  "Gaussian range noise per point [m] (0: ideal)", range=(0.0, MAX_DEPTH_NOISE_STD))
 
 
 def sensor_from_parameters(node: Node, overrides: dict | None = None) -> SensorModel:
+    """The sensor model; raises ValueError on values the model refuses (e.g. near >= far,
+    more pixels than sensor.MAX_PIXELS)."""
     get = _getter(node, overrides)
     return SensorModel(int(get("width")), int(get("height")), float(get("fov_x_deg")),
-                       float(get("fov_y_deg")), float(get("near")), float(get("far")))
+                       float(get("fov_y_deg")), float(get("near")), float(get("far")),
+                       depth_noise_std=float(get("depth_noise_std")))
+
+
+def guarded(what: str, service: bool = False):
+    """Decorate a callback on external input: any exception becomes a logged refusal that
+    names ``what`` and the problem, never a dead node. ``service``: the callback takes
+    (request, response) and the response comes back as the callback left it (fill in a
+    failure first, then do the work)."""
+    def wrap(callback):
+        @functools.wraps(callback)
+        def run(self, *args):
+            try:
+                return callback(self, *args)
+            except Exception as exc:  # noqa: BLE001 - the node must survive any input
+                self.get_logger().error(f"{what} refused: {type(exc).__name__}: {exc}")
+                return args[-1] if service else None
+        return run
+    return wrap
 
 
 def trigger_json(success: bool, **payload: Any) -> tuple[bool, str]:
     return success, json.dumps(payload, separators=(",", ":"))
 
 
-def call_service(client, request, timeout: float, what: str):
+def call_service(client, request, timeout: float, what: str,
+                 retry_every: float | None = None):
     """Call a service from inside a callback (other threads spin the reply in); raises
-    TimeoutError naming ``what`` and the service when it is missing or does not answer."""
+    TimeoutError naming ``what`` and the service when it is missing or does not answer.
+
+    ``retry_every``: for idempotent calls (reset, report), re-send when no answer came
+    within that many seconds. Right after a server restarts, the graph may still list the
+    dead process's service and the first request goes nowhere; a re-sent one is answered.
+    """
+    deadline = time.monotonic() + timeout
     if not client.wait_for_service(timeout_sec=timeout):
         raise TimeoutError(f"{what}: service {client.srv_name} not available within "
                            f"{timeout} s")
-    done = threading.Event()
-    future = client.call_async(request)
-    future.add_done_callback(lambda _: done.set())
-    if not done.wait(timeout) or future.result() is None:
-        raise TimeoutError(f"{what}: no answer from {client.srv_name} within {timeout} s")
-    return future.result()
+    while True:
+        done = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _: done.set())
+        left = deadline - time.monotonic()
+        wait = min(left, retry_every) if retry_every else left
+        if done.wait(max(wait, 0.0)) and future.result() is not None:
+            return future.result()
+        client.remove_pending_request(future)
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"{what}: no answer from {client.srv_name} within {timeout} s")
 
 
 class StampWaiter:

@@ -23,6 +23,10 @@ class CloudFormatError(ValueError):
     """A PointCloud2 this package cannot read; the message says what is wrong."""
 
 
+#: Largest point_step read: a point of a few dozen fields; beyond that it is garbage.
+MAX_POINT_STEP = 1024
+
+
 def cloud_to_msg(points: np.ndarray, header: Header, extra: dict[str, np.ndarray] | None = None
                  ) -> PointCloud2:
     """Unorganised cloud with float32 x, y, z and optional float32 extra fields."""
@@ -46,16 +50,26 @@ def cloud_to_msg(points: np.ndarray, header: Header, extra: dict[str, np.ndarray
     return msg
 
 
-def msg_to_fields(msg: PointCloud2, required: tuple[str, ...] = ("x", "y", "z")
-                  ) -> dict[str, np.ndarray]:
-    """Fields of a PointCloud2 as float64 arrays; rows with non-finite x/y/z are dropped."""
+def msg_to_fields(msg: PointCloud2, required: tuple[str, ...] = ("x", "y", "z"),
+                  max_points: int | None = None) -> dict[str, np.ndarray]:
+    """Fields of a PointCloud2 as float64 arrays; rows with non-finite x/y/z are dropped.
+
+    Anything malformed raises CloudFormatError naming the problem, also a cloud of more
+    than ``max_points`` points (checked before any work, so a huge cloud costs nothing).
+    """
     fields = {f.name: f for f in msg.fields}
     missing = [name for name in required if name not in fields]
     if missing:
         raise CloudFormatError(f"PointCloud2 lacks field(s) {missing}; has {sorted(fields)}")
     count = int(msg.width) * int(msg.height)
-    if msg.point_step <= 0 and count:
-        raise CloudFormatError(f"PointCloud2 point_step is {msg.point_step}")
+    if max_points is not None and count > max_points:
+        raise CloudFormatError(f"PointCloud2 has {count} points, more than the {max_points} "
+                               f"this input accepts")
+    if count == 0 and msg.point_step == 0 and not msg.data:  # empty, layout unset
+        return {name: np.zeros(0) for name in fields}
+    if not 0 < msg.point_step <= MAX_POINT_STEP:
+        raise CloudFormatError(f"PointCloud2 point_step is {msg.point_step}; expected 1 to "
+                               f"{MAX_POINT_STEP} bytes")
     if count and msg.row_step != msg.point_step * msg.width:
         raise CloudFormatError(
             f"PointCloud2 row_step {msg.row_step} != point_step {msg.point_step} * width "
@@ -77,8 +91,11 @@ def msg_to_fields(msg: PointCloud2, required: tuple[str, ...] = ("x", "y", "z")
         names.append(field.name)
         formats.append(base)
         offsets.append(field.offset)
-    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                      "itemsize": msg.point_step})
+    try:
+        dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                          "itemsize": msg.point_step})
+    except (ValueError, TypeError) as exc:  # e.g. overlapping fields
+        raise CloudFormatError(f"PointCloud2 fields do not form a point layout: {exc}") from exc
     raw = np.frombuffer(bytes(msg.data), dtype=dtype, count=count)
     out = {name: raw[name].astype(np.float64) for name in names}
     xyz = np.stack([out["x"], out["y"], out["z"]], axis=1) if "x" in out else None
@@ -89,8 +106,8 @@ def msg_to_fields(msg: PointCloud2, required: tuple[str, ...] = ("x", "y", "z")
     return out
 
 
-def msg_to_points(msg: PointCloud2) -> np.ndarray:
-    fields = msg_to_fields(msg)
+def msg_to_points(msg: PointCloud2, max_points: int | None = None) -> np.ndarray:
+    fields = msg_to_fields(msg, max_points=max_points)
     return np.stack([fields["x"], fields["y"], fields["z"]], axis=1)
 
 

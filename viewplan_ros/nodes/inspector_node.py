@@ -8,7 +8,6 @@ has a timeout, so a dead node ends the inspection with a clear failure, not a ha
 from __future__ import annotations
 
 import json
-import math
 import threading
 import time
 
@@ -17,18 +16,18 @@ from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
 from nav_msgs.srv import GetPlan
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import CameraInfo, PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..core.poses import CameraPose, spherical_pose
+from ..core.poses import INITIAL_VIEW, CameraPose, spherical_pose
 from ..core.summary import InspectionSummary, ViewRecord
-from ..core.sensor import SensorModel
 from . import interfaces as ifc
-from .common import StampWaiter, call_service, declare, spin_node
+from .common import ParameterRules, StampWaiter, call_service, finite_vector, spin_node
 from .conversions import msg_to_pose, pose_stamped, stamp_key
 
 
@@ -37,20 +36,31 @@ class InspectionFailed(RuntimeError):
 
 
 class InspectorNode(Node):
+    """The executive: runs whole inspections through the other nodes' interfaces."""
+
     def __init__(self, **kwargs) -> None:
         super().__init__("inspector_node", **kwargs)  # kwargs: context=..., for in-process tests
-        declare(self, "initial_view", [1.42, 0.71, 0.47], "fixed first view (φ, θ [rad], r [m])")
-        declare(self, "initial_acquisition", True, "take the fixed first view (false: RoI task, "
-                "every view planned)")
-        declare(self, "max_views", 10, "view budget, the initial view included (safety stop)")
-        declare(self, "target_coverage", 90.0, "target Ψ* [%] reported in the summary")
-        declare(self, "step_timeout", 10.0, "longest wait for one capture or plan [s]")
-        declare(self, "resend_interval", 1.0, "re-send an unanswered capture request after [s]")
-        declare(self, "world_frame", ifc.WORLD_FRAME, "frame of camera poses")
-        declare(self, "object_name", "object", "name of the inspected object, for the summary")
-        declare(self, "policy", "planner", "name of the planner's policy, for the summary")
+        self.rules = rules = ParameterRules(self)
+        rules.declare("initial_view", list(INITIAL_VIEW), "fixed first view (φ, θ [rad], r [m])",
+                      check=finite_vector(3, positive_last=True))
+        rules.declare("initial_acquisition", True, "take the fixed first view (false: RoI "
+                      "task, every view planned)")
+        rules.declare("max_views", 10, "view budget, the initial view included (safety stop)",
+                      range=(1, 1000))
+        rules.declare("target_coverage", 90.0, "target Ψ* [%] reported in the summary",
+                      range=(0.1, 100.0))
+        rules.declare("step_timeout", 10.0, "longest wait for one capture or plan [s]",
+                      range=(0.01, 3600.0))
+        rules.declare("resend_interval", 1.0, "re-send an unanswered capture request after [s]",
+                      range=(0.01, 60.0))
+        rules.declare("world_frame", ifc.WORLD_FRAME, "frame of camera poses")
+        rules.declare("object_name", "object", "name of the inspected object, for the summary")
+        rules.declare("policy", "planner", "name of the planner's policy, for the summary")
+        self.add_on_set_parameters_callback(
+            lambda params: self.rules.refusal(params) or SetParametersResult(successful=True))
         self.waiter = StampWaiter()
         self._busy = threading.Lock()
+        self._camera_info: CameraInfo | None = None
         io = ReentrantCallbackGroup()
         self.capture_pub = self.create_publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE,
                                                  ifc.COMMANDS)
@@ -59,6 +69,8 @@ class InspectorNode(Node):
         self.frusta_pub = self.create_publisher(MarkerArray, ifc.INSPECTOR_FRUSTA, ifc.LATCHED)
         self.create_subscription(PointCloud2, ifc.TRACKER_STATE, self._on_state, ifc.LATCHED,
                                  callback_group=io)
+        self.create_subscription(CameraInfo, ifc.SCANNER_CAMERA_INFO, self._on_camera_info,
+                                 ifc.sensor_qos("best_effort"), callback_group=io)
         self.reset_client = self.create_client(Trigger, ifc.TRACKER_RESET, callback_group=io)
         self.report_client = self.create_client(Trigger, ifc.TRACKER_REPORT, callback_group=io)
         self.plan_client = self.create_client(GetPlan, ifc.PLANNER_NEXT_VIEW, callback_group=io)
@@ -67,6 +79,10 @@ class InspectorNode(Node):
 
     def _on_state(self, msg: PointCloud2) -> None:
         self.waiter.put("state", stamp_key(msg.header.stamp), True)
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        """The camera's own intrinsics draw the frusta (a real camera is not our default)."""
+        self._camera_info = msg
 
     # -- service --------------------------------------------------------------------------
     def _on_inspect(self, request: Trigger.Request, response: Trigger.Response
@@ -89,7 +105,8 @@ class InspectorNode(Node):
             int(self.get_parameter("max_views").value))
         path = Path(header=Header(frame_id=self.get_parameter("world_frame").value))
         try:
-            report = self._call(self.reset_client, Trigger.Request(), "tracker reset")
+            report = self._call(self.reset_client, Trigger.Request(), "tracker reset",
+                                idempotent=True)
             if not report.success:
                 raise InspectionFailed(f"tracker refused the reset: {report.message}")
             pending = ([spherical_pose(*self.get_parameter("initial_view").value)]
@@ -117,10 +134,13 @@ class InspectorNode(Node):
         return summary
 
     # -- steps ----------------------------------------------------------------------------
-    def _call(self, client, request, what: str):
+    def _call(self, client, request, what: str, idempotent: bool = False):
+        """A service call within ``step_timeout``; idempotent calls (reset, report) are
+        re-sent every ``resend_interval`` (a restarted server may miss the first one)."""
+        retry = float(self.get_parameter("resend_interval").value) if idempotent else None
         try:
             return call_service(client, request, float(self.get_parameter("step_timeout").value),
-                                what)
+                                what, retry_every=retry)
         except TimeoutError as exc:
             raise InspectionFailed(str(exc)) from exc
 
@@ -149,7 +169,7 @@ class InspectorNode(Node):
                     f"view {index}: no tracker state for the capture within {timeout} s "
                     f"(are scanner_node and tracker_node running?)")
         report = json.loads(self._call(self.report_client, Trigger.Request(),
-                                       "tracker report").message)
+                                       "tracker report", idempotent=True).message)
         if tuple(report.get("stamp", ())) < stamp:
             raise InspectionFailed(f"view {index}: tracker report is older than the capture")
         return report
@@ -177,15 +197,22 @@ class InspectorNode(Node):
         self.progress_pub.publish(String(data=json.dumps(record.__dict__)))
         self.get_logger().info(f"view {record.index}: coverage {record.coverage:.2f} %")
         self.views_pub.publish(path)
-        self.frusta_pub.publish(frusta_markers(path, SensorModel()))
+        if self._camera_info is None:
+            self.get_logger().warning(f"no {ifc.SCANNER_CAMERA_INFO} received: frusta not drawn")
+            return
+        self.frusta_pub.publish(frusta_markers(path, self._camera_info))
 
 
-def frusta_markers(path: Path, sensor: SensorModel, depth: float = 0.08) -> MarkerArray:
-    """One LINE_LIST pyramid per view (apex at the camera) for RViz."""
-    half_x = math.tan(math.radians(sensor.fov_x_deg) / 2) * depth
-    half_y = math.tan(math.radians(sensor.fov_y_deg) / 2) * depth
-    corners = np.array([[-half_x, -half_y, depth], [half_x, -half_y, depth],
-                        [half_x, half_y, depth], [-half_x, half_y, depth]])
+def frusta_markers(path: Path, info: CameraInfo, depth: float = 0.08) -> MarkerArray:
+    """One LINE_LIST pyramid per view (apex at the camera) for RViz, opened as the camera's
+    CameraInfo says (the image corners back-projected through K to ``depth``)."""
+    fx, cx, fy, cy = info.k[0], info.k[2], info.k[4], info.k[5]
+    if not (fx > 0 and fy > 0):
+        raise ValueError(f"camera_info K has no focal length: fx={fx}, fy={fy}")
+    us = np.array([-0.5, info.width - 0.5, info.width - 0.5, -0.5])
+    vs = np.array([-0.5, -0.5, info.height - 0.5, info.height - 0.5])
+    corners = np.stack([(us - cx) / fx * depth, (vs - cy) / fy * depth,
+                        np.full(4, depth)], axis=1)
     markers = MarkerArray()
     for i, stamped in enumerate(path.poses):
         pose = msg_to_pose(stamped.pose)

@@ -8,6 +8,8 @@ QoS choices (the README's interface table repeats them):
   planner, RViz or a late subscriber needs, not the history.
 - Commands (capture poses, RoI input): reliable, keep last 10: none may be dropped.
 - Executive outputs: reliable, transient local (views/frusta latched); progress keep last 50.
+- Camera inputs of the tracker (cloud, capture pose) follow the ``sensor_qos`` parameter:
+  many real drivers publish best effort, which a reliable reader never matches.
 """
 from __future__ import annotations
 
@@ -29,6 +31,20 @@ PROGRESS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=50,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+#: Reliability choices for subscriptions to a camera (real drivers often publish best effort).
+SENSOR_QOS = ("reliable", "best_effort")
+
+
+def sensor_qos(reliability: str, depth: int = SENSOR_DATA.depth) -> QoSProfile:
+    """The camera-input profile with the chosen reliability (see SENSOR_QOS)."""
+    if reliability not in SENSOR_QOS:
+        raise ValueError(f"unknown sensor QoS {reliability!r}; choose one of {SENSOR_QOS}")
+    policy = (ReliabilityPolicy.RELIABLE if reliability == "reliable"
+              else ReliabilityPolicy.BEST_EFFORT)
+    return QoSProfile(reliability=policy, history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      durability=DurabilityPolicy.VOLATILE)
+
 
 WORLD_FRAME = "world"
 CAMERA_FRAME = "camera_optical_frame"

@@ -21,18 +21,24 @@ from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
+from ..core.inspection import COVERAGE_MAX_RADIUS, TASKS
 from ..core.policies import (
-    BASELINE_POLICIES, RL_ACTION_MODES, PlanningRequest, Policy, make_baseline_policy,
+    POLICIES, RL_ACTION_MODES, PlanningRequest, Policy, PolicyOptions,
+    make_policy, policy_entry,
 )
 from ..core.poses import spherical_box
 from . import interfaces as ifc
 from .common import (
-    StampWaiter, call_service, declare, declare_object_parameters, declare_sensor_parameters,
-    object_from_parameters, sensor_from_parameters, spin_node,
+    SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, StampWaiter, call_service,
+    declare_object_parameters, declare_sensor_parameters, guarded, object_from_parameters,
+    sensor_from_parameters, spin_node,
 )
 from .conversions import CloudFormatError, msg_to_fields, pose_stamped, stamp_key
 
-POLICIES = BASELINE_POLICIES + ("rl", "sl")
+#: Serving modes of the rl policy: as its checkpoint says, or one of RL_ACTION_MODES.
+ACTION_MODES = ("checkpoint",) + RL_ACTION_MODES
+#: Largest tracker cloud (state, uncovered, RoIs) the planner reads.
+MAX_INPUT_POINTS = 2_000_000
 
 
 class PlanError(RuntimeError):
@@ -40,32 +46,45 @@ class PlanError(RuntimeError):
 
 
 class PlannerNode(Node):
-    """Thin ROS adapter over :mod:`viewplan_ros.core.policies`."""
+    """Thin ROS adapter over the policy registry (:mod:`viewplan_ros.core.policies`)."""
+
+    #: Parameters that (re)build the policy when they change.
+    _REBUILD = {"policy", "checkpoint", "task", "action_mode", "mesh", "motor_seed",
+                "target_size", "seed", *SENSOR_PARAMETERS}
 
     def __init__(self, **kwargs) -> None:
         super().__init__("planner_node", **kwargs)  # kwargs: context=..., for in-process tests
-        declare(self, "policy", "heuristic", f"next-view policy: one of {POLICIES}")
-        declare(self, "checkpoint", "", "rl: policy.pt to serve (empty: the shipped one for "
-                "the task)")
-        declare(self, "task", "coverage", "rl: which shipped policy by default (coverage, roi)")
-        declare(self, "action_mode", "checkpoint", "rl: 'mean' action, 'sample' from the policy, "
-                "'critic' (best of sampled candidates by SAC's critics), or as the checkpoint's "
-                "policy.yaml says ('checkpoint')")
-        declare(self, "target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once reached")
-        declare(self, "max_views", 10, "view budget, the initial view included")
-        declare(self, "max_radius", 1.0, "largest view radius R around the object centre [m]")
-        declare(self, "seed", 0, "seed of stochastic policies")
-        declare(self, "world_frame", ifc.WORLD_FRAME, "frame of the planned poses")
-        declare(self, "tracker_timeout", 2.0, "how long to wait for the tracker's report [s]")
-        declare_sensor_parameters(self)
-        declare_object_parameters(self)  # greedy only: the simulation reference knows the mesh
+        self.rules = rules = ParameterRules(self)
+        # not a checked choice: a policy that does not build leaves the node serving the
+        # reason on next_view (start-up) or refuses the change (run time)
+        rules.declare("policy", "heuristic", "next-view policy: "
+                      + "; ".join(f"{n} ({e.description})" for n, e in POLICIES.items()))
+        rules.declare("checkpoint", "", "rl/sl: weights to serve (empty: the shipped ones "
+                      "for the task)")
+        rules.declare("task", "coverage", "which shipped checkpoint by default", choices=TASKS)
+        rules.declare("action_mode", "checkpoint", "rl: 'mean' action, 'sample' from the "
+                      "policy, 'critic' (best of sampled candidates by SAC's critics), or as "
+                      "the checkpoint's policy.yaml says ('checkpoint')", choices=ACTION_MODES)
+        rules.declare("target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once "
+                      "reached", range=(0.1, 100.0))
+        rules.declare("max_views", 10, "view budget, the initial view included",
+                      range=(1, 1000))
+        rules.declare("max_radius", COVERAGE_MAX_RADIUS, "largest view radius R around the "
+                      "object centre [m]", range=(0.01, 10.0))
+        rules.declare("seed", 0, "seed of stochastic policies", range=SEED_RANGE)
+        rules.declare("world_frame", ifc.WORLD_FRAME, "frame of the planned poses")
+        rules.declare("tracker_timeout", 2.0, "how long to wait for the tracker's report [s]",
+                      range=(0.01, 600.0))
+        declare_sensor_parameters(rules)
+        declare_object_parameters(rules)  # greedy only: the simulation reference knows the mesh
         self.waiter = StampWaiter()
         self.policy: Policy | None = None
         self.policy_error = ""
+        self._inspection: list | None = None  # the tracker's inspection the policy plans for
         self._policy_lock = threading.Lock()
         try:
             self._setup_policy(None)
-        except (ValueError, FileNotFoundError) as exc:  # keep serving: answer with the reason
+        except Exception as exc:  # noqa: BLE001 - keep serving: answer with the reason
             self.policy_error = f"policy not ready: {exc}"
             self.get_logger().error(self.policy_error)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -86,60 +105,46 @@ class PlannerNode(Node):
                             callback_group=MutuallyExclusiveCallbackGroup())
 
     def _setup_policy(self, overrides: dict | None) -> None:
+        """Build the configured policy through the registry; raises with the reason."""
         get = lambda n: (overrides or {}).get(n, self.get_parameter(n).value)  # noqa: E731
         name = get("policy")
-        if name not in POLICIES:
-            raise ValueError(f"unknown policy {name!r}; choose one of {POLICIES}")
-        if name == "sl":
-            from ..learning.sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
-
-            checkpoint = get("checkpoint") or str(DEFAULT_SL_CHECKPOINT)
-            policy = SLPolicy(checkpoint, float(get("target_coverage")))
-            with self._policy_lock:
-                self.policy, self.policy_error = policy, ""
-            self.get_logger().info(f"policy sl ready ({checkpoint})")
-            return
-        if name == "rl":
-            from ..learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy
-
-            checkpoint = get("checkpoint") or str(DEFAULT_CHECKPOINTS.get(get("task"), ""))
-            mode = get("action_mode")
-            if mode not in ("checkpoint",) + RL_ACTION_MODES:
-                raise ValueError(f"unknown action_mode {mode!r}; use checkpoint or one of "
-                                 f"{RL_ACTION_MODES}")
-            policy = RLPolicy(checkpoint, seed=int(get("seed")),
-                              mode=None if mode == "checkpoint" else mode)
-            with self._policy_lock:
-                self.policy, self.policy_error = policy, ""
-            self.get_logger().info(f"policy rl ready ({checkpoint})")
-            return
+        entry = policy_entry(name)
         scanner = None
-        if name == "greedy":
+        if entry.needs_scanner:
             from ..core.scanner import Scanner  # open3d only for the simulation reference
 
             mesh, _ = object_from_parameters(self, overrides)
             scanner = Scanner(mesh, sensor_from_parameters(self, overrides))
-        policy = make_baseline_policy(name, scanner, seed=int(get("seed")))
+        mode = get("action_mode")
+        options = PolicyOptions(
+            task=get("task"), seed=int(get("seed")), scanner=scanner,
+            checkpoint=get("checkpoint") or None,
+            action_mode=None if mode == "checkpoint" else mode,
+            target_coverage=float(get("target_coverage")))
+        policy = make_policy(name, options)
         with self._policy_lock:
-            self.policy, self.policy_error = policy, ""
-        self.get_logger().info(f"policy {name} ready")
+            self.policy, self.policy_error, self._inspection = policy, "", None
+        where = f" ({options.checkpoint or 'shipped checkpoint'})" if entry.needs_checkpoint else ""
+        self.get_logger().info(f"policy {policy.label} ready{where}")
 
     def _on_set_parameters(self, params) -> SetParametersResult:
+        refused = self.rules.refusal(params)
+        if refused is not None:
+            return refused
         changes = {p.name: p.value for p in params}
-        if not ({"policy", "checkpoint", "task", "action_mode", "mesh", "motor_seed",
-                 "target_size", "seed"}
-                & set(changes)):
+        if not self._REBUILD & set(changes):
             return SetParametersResult(successful=True)
         try:
             self._setup_policy(changes)
-        except (ValueError, FileNotFoundError) as exc:
+        except Exception as exc:  # noqa: BLE001 - a value that does not load is refused
             self.get_logger().error(f"parameter change refused: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
+    @guarded("tracker cloud")
     def _store(self, key: str, msg: PointCloud2) -> None:
         try:
-            fields = msg_to_fields(msg)
+            fields = msg_to_fields(msg, max_points=MAX_INPUT_POINTS)
         except CloudFormatError as exc:
             self.get_logger().error(f"{key} cloud ignored: {exc}")
             return
@@ -152,7 +157,7 @@ class PlannerNode(Node):
         stamp = self.get_clock().now().to_msg()
         try:
             poses = self._plan(request.start)
-        except (PlanError, ValueError) as exc:
+        except Exception as exc:  # noqa: BLE001 - every failure is an answer, never a crash
             message = f"{ifc.PLAN_ERROR_PREFIX} {exc}"
             self.get_logger().error(f"next_view failed: {exc}")
             self.errors_pub.publish(String(data=message))
@@ -166,7 +171,8 @@ class PlannerNode(Node):
         timeout = float(self.get_parameter("tracker_timeout").value)
         try:
             reply = call_service(self.report_client, Trigger.Request(), timeout,
-                                 "tracker report (is tracker_node running?)")
+                                 "tracker report (is tracker_node running?)",
+                                 retry_every=min(timeout, 0.5))
         except TimeoutError as exc:
             raise PlanError(str(exc)) from exc
         return json.loads(reply.message)
@@ -177,6 +183,9 @@ class PlannerNode(Node):
         if policy is None:
             raise PlanError(error or "no policy configured")
         report = self._tracker_report()
+        if report.get("inspection") != self._inspection:  # the tracker was reset: new inspection
+            policy.reset()
+            self._inspection = report.get("inspection")
         if report.get("views", 0) < 1 and report.get("task") != "roi":
             raise PlanError("no tracker state yet: take the initial acquisition first")
         if report["coverage"] >= float(self.get_parameter("target_coverage").value) - 1e-9:

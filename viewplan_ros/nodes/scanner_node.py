@@ -1,6 +1,8 @@
 """Simulated RGBD camera on an ideal robot: move to a pose, capture, publish like a driver."""
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
@@ -13,13 +15,17 @@ from ..core.poses import INITIAL_VIEW, InvalidPoseError, spherical_pose
 from ..core.scanner import Scanner
 from . import interfaces as ifc
 from .common import (
-    declare, declare_object_parameters, declare_sensor_parameters, object_from_parameters,
-    sensor_from_parameters, spin_node, trigger_json,
+    SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, declare_object_parameters,
+    declare_sensor_parameters, guarded, object_from_parameters, sensor_from_parameters,
+    spin_node, trigger_json,
 )
 from .conversions import (
     camera_info_msg, check_frame, cloud_to_msg, depth_image_msg, mono_image_msg, msg_to_pose,
-    pose_stamped,
+    pose_stamped, stamp_key,
 )
+
+#: Frames the scanner can publish its clouds in.
+CLOUD_FRAMES = ("world", "camera")
 
 
 class ScannerNode(Node):
@@ -27,20 +33,32 @@ class ScannerNode(Node):
 
     The cloud is in the world frame by default (an ideal robot knows its pose); with
     ``cloud_frame:=camera`` it comes in the optical frame, as a real driver delivers it.
+
+    Capture requests on ``scanner/capture_pose``: the latest request wins. Captures run one
+    at a time on a worker thread; a request still waiting when a newer one (another stamp)
+    arrives is dropped, with a warning naming both stamps, so a fast publisher never queues
+    up stale views. A re-sent request (same stamp) replaces its twin silently.
     """
 
     def __init__(self, **kwargs) -> None:
         super().__init__("scanner_node", **kwargs)  # kwargs: context=..., for in-process tests
-        declare_object_parameters(self)
-        declare_sensor_parameters(self)
-        declare(self, "world_frame", ifc.WORLD_FRAME, "frame of poses and world-frame clouds")
-        declare(self, "camera_frame", ifc.CAMERA_FRAME, "optical frame (z forward, x right)")
-        declare(self, "cloud_frame", "world", "publish clouds in 'world' or 'camera' frame")
-        declare(self, "depth_noise_std", 0.0, "Gaussian range noise per point [m] (0: ideal)")
-        declare(self, "seed", 0, "seed of the depth noise")
+        self.rules = rules = ParameterRules(self)
+        declare_object_parameters(rules)
+        declare_sensor_parameters(rules)
+        rules.declare("world_frame", ifc.WORLD_FRAME, "frame of poses and world-frame clouds")
+        rules.declare("camera_frame", ifc.CAMERA_FRAME, "optical frame (z forward, x right)")
+        rules.declare("cloud_frame", "world", "publish clouds in the 'world' or 'camera' frame",
+                      choices=CLOUD_FRAMES)
+        rules.declare("seed", 0, "seed of the depth noise", range=SEED_RANGE)
+        rules.declare("max_pose_distance", 5.0, "capture poses farther than this from the "
+                      "world origin are refused [m]", range=(0.01, 100.0))
         self.scanner: Scanner | None = None
         self.object_name = ""
-        self._rng = np.random.default_rng(int(self.get_parameter("seed").value))
+        self.dropped_requests = 0
+        self._scan_lock = threading.Lock()  # one scan at a time: the scanner reuses buffers
+        self._request_cond = threading.Condition()
+        self._request: PoseStamped | None = None
+        self._stopping = False
         self._pose = spherical_pose(*INITIAL_VIEW)
         self._load_object()
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -52,11 +70,14 @@ class ScannerNode(Node):
         self.create_subscription(PoseStamped, ifc.SCANNER_CAPTURE_POSE, self._on_capture_pose,
                                  ifc.COMMANDS)
         self.create_service(Trigger, ifc.SCANNER_CAPTURE, self._on_capture)
+        self._worker = threading.Thread(target=self._capture_requests, daemon=True)
+        self._worker.start()
 
     def _load_object(self) -> None:
         try:
             mesh, self.object_name = object_from_parameters(self)
-            self.scanner = Scanner(mesh, sensor_from_parameters(self))
+            self.scanner = Scanner(mesh, sensor_from_parameters(self),
+                                   seed=int(self.get_parameter("seed").value))
             self.get_logger().info(f"scanning {self.object_name} ({len(mesh.faces)} triangles)")
         except (ValueError, FileNotFoundError) as exc:
             self.scanner = None
@@ -64,21 +85,27 @@ class ScannerNode(Node):
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         """Reload the object when mesh/motor/sensor change; refuse values that do not load."""
-        watched = {"mesh", "motor_seed", "target_size", "width", "height", "fov_x_deg",
-                   "fov_y_deg", "near", "far"}
+        refused = self.rules.refusal(params)
+        if refused is not None:
+            return refused
+        watched = {"mesh", "motor_seed", "target_size", "seed", *SENSOR_PARAMETERS}
         if not any(p.name in watched for p in params):
             return SetParametersResult(successful=True)
         changes = {p.name: p.value for p in params}
         try:
             sensor = sensor_from_parameters(self, changes)
             mesh, name = object_from_parameters(self, changes)
+            seed = int(changes.get("seed", self.get_parameter("seed").value))
+            scanner = Scanner(mesh, sensor, seed=seed)
         except (ValueError, FileNotFoundError) as exc:
             self.get_logger().error(f"parameter change refused: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
-        self.scanner, self.object_name = Scanner(mesh, sensor), name
+        with self._scan_lock:
+            self.scanner, self.object_name = scanner, name
         self.get_logger().info(f"now scanning {name}")
         return SetParametersResult(successful=True)
 
+    @guarded("capture pose")
     def _on_capture_pose(self, msg: PoseStamped) -> None:
         try:
             check_frame(msg.header, self.get_parameter("world_frame").value, "capture pose")
@@ -86,11 +113,42 @@ class ScannerNode(Node):
         except InvalidPoseError as exc:
             self.get_logger().error(f"capture pose refused: {exc}")
             return
-        self._pose = pose
-        self._capture(msg.header.stamp if (msg.header.stamp.sec or msg.header.stamp.nanosec)
-                      else None)
+        limit = float(self.get_parameter("max_pose_distance").value)
+        with np.errstate(over="ignore"):  # 1e308 m away: inf, refused below
+            distance = float(np.linalg.norm(pose.position))
+        if distance > limit:
+            self.get_logger().error(f"capture pose refused: {distance:.3g} m from the world "
+                                    f"origin, beyond max_pose_distance {limit} m")
+            return
+        with self._request_cond:
+            old = self._request
+            if old is not None and stamp_key(old.header.stamp) != stamp_key(msg.header.stamp):
+                self.dropped_requests += 1
+                self.get_logger().warning(
+                    f"capture request {stamp_key(old.header.stamp)} dropped: superseded by "
+                    f"{stamp_key(msg.header.stamp)} before it was taken (the latest request "
+                    f"wins; {self.dropped_requests} dropped so far)")
+            self._request = msg
+            self._request_cond.notify()
 
+    def _capture_requests(self) -> None:
+        """Worker: take the latest request, move there and capture."""
+        while True:
+            with self._request_cond:
+                self._request_cond.wait_for(lambda: self._request is not None or self._stopping)
+                if self._stopping:
+                    return
+                msg, self._request = self._request, None
+            try:
+                self._pose = msg_to_pose(msg.pose)
+                stamp = msg.header.stamp
+                self._capture(stamp if (stamp.sec or stamp.nanosec) else None)
+            except Exception as exc:  # noqa: BLE001 - the worker must outlive any capture
+                self.get_logger().error(f"capture failed: {type(exc).__name__}: {exc}")
+
+    @guarded("capture", service=True)
     def _on_capture(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = trigger_json(False, error="capture failed (log)")
         ok, points = self._capture(None)
         response.success, response.message = trigger_json(
             ok, points=points, object=self.object_name,
@@ -98,23 +156,18 @@ class ScannerNode(Node):
         return response
 
     def _capture(self, stamp) -> tuple[bool, int]:
-        if self.scanner is None:
-            self.get_logger().error("capture refused: no object loaded")
-            return False, 0
-        scan = self.scanner.scan(self._pose)
-        points = scan.points
-        noise = float(self.get_parameter("depth_noise_std").value)
-        if noise > 0 and len(points):
-            rays = points - scan.pose.position
-            dist = np.linalg.norm(rays, axis=1, keepdims=True)
-            points = scan.pose.position + rays * (1 + self._rng.normal(0, noise, dist.shape) / dist)
+        with self._scan_lock:
+            if self.scanner is None:
+                self.get_logger().error("capture refused: no object loaded")
+                return False, 0
+            scan = self.scanner.scan(self._pose)
         header = Header(stamp=stamp or self.get_clock().now().to_msg(),
                         frame_id=self.get_parameter("world_frame").value)
         camera_header = Header(stamp=header.stamp, frame_id=self.get_parameter("camera_frame").value)
         if self.get_parameter("cloud_frame").value == "camera":
-            cloud = cloud_to_msg((points - scan.pose.position) @ scan.pose.rotation, camera_header)
+            cloud = cloud_to_msg(scan.points_in_camera_frame(), camera_header)
         else:
-            cloud = cloud_to_msg(points, header)
+            cloud = cloud_to_msg(scan.points, header)
         # pose first: a consumer pairing camera-frame clouds with poses then never waits
         self.pose_pub.publish(pose_stamped(scan.pose, header))
         self.cloud_pub.publish(cloud)
@@ -124,6 +177,13 @@ class ScannerNode(Node):
         if scan.inside_object:
             self.get_logger().warning("camera pose lies inside the object: empty capture")
         return True, scan.num_points
+
+    def destroy_node(self) -> None:
+        with self._request_cond:
+            self._stopping = True
+            self._request_cond.notify()
+        self._worker.join(timeout=5.0)
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -13,16 +13,20 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float32, Header
 from std_srvs.srv import Trigger
 
-from ..core.coverage import CoverageConfig
-from ..core.inspection import InspectionEpisode, TaskConfig, subsample
+from ..core.inspection import STATES, TASKS, InspectionEpisode, TaskConfig, subsample
 from ..core.poses import CameraPose, InvalidPoseError
 from ..core.rois import rois_from_points
+from ..core.sensor import MAX_PIXELS
 from . import interfaces as ifc
 from .common import (
-    declare, declare_object_parameters, declare_sensor_parameters, object_from_parameters,
-    sensor_from_parameters, spin_node, trigger_json,
+    SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, declare_object_parameters,
+    declare_sensor_parameters, guarded, object_from_parameters, sensor_from_parameters,
+    spin_node, trigger_json,
 )
-from .conversions import CloudFormatError, cloud_to_msg, msg_to_fields, msg_to_points, msg_to_pose, stamp_key
+from .conversions import (
+    CloudFormatError, cloud_to_msg, msg_to_fields, msg_to_points, msg_to_pose, stamp_key,
+)
+from .interfaces import SENSOR_QOS
 
 #: Clouds published for display are capped: RViz does not need 10^5 points per topic.
 DISPLAY_POINTS = 20_000
@@ -37,24 +41,39 @@ class TrackerNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("tracker_node", **kwargs)  # kwargs: context=..., for in-process tests
-        declare_object_parameters(self)
-        declare_sensor_parameters(self)
-        declare(self, "task", "coverage", "coverage (whole surface) or roi (RoIs only)")
-        declare(self, "state", "v2", "policy state encoding: v1 (P_cov, m x 3) or v2 (m x 4)")
-        declare(self, "state_points", 2048, "m: points in the policy state")
-        declare(self, "gt_points", 0, "ground-truth points sampled on the surface (0: the "
-                "task's default, 8192 coverage, 1024 roi)")
-        declare(self, "n_rois", 1, "RoIs grown on the surface (task roi)")
-        declare(self, "roi_points", 150, "ground-truth points per RoI")
-        declare(self, "roi_radius", 0.0, "RoI input: ground truth within this of a given point "
-                "counts as RoI [m] (0: the seen threshold)")
-        declare(self, "seed", 0, "seed of ground truth, RoIs and state subsampling")
-        declare(self, "world_frame", ifc.WORLD_FRAME, "frame of the ground truth")
-        declare(self, "camera_frame", ifc.CAMERA_FRAME, "optical frame of camera-frame clouds")
+        self.rules = rules = ParameterRules(self)
+        declare_object_parameters(rules)
+        declare_sensor_parameters(rules)
+        rules.declare("task", "coverage", "coverage (whole surface) or roi (RoIs only)",
+                      choices=TASKS)
+        rules.declare("state", "v2", "policy state encoding: v1 (P_cov, m x 3) or v2 (m x 4)",
+                      choices=STATES)
+        rules.declare("state_points", 2048, "m: points in the policy state",
+                      range=(1, 200_000))
+        rules.declare("gt_points", 0, "ground-truth points sampled on the surface (0: the "
+                      "task's default, 8192 coverage, 1024 roi)", range=(0, 1_000_000),
+                      check=lambda v: None if v == 0 or v >= 16 else "must be 0 or >= 16")
+        rules.declare("n_rois", 1, "RoIs grown on the surface (task roi)", range=(1, 64))
+        rules.declare("roi_points", 150, "ground-truth points per RoI", range=(1, 1_000_000))
+        rules.declare("roi_radius", 0.0, "RoI input: ground truth within this of a given "
+                      "point counts as RoI [m] (0: the seen threshold)", range=(0.0, 0.1))
+        rules.declare("seed", 0, "seed of ground truth, RoIs and state subsampling",
+                      range=SEED_RANGE)
+        rules.declare("world_frame", ifc.WORLD_FRAME, "frame of the ground truth")
+        rules.declare("camera_frame", ifc.CAMERA_FRAME, "optical frame of camera-frame clouds")
+        rules.declare("sensor_qos", "reliable", "QoS of the camera inputs (cloud, pose): "
+                      "reliable (this package's scanner) or best_effort (many drivers)",
+                      choices=SENSOR_QOS)
+        rules.declare("max_cloud_points", MAX_PIXELS, "captures with more points are refused",
+                      range=(1, 10 * MAX_PIXELS))
+        rules.declare("max_roi_points", 100_000, "RoI inputs with more points are refused",
+                      range=(1, 10_000_000))
         self._lock = threading.Lock()
         self.episode: InspectionEpisode | None = None
         self._poses: OrderedDict[tuple[int, int], CameraPose] = OrderedDict()
         self._pending: OrderedDict[tuple[int, int], PointCloud2] = OrderedDict()
+        self._booked: set[tuple[int, int]] = set()
+        self._reset_stamp = (0, 0)
         self._last: dict = {"views": 0, "coverage": 0.0, "stamp": [0, 0]}
         self.coverage_pub = self.create_publisher(Float32, ifc.TRACKER_COVERAGE, ifc.LATCHED)
         self.state_pub = self.create_publisher(PointCloud2, ifc.TRACKER_STATE, ifc.LATCHED)
@@ -63,8 +82,11 @@ class TrackerNode(Node):
         self.rois_pub = self.create_publisher(PointCloud2, ifc.TRACKER_ROIS, ifc.LATCHED)
         self._build_episode()
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.create_subscription(PointCloud2, ifc.SCANNER_POINTS, self._on_cloud, ifc.SENSOR_DATA)
-        self.create_subscription(PoseStamped, ifc.SCANNER_POSE, self._on_pose, ifc.COMMANDS)
+        camera_qos = ifc.sensor_qos(self.get_parameter("sensor_qos").value)
+        self.create_subscription(PointCloud2, ifc.SCANNER_POINTS, self._on_cloud, camera_qos)
+        self.create_subscription(PoseStamped, ifc.SCANNER_POSE, self._on_pose,
+                                 ifc.sensor_qos(self.get_parameter("sensor_qos").value,
+                                                depth=ifc.COMMANDS.depth))
         self.create_subscription(PointCloud2, ifc.TRACKER_ROI_INPUT, self._on_roi_points,
                                  ifc.COMMANDS)
         self.create_service(Trigger, ifc.TRACKER_RESET, self._on_reset)
@@ -73,15 +95,10 @@ class TrackerNode(Node):
     # -- set-up ---------------------------------------------------------------------------
     def _task_config(self, overrides: dict | None = None) -> TaskConfig:
         get = lambda n: (overrides or {}).get(n, self.get_parameter(n).value)  # noqa: E731
-        sensor = sensor_from_parameters(self, overrides)
-        extra = {"coverage": CoverageConfig(gt_points=int(get("gt_points")))} if int(
-            get("gt_points")) else {}
-        if get("task") == "roi":
-            return TaskConfig.roi_task(int(get("n_rois")), int(get("roi_points")), sensor=sensor,
-                                       state=get("state"), state_points=int(get("state_points")),
-                                       **extra)
-        return TaskConfig(task=get("task"), state=get("state"),
-                          state_points=int(get("state_points")), sensor=sensor, **extra)
+        return TaskConfig.from_flat(
+            get("task"), state=get("state"), state_points=get("state_points"),
+            gt_points=get("gt_points"), n_rois=get("n_rois"), roi_points=get("roi_points"),
+            sensor=sensor_from_parameters(self, overrides))
 
     def _build_episode(self, overrides: dict | None = None) -> None:
         config = self._task_config(overrides)
@@ -95,12 +112,17 @@ class TrackerNode(Node):
                                f"points, task {config.task}, state {config.state}")
 
     #: Parameters that define ground truth, RoIs or state: changing one rebuilds the episode.
-    _REBUILD = {"mesh", "motor_seed", "target_size", "width", "height", "fov_x_deg", "fov_y_deg",
-                "near", "far", "task", "state", "state_points", "gt_points", "n_rois",
-                "roi_points", "seed"}
+    _REBUILD = {"mesh", "motor_seed", "target_size", *SENSOR_PARAMETERS, "task", "state",
+                "state_points", "gt_points", "n_rois", "roi_points", "seed"}
 
     def _on_set_parameters(self, params) -> SetParametersResult:
+        refused = self.rules.refusal(params)
+        if refused is not None:
+            return refused
         changes = {p.name: p.value for p in params}
+        if "sensor_qos" in changes:
+            return SetParametersResult(successful=False, reason="sensor_qos is read at "
+                                       "start-up; restart the node to change it")
         if not self._REBUILD & set(changes):
             return SetParametersResult(successful=True)
         try:
@@ -117,14 +139,16 @@ class TrackerNode(Node):
         self.episode.reset(seed=seed, rois=rois)
         self._poses.clear()
         self._pending.clear()
-        self._booked: set[tuple[int, int]] = set()
+        self._booked = set()
         header = Header(stamp=self.get_clock().now().to_msg(),
                         frame_id=self.get_parameter("world_frame").value)
+        self._reset_stamp = stamp_key(header.stamp)  # nothing stamped before counts
         self._last = {"views": 0, "coverage": 0.0, "gain": 0.0,
                       "stamp": list(stamp_key(header.stamp))}
         self._publish_locked(header)
 
     # -- inputs ---------------------------------------------------------------------------
+    @guarded("capture pose")
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
             pose = msg_to_pose(msg.pose)
@@ -140,18 +164,24 @@ class TrackerNode(Node):
         if pending is not None:
             self._on_cloud(pending)
 
+    @guarded("cloud")
     def _on_cloud(self, msg: PointCloud2) -> None:
         world = self.get_parameter("world_frame").value
         camera = self.get_parameter("camera_frame").value
         key = stamp_key(msg.header.stamp)
         try:
-            points = msg_to_points(msg)
+            points = msg_to_points(msg, int(self.get_parameter("max_cloud_points").value))
         except CloudFormatError as exc:
             self.get_logger().error(f"cloud ignored: {exc}")
             return
         with self._lock:
             if key in self._booked:
                 return  # a re-sent capture: each stamp counts once
+            if key < self._reset_stamp:
+                self.get_logger().warning(
+                    f"cloud ignored: stamped {key}, before the last reset {self._reset_stamp} "
+                    f"(a late capture of the previous inspection)")
+                return
             pose = self._poses.get(key)
             if msg.header.frame_id == camera:
                 if pose is None:  # wait for the matching capture pose
@@ -175,10 +205,12 @@ class TrackerNode(Node):
             }
             self._publish_locked(Header(stamp=msg.header.stamp, frame_id=world))
 
+    @guarded("RoI cloud")
     def _on_roi_points(self, msg: PointCloud2) -> None:
         """RoIs from an upstream detector; an ``roi`` field splits them into several RoIs."""
         try:
-            fields = msg_to_fields(msg)
+            fields = msg_to_fields(msg, max_points=int(
+                self.get_parameter("max_roi_points").value))
         except CloudFormatError as exc:
             self.get_logger().error(f"RoI cloud ignored: {exc}")
             return
@@ -216,19 +248,22 @@ class TrackerNode(Node):
             labels = np.concatenate([np.full(len(r), i) for i, r in enumerate(ep.rois)])
             self.rois_pub.publish(cloud_to_msg(pts, header, {"roi": labels}))
 
+    @guarded("reset", service=True)
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = trigger_json(False, error="reset failed (see log)")
         with self._lock:
-            self._reset_locked(self.episode.rois if self._given_rois() else None)
-        response.success, response.message = trigger_json(True, reset=True, object=self.object_name)
+            self._reset_locked(self.episode.rois if self.episode.rois_given else None)
+            inspection = list(self._reset_stamp)
+        response.success, response.message = trigger_json(
+            True, reset=True, object=self.object_name, inspection=inspection)
         return response
 
-    def _given_rois(self) -> bool:
-        return self.episode._given_rois is not None
-
+    @guarded("report", service=True)
     def _on_report(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         with self._lock:
             ep = self.episode
             report = dict(self._last, task=ep.config.task, object=self.object_name,
+                          inspection=list(self._reset_stamp),
                           ground_truth_points=len(ep.ground_truth),
                           seen_threshold=ep.ground_truth.seen_threshold,
                           rois=[len(r) for r in ep.rois])

@@ -1,0 +1,181 @@
+"""In-process: every parameter has a range or a check; camera inputs as real drivers send
+them; the scanner's capture-request contract; inputs that must never stall a node."""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from rclpy.context import Context
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
+
+from test_nodes_inprocess import FAST_TRACKER, TIMEOUT, scan_points, view_pose, wait_until
+from viewplan_ros.core.sensor import SensorModel
+from viewplan_ros.nodes import interfaces as ifc
+from viewplan_ros.nodes.conversions import cloud_to_msg, pose_stamped, stamp_key
+from viewplan_ros.nodes.inspector_node import InspectorNode
+from viewplan_ros.nodes.planner_node import PlannerNode
+from viewplan_ros.nodes.scanner_node import ScannerNode
+from viewplan_ros.nodes.tracker_node import TrackerNode
+
+NAN = float("nan")
+#: (node, parameter, value) that every node must refuse at run time, keeping the old value.
+REFUSED = [
+    (InspectorNode, "initial_view", [1.0, 2.0]),
+    (InspectorNode, "initial_view", [NAN, 0.7, 0.47]),
+    (InspectorNode, "initial_view", [1.4, 0.7, -0.47]),
+    (InspectorNode, "resend_interval", 0.0),
+    (InspectorNode, "step_timeout", 0.0),
+    (InspectorNode, "step_timeout", -1.0),
+    (InspectorNode, "max_views", 0),
+    (InspectorNode, "max_views", -1),
+    (InspectorNode, "target_coverage", NAN),
+    (PlannerNode, "tracker_timeout", 0.0),
+    (PlannerNode, "max_views", -1),
+    (PlannerNode, "target_coverage", 120.0),
+    (PlannerNode, "action_mode", "greedy"),
+    (TrackerNode, "roi_radius", NAN),
+    (TrackerNode, "roi_points", 0),
+    (TrackerNode, "state", "v3"),
+    (TrackerNode, "depth_noise_std", -0.01),
+    (ScannerNode, "depth_noise_std", -0.01),
+    (ScannerNode, "cloud_frame", "bogus"),
+    (ScannerNode, "width", 100_000),
+    (ScannerNode, "far", 1e6),
+    (ScannerNode, "max_pose_distance", math.inf),
+]
+
+
+@pytest.mark.parametrize("node_class, name, value", REFUSED,
+                         ids=[f"{c.__name__}-{n}-{v}" for c, n, v in REFUSED])
+def test_out_of_range_parameters_are_refused_with_the_reason(make_graph, sphere_path,
+                                                             node_class, name, value) -> None:
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, node_class)
+    node = graph.nodes[0]
+    before = node.get_parameter(name).value
+    result = node.set_parameters([Parameter(name, value=value)])[0]
+    assert not result.successful, (name, value)
+    assert name in result.reason or "range" in result.reason, result.reason
+    assert node.get_parameter(name).value == before
+
+
+def test_start_up_values_outside_their_range_fail_with_the_reason(ros_domain) -> None:
+    for args, name in ((["-p", "resend_interval:=0.0"], "resend_interval"),
+                       (["-p", "initial_view:=[1.0, 2.0]"], "initial_view"),
+                       (["-p", "max_views:=-1"], "max_views")):
+        context = Context()
+        rclpy.init(context=context, domain_id=ros_domain, args=["--ros-args", *args])
+        try:
+            with pytest.raises(InvalidParameterValueException, match=name):
+                InspectorNode(context=context)
+        finally:
+            rclpy.try_shutdown(context=context)
+
+
+def test_parameter_ranges_are_declared_for_ros2_param_describe(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, ScannerNode, TrackerNode,
+                       PlannerNode, InspectorNode)
+    for node in graph.nodes:
+        for name, param in node.get_parameters_by_prefix("").items():
+            if param.type_ in (Parameter.Type.INTEGER, Parameter.Type.DOUBLE):
+                descriptor = node.describe_parameter(name)
+                ranges = list(descriptor.integer_range) + list(descriptor.floating_point_range)
+                assert ranges or name == "use_sim_time", (node.get_name(), name)
+
+
+def test_tracker_books_a_best_effort_camera(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, "sensor_qos": "best_effort", **FAST_TRACKER},
+                       TrackerNode)
+    inbox = graph.subscribe(PointCloud2, ifc.TRACKER_STATE, ifc.LATCHED)
+    driver = graph.publisher(PointCloud2, ifc.SCANNER_POINTS, qos_profile_sensor_data)
+    stamp = graph.now()
+    points = scan_points(sphere_path, view_pose())
+    deadline = time.monotonic() + TIMEOUT
+    while time.monotonic() < deadline:  # best effort may lose one: a driver streams anyway
+        driver.publish(cloud_to_msg(points, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+        if not inbox.stays_empty(lambda m: stamp_key(m.header.stamp) == stamp_key(stamp), 0.2):
+            break
+    report = graph.report()
+    assert report["views"] == 1 and report["coverage"] > 0
+
+
+def test_scanner_latest_capture_request_wins_and_drops_are_counted(make_graph, sphere_path
+                                                                   ) -> None:
+    graph = make_graph({"mesh": sphere_path}, ScannerNode)
+    scanner = graph.nodes[0]
+    clouds = graph.subscribe(PointCloud2, ifc.SCANNER_POINTS, ifc.SENSOR_DATA)
+    request = graph.publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE, ifc.COMMANDS)
+    stamps = [Time(sec=1000 + i) for i in range(50)]
+    for i, stamp in enumerate(stamps):  # 50 requests at 50 Hz
+        request.publish(pose_stamped(view_pose(0.1 * i), Header(stamp=stamp,
+                                                                 frame_id=ifc.WORLD_FRAME)))
+        time.sleep(0.02)
+    clouds.wait_stamp(stamps[-1], what="the capture of the last request")
+    wait_until(lambda: len(clouds.items) + scanner.dropped_requests == len(stamps), TIMEOUT,
+               "every request captured or counted as dropped")
+    taken = [stamp_key(c.header.stamp) for c in clouds.items]
+    assert taken == sorted(taken) and len(set(taken)) == len(taken)  # in order, once each
+
+
+def test_scanner_refuses_far_poses_at_once_and_keeps_capturing(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path}, ScannerNode)
+    clouds = graph.subscribe(PointCloud2, ifc.SCANNER_POINTS, ifc.SENSOR_DATA)
+    request = graph.publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE, ifc.COMMANDS)
+    far = pose_stamped(view_pose(r=0.4), Header(stamp=Time(sec=5), frame_id=ifc.WORLD_FRAME))
+    far.pose.position.x = 1e308
+    start = time.monotonic()
+    request.publish(far)
+    good = Time(sec=6)
+    request.publish(pose_stamped(view_pose(), Header(stamp=good, frame_id=ifc.WORLD_FRAME)))
+    clouds.wait_stamp(good, what="the capture after the refused pose")
+    assert time.monotonic() - start < 2.0
+    assert [stamp_key(c.header.stamp) for c in clouds.items] == [stamp_key(good)]
+
+
+def test_frusta_are_drawn_from_the_cameras_own_camera_info(make_graph, sphere_path) -> None:
+    """A camera that is not the default (here 60 x 30 degrees) gets frusta of its own."""
+    params = {"mesh": sphere_path, "policy": "heuristic", "fov_x_deg": 60.0,
+              "fov_y_deg": 30.0, "width": 320, "height": 240, **FAST_TRACKER}
+    graph = make_graph(params, ScannerNode, TrackerNode, PlannerNode, InspectorNode)
+    frusta = graph.subscribe(MarkerArray, ifc.INSPECTOR_FRUSTA, ifc.LATCHED)
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
+    assert ok, message
+    marker = frusta.wait(what="frusta").markers[0]
+    p = np.array([[q.x, q.y, q.z] for q in marker.points])
+    apex, corners = p[0], p[[1, 5, 9, 13]]
+    rays = corners - apex
+    k = SensorModel(320, 240, 60.0, 30.0).intrinsic_matrix  # what this camera's K says
+    pixels = np.array([[-0.5, -0.5], [319.5, -0.5], [319.5, 239.5], [-0.5, 239.5]])
+    expected = np.column_stack([(pixels[:, 0] - k[0, 2]) / k[0, 0],
+                                (pixels[:, 1] - k[1, 2]) / k[1, 1], np.ones(4)])
+
+    def angles(v: np.ndarray) -> np.ndarray:
+        u = v / np.linalg.norm(v, axis=1, keepdims=True)
+        return np.degrees(np.arccos(np.clip(np.sum(u * np.roll(u, -1, axis=0), axis=1), -1, 1)))
+
+    np.testing.assert_allclose(angles(rays), angles(expected), atol=0.05)
+    default = SensorModel().intrinsic_matrix
+    assert not np.allclose(default, k)  # a default-sensor frustum would fail the check
+
+
+@pytest.mark.parametrize("model_yaml", ["{}\n", "[1, 2]\n", "encoder: pointnet\n"])
+def test_planner_survives_a_broken_sl_checkpoint(make_graph, tmp_path, model_yaml) -> None:
+    (tmp_path / "model.pt").write_bytes(b"not weights")
+    (tmp_path / "model.yaml").write_text(model_yaml)
+    graph = make_graph({"policy": "sl", "task": "roi",
+                        "checkpoint": str(tmp_path / "model.pt")}, PlannerNode)
+    planner = graph.nodes[0]
+    plan = graph.next_view()
+    assert plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX)
+    assert "model" in plan.header.frame_id
+    assert planner.set_parameters([Parameter("policy", value="heuristic")])[0].successful
+    assert planner.policy is not None and planner.policy.name == "heuristic"
