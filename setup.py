@@ -10,7 +10,8 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["tests", "tests.*"]),
-    package_data={PACKAGE: ["data/*", "config/*.yaml", "checkpoints/*/*"]},
+    package_data={PACKAGE: ["data/*", "config/*.yaml", "config/*.xml", "config/graph/*.yaml",
+                           "checkpoints/*/*"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

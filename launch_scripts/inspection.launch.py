@@ -1,39 +1,37 @@
 """ros2 launch file for users with a full ROS 2 install (launch is not on the package index).
 
     ros2 launch viewplan_ros inspection.launch.py policy:=greedy motor_seed:=5
+    ros2 launch viewplan_ros inspection.launch.py task:=roi n_rois:=2 policy:=sl
 
-Starts the same four nodes as launch_scripts/inspection_graph.py; call
+Starts the same four nodes with the same parameters as `viewplan inspect` and
+launch_scripts/inspection_graph.py: the task's nav2-style file (viewplan_ros/config/graph/)
+plus the arguments given, both through viewplan_ros.nodes.graph_params; then call
 /inspector/inspect (std_srvs/srv/Trigger) to run an inspection.
 """
+import os
+
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-ARGUMENTS = {
-    "mesh": ("", "mesh file (empty: bundled default motor)"),
-    "motor_seed": ("-1", "generated motor seed (-1: off)"),
-    "policy": ("heuristic", "random, greedy or heuristic"),
-    "task": ("coverage", "coverage or roi"),
-    "target_coverage": ("90.0", "target coverage [%]"),
-    "max_views": ("10", "view budget"),
-}
+from viewplan_ros.nodes.graph_params import (
+    FASTDDS_PROFILE, LAUNCH_ARGUMENTS, NODES, launch_parameters,
+)
+
+
+def _nodes(context, *args, **kwargs):
+    arguments = {name: LaunchConfiguration(name).perform(context) for name in LAUNCH_ARGUMENTS}
+    params = launch_parameters(arguments)
+    return [Node(package="viewplan_ros", executable=name, name=name, output="screen",
+                 parameters=[params[name]]) for name in NODES]
 
 
 def generate_launch_description() -> LaunchDescription:
-    args = [DeclareLaunchArgument(name, default_value=default, description=text)
-            for name, (default, text) in ARGUMENTS.items()]
-    cfg = {name: LaunchConfiguration(name) for name in ARGUMENTS}
-    obj = {"mesh": cfg["mesh"], "motor_seed": cfg["motor_seed"]}
+    args = [DeclareLaunchArgument(name, default_value="", description=text)
+            for name, text in LAUNCH_ARGUMENTS.items()]
+    profile = os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILE))
     return LaunchDescription(args + [
-        Node(package="viewplan_ros", executable="scanner_node", parameters=[obj]),
-        Node(package="viewplan_ros", executable="tracker_node",
-             parameters=[{**obj, "task": cfg["task"]}]),
-        Node(package="viewplan_ros", executable="planner_node",
-             parameters=[{**obj, "policy": cfg["policy"],
-                          "target_coverage": cfg["target_coverage"],
-                          "max_views": cfg["max_views"]}]),
-        Node(package="viewplan_ros", executable="inspector_node",
-             parameters=[{"target_coverage": cfg["target_coverage"],
-                          "max_views": cfg["max_views"], "policy": cfg["policy"]}]),
+        SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE", profile),
+        OpaqueFunction(function=_nodes),
     ])

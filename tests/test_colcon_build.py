@@ -126,8 +126,25 @@ def test_install_carries_the_bundled_object_configs_and_checkpoints(install: Pat
     checkpoints (two folders down) in the installed package, not only in the source tree."""
     package = _site_packages(install) / PACKAGE
     source = REPO / PACKAGE
-    for pattern in ("data/*", "config/*.yaml", "checkpoints/*/*"):
+    for pattern in ("data/*", "config/*.yaml", "config/*.xml", "config/graph/*.yaml",
+                    "checkpoints/*/*"):
         wanted = sorted(p.relative_to(source) for p in source.glob(pattern) if p.is_file())
         assert wanted, pattern
         missing = [str(p) for p in wanted if not (package / p).is_file()]
         assert not missing, f"not installed: {missing}"
+
+
+def test_installed_graph_finds_its_parameter_files_and_fastdds_profile(install: Path) -> None:
+    """A colcon install (no clone beside it) still gives the launcher, the launch file and
+    ``viewplan inspect`` the task parameter files and the large-cloud Fast DDS profile."""
+    code = ("from viewplan_ros.nodes.graph_params import FASTDDS_PROFILE, params_file, "
+            "graph_parameters; import viewplan_ros; "
+            "print(viewplan_ros.__file__); print(FASTDDS_PROFILE.is_file()); "
+            "print(graph_parameters('roi')['scanner_node']['near'])")
+    env = dict(os.environ, PYTHONPATH=str(_site_packages(install)))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=120, cwd=install)
+    assert out.returncode == 0, out.stderr
+    where, found, near = out.stdout.split()
+    assert where.startswith(str(install)), where  # the installed copy, not the source tree
+    assert found == "True" and float(near) == 0.15

@@ -9,7 +9,6 @@ import threading
 import time
 from pathlib import Path
 
-import pytest
 from nav_msgs.srv import GetPlan
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
@@ -43,6 +42,22 @@ def _wait(predicate, timeout: float, what: str) -> None:
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout} s waiting for {what}")
         time.sleep(0.02)
+
+
+def kill_after_first_view(graph: NodeGraph, node: str, inspect_timeout: float
+                          ) -> tuple[threading.Thread, dict]:
+    """Start an inspection in a thread, SIGKILL ``node`` once the first view is reported;
+    returns the thread and the dict it fills with the summary."""
+    progress: list[dict] = []
+    graph.client_node.create_subscription(
+        String, ifc.INSPECTOR_PROGRESS, lambda m: progress.append(json.loads(m.data)),
+        ifc.PROGRESS)
+    result: dict = {}
+    worker = threading.Thread(target=lambda: result.update(graph.inspect(inspect_timeout)))
+    worker.start()
+    _wait(lambda: len(progress) >= 1, 30, "the first view")
+    graph.kill(node)  # mid-inspection
+    return worker, result
 
 
 def test_greedy_graph_reaches_target_on_generated_motor(tmp_path) -> None:
@@ -84,15 +99,7 @@ def test_killed_node_fails_clearly_and_restart_recovers(tmp_path) -> None:
     graph = NodeGraph(config, log_dir=tmp_path, env=_env(next_domain_id()))
     try:
         graph.start(timeout=60)
-        progress: list[dict] = []
-        graph.client_node.create_subscription(
-            String, ifc.INSPECTOR_PROGRESS, lambda m: progress.append(json.loads(m.data)),
-            ifc.PROGRESS)
-        result: dict = {}
-        worker = threading.Thread(target=lambda: result.update(graph.inspect(timeout=60)))
-        worker.start()
-        _wait(lambda: len(progress) >= 1, 30, "the first view")
-        graph.kill("scanner_node")  # mid-inspection
+        worker, result = kill_after_first_view(graph, "scanner_node", inspect_timeout=60)
         start = time.monotonic()
         worker.join(timeout=30)
         assert not worker.is_alive(), "inspect hung after the scanner died"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -26,8 +27,8 @@ from std_srvs.srv import Trigger
 
 from . import interfaces as ifc
 from .common import call_service
+from .graph_params import FASTDDS_PROFILE, ROUTES, graph_parameters
 
-NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node")
 START_WAVES = (("scanner_node", "tracker_node"), ("planner_node", "inspector_node"))
 #: A node is ready once this service of it has a server matched by the launcher's client.
 READY_SERVICE = {
@@ -36,51 +37,36 @@ READY_SERVICE = {
     "planner_node": (GetPlan, ifc.PLANNER_NEXT_VIEW),
     "inspector_node": (Trigger, ifc.INSPECTOR_INSPECT),
 }
-FASTDDS_PROFILE = Path(__file__).resolve().parents[2] / "launch_scripts" / "fastdds_large_clouds.xml"
 
 
 @dataclass
 class GraphConfig:
-    """What a user chooses for one inspection run."""
+    """What a user chooses for one inspection run; None = as the task's parameter file says.
 
-    mesh: str = ""
-    motor_seed: int = -1
-    target_size: float = 0.0
-    policy: str = "heuristic"
+    The parameters every node gets come from :func:`graph_params.graph_parameters` (the
+    task's nav2-style YAML file plus these choices), as in the launch file.
+    """
+
     task: str = "coverage"
-    target_coverage: float = 90.0
+    mesh: str | None = None
+    motor_seed: int | None = None
+    target_size: float | None = None
+    policy: str | None = None
+    checkpoint: str | None = None
+    action_mode: str | None = None
+    seed: int | None = None
+    target_coverage: float | None = None
     max_views: int | None = None
-    n_rois: int = 1
-    roi_points: int = 150
-    state: str = "v2"
-    checkpoint: str = ""
-    seed: int = 0
-    object_name: str = "default_motor"
+    state: str | None = None
+    n_rois: int | None = None
+    roi_points: int | None = None
+    object_name: str | None = None
+    params_file: str | None = None
     extra: dict[str, dict] = field(default_factory=dict)
 
-    def budget(self) -> int:
-        if self.max_views is not None:
-            return self.max_views
-        return 4 + 2 * (self.n_rois - 1) if self.task == "roi" else 10
-
     def parameters(self) -> dict[str, dict]:
-        near, far, radius = (0.15, 0.30, 0.5) if self.task == "roi" else (0.30, 0.50, 1.0)
-        obj = {"mesh": self.mesh, "motor_seed": self.motor_seed, "target_size": self.target_size}
-        sensor = {"near": near, "far": far}
-        params = {
-            "scanner_node": {**obj, **sensor, "seed": self.seed},
-            "tracker_node": {**obj, **sensor, "task": self.task, "state": self.state,
-                             "n_rois": self.n_rois, "roi_points": self.roi_points,
-                             "seed": self.seed},
-            "planner_node": {**obj, **sensor, "policy": self.policy, "seed": self.seed,
-                             "task": self.task, "checkpoint": self.checkpoint,
-                             "target_coverage": self.target_coverage,
-                             "max_views": self.budget(), "max_radius": radius},
-            "inspector_node": {"target_coverage": self.target_coverage,
-                               "max_views": self.budget(), "policy": self.policy,
-                               "initial_acquisition": self.task != "roi",
-                               "object_name": self.object_name},
-        }
+        choices = {name: getattr(self, name) for name in ROUTES}
+        params = graph_parameters(self.task, self.params_file, **choices)
         for node, values in self.extra.items():
             params.setdefault(node, {}).update(values)
         return params
@@ -112,9 +98,11 @@ class NodeGraph:
     def __init__(self, config: GraphConfig, log_dir: str | Path | None = None,
                  env: dict | None = None) -> None:
         self.config = config
+        self._own_log_dir = log_dir is None  # a temporary folder: removed after a clean stop
         self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix="viewplan_graph_"))
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = graph_environment(env)
+        self.keep_logs = False  # set on any failure: the logs say why
         self.processes: dict[str, subprocess.Popen] = {}
         self._logs: dict[str, object] = {}
         self.ready_seconds: dict[str, float] = {}
@@ -171,6 +159,7 @@ class NodeGraph:
                 for name in list(waiting):
                     proc = self.processes[name]
                     if proc.poll() is not None:
+                        self.keep_logs = True
                         raise RuntimeError(f"{name} exited with code {proc.returncode} before "
                                            f"it was ready:\n{self.log_tail(name)}")
                     if not clients[name].service_is_ready():
@@ -183,6 +172,7 @@ class NodeGraph:
                         pending[name] = (probes[name].call_async(
                             GetParameters.Request(names=["use_sim_time"])), time.monotonic())
                 if time.monotonic() > deadline:
+                    self.keep_logs = True
                     raise TimeoutError(f"nodes not ready within {timeout} s: {sorted(waiting)}")
                 time.sleep(0.01)
         finally:
@@ -227,7 +217,13 @@ class NodeGraph:
         for log in self._logs.values():
             log.close()
         self._close_client()
+        if self._own_log_dir and not self.keep_logs and all(c == 0 for c in codes.values()):
+            shutil.rmtree(self.log_dir, ignore_errors=True)
         return codes
+
+    def dead_nodes(self) -> dict[str, int]:
+        """Nodes whose process has exited, with their exit codes."""
+        return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}
 
     # -- client ---------------------------------------------------------------------------
     def _open_client(self) -> None:
@@ -277,11 +273,41 @@ class NodeGraph:
                                        lambda msg: callback(json.loads(msg.data)), ifc.PROGRESS)
 
     def inspect(self, timeout: float = 300.0) -> dict:
-        """Run one inspection through ``inspector/inspect``; the summary as a dict."""
-        response = self.call_trigger(ifc.INSPECTOR_INSPECT, timeout)
+        """Run one inspection through ``inspector/inspect``; the summary as a dict.
+
+        While waiting, the executive's process is watched: if inspector_node dies, the wait
+        ends within a fraction of a second with an error naming it and its log, not after
+        ``timeout``. Other nodes' failures the executive reports itself, naming the step.
+        """
+        client = self._node.create_client(Trigger, ifc.INSPECTOR_INSPECT)
+        try:
+            if not client.wait_for_service(timeout_sec=min(timeout, 10.0)):
+                self.keep_logs = True
+                return {"error": f"{ifc.INSPECTOR_INSPECT} not available (is inspector_node "
+                                 f"running?)", "success": False}
+            future = client.call_async(Trigger.Request())
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                dead = self.dead_nodes()
+                if "inspector_node" in dead:
+                    self.keep_logs = True
+                    name, code = "inspector_node", dead["inspector_node"]
+                    return {"error": f"{name} exited with code {code} during the inspection "
+                                     f"(log {self.log_dir / (name + '.log')}):\n"
+                                     f"{self.log_tail(name, 10)}", "success": False}
+                if time.monotonic() > deadline:
+                    self.keep_logs = True
+                    return {"error": f"inspection did not finish within {timeout} s",
+                            "success": False}
+                time.sleep(0.05)
+            response = future.result()
+        finally:
+            self._node.destroy_client(client)
         summary = json.loads(response.message) if response.message.startswith("{") else {
             "error": response.message}
         summary["success"] = bool(response.success)
+        if not summary["success"]:
+            self.keep_logs = True
         return summary
 
     def __enter__(self) -> "NodeGraph":

@@ -14,9 +14,8 @@ def bench_graph(args) -> dict:
     as the executive measures it; the very first view of the run is left out (DDS and
     shared-memory warm-up), all later ones count.
     """
-    seed = args.motor_seed if args.motor_seed is not None else -1
-    config = GraphConfig(mesh=args.mesh or "", motor_seed=seed,
-                         target_size=args.target_size or 0.0, policy=args.policy)
+    config = GraphConfig(mesh=args.mesh, motor_seed=args.motor_seed,
+                         target_size=args.target_size, policy=args.policy)
     graph = NodeGraph(config)
     per_view, per_inspection, views = [], [], []
     try:

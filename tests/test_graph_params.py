@@ -1,0 +1,172 @@
+"""One set of node parameters per task: the launcher, the launch file and the core agree."""
+from __future__ import annotations
+
+import importlib.util
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+from viewplan_ros.core.inspection import TaskConfig
+from viewplan_ros.nodes.graph import GraphConfig
+from viewplan_ros.nodes.graph_params import (
+    LAUNCH_ARGUMENTS, ROUTES, graph_parameters, load_params_file, params_file,
+)
+
+REPO = Path(__file__).resolve().parent.parent
+LAUNCH_FILE = REPO / "launch_scripts" / "inspection.launch.py"
+
+
+class _Recorder:
+    """Stands in for a launch action: keeps its arguments."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        self.args, self.kwargs = args, kwargs
+
+
+def _launch_nodes(arguments: dict[str, str]) -> dict[str, dict]:
+    """Run inspection.launch.py against minimal stand-ins for launch / launch_ros (not on the
+    package index) and return the parameters it gives each node."""
+    class Configuration:
+        def __init__(self, name: str) -> None:
+            self.name = name
+
+        def perform(self, context) -> str:
+            return context.launch_configurations.get(self.name, "")
+
+    modules = {name: types.ModuleType(name) for name in (
+        "launch", "launch.actions", "launch.substitutions", "launch_ros", "launch_ros.actions")}
+    modules["launch"].LaunchDescription = lambda entities: list(entities)
+    for action in ("DeclareLaunchArgument", "OpaqueFunction", "SetEnvironmentVariable"):
+        setattr(modules["launch.actions"], action, type(action, (_Recorder,), {}))
+    modules["launch.substitutions"].LaunchConfiguration = Configuration
+    modules["launch_ros.actions"].Node = type("Node", (_Recorder,), {})
+    saved = {name: sys.modules.get(name) for name in modules}
+    sys.modules.update(modules)
+    try:
+        spec = importlib.util.spec_from_file_location("inspection_launch", LAUNCH_FILE)
+        launch = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(launch)
+        entities = launch.generate_launch_description()
+    finally:
+        for name, module in saved.items():
+            if module is None:
+                sys.modules.pop(name, None)
+            else:
+                sys.modules[name] = module
+    declared = {e.args[0] for e in entities if type(e).__name__ == "DeclareLaunchArgument"}
+    assert declared == set(LAUNCH_ARGUMENTS)
+    opaque = [e for e in entities if type(e).__name__ == "OpaqueFunction"]
+    context = types.SimpleNamespace(launch_configurations=arguments)
+    nodes = opaque[0].kwargs["function"](context)
+    out = {}
+    for node in nodes:
+        (params,) = node.kwargs["parameters"]
+        out[node.kwargs["name"]] = params
+        assert node.kwargs["executable"] == node.kwargs["name"]
+    return out
+
+
+CASES = [
+    ({}, GraphConfig()),
+    ({"task": "coverage", "policy": "greedy", "motor_seed": "5", "max_views": "7",
+      "target_coverage": "85.0", "seed": "3", "object_name": "motor_5"},
+     GraphConfig(task="coverage", policy="greedy", motor_seed=5, max_views=7,
+                 target_coverage=85.0, seed=3, object_name="motor_5")),
+    ({"task": "roi", "policy": "sl", "n_rois": "3", "roi_points": "50", "mesh": "/m/part.stl",
+      "target_size": "0.2"},
+     GraphConfig(task="roi", policy="sl", n_rois=3, roi_points=50, mesh="/m/part.stl",
+                 target_size=0.2)),
+    ({"task": "roi", "checkpoint": "/c/7.pt", "action_mode": "critic"},
+     GraphConfig(task="roi", checkpoint="/c/7.pt", action_mode="critic")),
+]
+
+
+@pytest.mark.parametrize("arguments, config", CASES)
+def test_launch_file_and_launcher_give_every_node_the_same_parameters(arguments, config
+                                                                      ) -> None:
+    """``ros2 launch ... task:=roi`` used to give the planner no task and the scanner the
+    coverage range; now both ways go through one function."""
+    launched = _launch_nodes(arguments)
+    assert launched == config.parameters()
+    task = arguments.get("task", "coverage")
+    near = TaskConfig.from_flat(task).sensor.near
+    assert all(launched[n]["near"] == near for n in ("scanner_node", "tracker_node",
+                                                     "planner_node"))
+    assert launched["planner_node"]["task"] == launched["tracker_node"]["task"] == task
+
+
+@pytest.mark.parametrize("task", ["coverage", "roi"])
+def test_parameter_files_agree_with_the_core_task(task: str) -> None:
+    """Working range, radius, budget and first view of each file are the core's."""
+    params = load_params_file(params_file(task))
+    core = TaskConfig.from_flat(task)
+    for node in ("scanner_node", "tracker_node", "planner_node"):
+        assert (params[node]["near"], params[node]["far"]) == (core.sensor.near, core.sensor.far)
+    assert params["tracker_node"]["task"] == params["planner_node"]["task"] == task
+    assert params["planner_node"]["max_radius"] == core.max_radius
+    assert params["planner_node"]["max_views"] == params["inspector_node"]["max_views"] == (
+        core.reward.max_views)
+    assert params["planner_node"]["target_coverage"] == core.reward.target_coverage
+    assert params["inspector_node"]["initial_acquisition"] == (core.initial_view is not None)
+    if core.initial_view is not None:
+        assert tuple(params["inspector_node"]["initial_view"]) == core.initial_view
+
+
+def test_roi_budget_follows_the_number_of_rois() -> None:
+    for n in (1, 2, 3):
+        params = graph_parameters("roi", n_rois=n)
+        budget = TaskConfig.from_flat("roi", n_rois=n).reward.max_views
+        assert params["planner_node"]["max_views"] == params["inspector_node"]["max_views"] == (
+            budget)
+    assert graph_parameters("roi", n_rois=3, max_views=9)["planner_node"]["max_views"] == 9
+
+
+def test_every_choice_reaches_nodes_that_declare_it() -> None:
+    """A routed choice is a real parameter of each node it goes to (checked against the
+    nodes' own declarations, so the table cannot drift from the nodes)."""
+    import rclpy
+    from rclpy.context import Context
+
+    from viewplan_ros.nodes.inspector_node import InspectorNode
+    from viewplan_ros.nodes.planner_node import PlannerNode
+    from viewplan_ros.nodes.scanner_node import ScannerNode
+    from viewplan_ros.nodes.tracker_node import TrackerNode
+
+    context = Context()
+    rclpy.init(context=context, args=["--ros-args", "-p", "gt_points:=200"])
+    try:
+        classes = {"scanner_node": ScannerNode, "tracker_node": TrackerNode,
+                   "planner_node": PlannerNode, "inspector_node": InspectorNode}
+        declared = {}
+        for name, cls in classes.items():
+            node = cls(context=context)
+            declared[name] = set(node.get_parameters_by_prefix(""))
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    for choice, nodes in ROUTES.items():
+        for node in nodes:
+            assert choice in declared[node], (choice, node)
+    for task in ("coverage", "roi"):
+        for node, values in load_params_file(params_file(task)).items():
+            assert set(values) <= declared[node], (task, node, set(values) - declared[node])
+
+
+def test_bad_parameter_files_are_refused_with_the_reason(tmp_path) -> None:
+    cases = {"node: [1": "not valid YAML", "- 1\n": "expected",
+             "camera_node:\n  ros__parameters: {}\n": "unknown node",
+             "tracker_node: {task: roi}\n": "ros__parameters"}
+    for text, message in cases.items():
+        path = tmp_path / "params.yaml"
+        path.write_text(text)
+        with pytest.raises(ValueError, match=message):
+            graph_parameters("coverage", path)
+    path.write_text("tracker_node:\n  ros__parameters: {task: roi}\n")
+    with pytest.raises(ValueError, match="for task 'roi'"):
+        graph_parameters("coverage", path)
+    with pytest.raises(FileNotFoundError):
+        graph_parameters("coverage", tmp_path / "missing.yaml")
+    with pytest.raises(ValueError, match="unknown graph choice"):
+        graph_parameters("coverage", bogus=1)

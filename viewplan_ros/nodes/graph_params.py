@@ -1,0 +1,119 @@
+"""The node graph's parameters: one nav2-style YAML file per task plus the user's choices.
+
+``viewplan inspect`` (through :class:`~viewplan_ros.nodes.graph.GraphConfig`),
+``launch_scripts/inspection_graph.py`` and ``launch_scripts/inspection.launch.py`` all call
+:func:`graph_parameters`, so every way of starting the graph gives every node the same
+parameters. ROS-free (YAML and the core only): the launch file and tests import it anywhere.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..core.inspection import TASKS
+from ..core.reward import roi_view_budget
+
+NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node")
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+PARAMS_DIR = CONFIG_DIR / "graph"
+#: Large 2 MB clouds need a shared-memory segment: found inside the package, so a colcon
+#: install has it as well as a clone.
+FASTDDS_PROFILE = CONFIG_DIR / "fastdds_large_clouds.xml"
+
+_OBJECT_NODES = ("scanner_node", "tracker_node", "planner_node")
+#: Which nodes take each user choice (a choice a node does not declare never reaches it).
+ROUTES: dict[str, tuple[str, ...]] = {
+    "mesh": _OBJECT_NODES,
+    "motor_seed": _OBJECT_NODES,
+    "target_size": _OBJECT_NODES,
+    "seed": _OBJECT_NODES,
+    "policy": ("planner_node", "inspector_node"),
+    "checkpoint": ("planner_node",),
+    "action_mode": ("planner_node",),
+    "target_coverage": ("planner_node", "inspector_node"),
+    "max_views": ("planner_node", "inspector_node"),
+    "state": ("tracker_node",),
+    "n_rois": ("tracker_node",),
+    "roi_points": ("tracker_node",),
+    "object_name": ("inspector_node",),
+}
+#: Launch arguments (ros2 launch ... name:=value): default '' = as the parameter file says.
+LAUNCH_ARGUMENTS: dict[str, str] = {
+    "task": "coverage or roi (picks the parameter file)",
+    "params_file": "nav2-style parameter file (default: config/graph/<task>.yaml)",
+    "mesh": "mesh file (empty: bundled default motor)",
+    "motor_seed": "generated motor seed (-1: off)",
+    "target_size": "scale the object's largest extent to this [m]",
+    "policy": "next-view policy (rl, sl, heuristic, greedy, random)",
+    "checkpoint": "rl/sl weights (empty: shipped)",
+    "action_mode": "rl serving mode (checkpoint, mean, sample, critic)",
+    "target_coverage": "target coverage [%]",
+    "max_views": "view budget (default: 10; roi 4 + 2(n - 1))",
+    "n_rois": "RoIs grown on the surface (task roi)",
+    "roi_points": "ground-truth points per RoI",
+    "seed": "seed of ground truth, RoIs and policies",
+    "object_name": "object name for the summary",
+}
+
+
+def params_file(task: str) -> Path:
+    """The shipped parameter file of a task."""
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; choose one of {TASKS}")
+    return PARAMS_DIR / f"{task}.yaml"
+
+
+def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
+    """``{node: {parameter: value}}`` from a nav2-style file; a clear error for bad files."""
+    file = Path(path)
+    if not file.is_file():
+        raise FileNotFoundError(f"parameter file not found: {file}")
+    try:
+        data = yaml.safe_load(file.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ValueError(f"parameter file {file} is not valid YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ValueError(f"parameter file {file}: expected 'node_name: ros__parameters: ...'")
+    out = {}
+    for node, section in data.items():
+        if node not in NODES:
+            raise ValueError(f"parameter file {file}: unknown node {node!r}; nodes are {NODES}")
+        if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
+            raise ValueError(f"parameter file {file}: {node} needs a 'ros__parameters:' mapping")
+        out[node] = dict(section["ros__parameters"])
+    return out
+
+
+def graph_parameters(task: str = "coverage", params_path: str | Path | None = None,
+                     **choices: Any) -> dict[str, dict[str, Any]]:
+    """Every node's parameters: the task's file, then the user's ``choices`` (None: not
+    chosen). Without a chosen budget the RoI task takes 4 + 2(n - 1) for ``n_rois``."""
+    unknown = set(choices) - set(ROUTES)
+    if unknown:
+        raise ValueError(f"unknown graph choice(s) {sorted(unknown)}; known: {sorted(ROUTES)}")
+    params = {node: {} for node in NODES}
+    for node, values in load_params_file(params_path or params_file(task)).items():
+        params[node].update(values)
+    file_task = params["tracker_node"].get("task", task)
+    if file_task != task:
+        raise ValueError(f"parameter file {params_path} is for task {file_task!r}, not {task!r}")
+    chosen = {k: v for k, v in choices.items() if v is not None}
+    if task == "roi" and "max_views" not in chosen and "n_rois" in chosen:
+        chosen["max_views"] = roi_view_budget(int(chosen["n_rois"]))
+    for name, value in chosen.items():
+        for node in ROUTES[name]:
+            params[node][name] = value
+    return params
+
+
+def launch_parameters(arguments: dict[str, str]) -> dict[str, dict[str, Any]]:
+    """:func:`graph_parameters` from launch-argument strings ('' = not given)."""
+    values = {k: yaml.safe_load(v) for k, v in arguments.items() if v not in ("", None)}
+    for name in ("mesh", "checkpoint", "object_name", "policy", "action_mode"):
+        if name in values:  # names stay strings even when they look like numbers
+            values[name] = str(arguments[name])
+    task = str(values.pop("task", "coverage"))
+    path = values.pop("params_file", None)
+    return graph_parameters(task, str(path) if path else None, **values)
