@@ -1,0 +1,45 @@
+"""``viewplan bench``: benchmarks that print figures (medians), not timed tests."""
+from __future__ import annotations
+
+import argparse
+
+from ..core.policies import POLICY_NAMES
+from .common import add_object_args, positive_int, preload_tcmalloc, print_result
+
+
+def register(sub) -> None:
+    bench = sub.add_parser("bench", help="print speed figures",
+                           description="Benchmarks that print figures (medians).")
+    bench.add_argument("what", choices=("scan", "graph", "learn"),
+                       help="scan: simulation core; graph: through the running node graph; "
+                       "learn: environment and training steps/s")
+    add_object_args(bench)
+    bench.add_argument("--repeats", type=positive_int, default=30, help="scan: scans to time")
+    bench.add_argument("--inspections", type=positive_int, default=5,
+                       help="graph: inspections to run")
+    bench.add_argument("--policy", default="heuristic", choices=POLICY_NAMES,
+                       help="graph: planner policy")
+    bench.add_argument("--json", action="store_true", help="print JSON")
+    bench.set_defaults(func=run_bench)
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    from ..core.objects import load_object
+
+    if args.what == "learn":
+        preload_tcmalloc()
+        from ..learning.bench import bench_learning
+
+        print_result(bench_learning(), args.json)
+        return 0
+    if args.what == "scan":
+        from ..core.bench import bench_scan
+
+        mesh, name = load_object(args.mesh, args.motor_seed, args.target_size)
+        result = {"object": name, **bench_scan(mesh, repeats=args.repeats)}
+    else:
+        from ..nodes.graph_bench import bench_graph
+
+        result = bench_graph(args)
+    print_result(result, args.json)
+    return 0
