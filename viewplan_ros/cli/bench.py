@@ -10,15 +10,20 @@ from .common import add_object_args, positive_int, preload_tcmalloc, print_resul
 def register(sub) -> None:
     bench = sub.add_parser("bench", help="print speed figures",
                            description="Benchmarks that print figures (medians).")
-    bench.add_argument("what", choices=("scan", "graph", "learn"),
+    bench.add_argument("what", choices=("scan", "graph", "learn", "greedy"),
                        help="scan: simulation core; graph: through the running node graph; "
-                       "learn: environment and training steps/s")
+                       "learn: environment and training steps/s; greedy: visibility-cache "
+                       "build and a greedy decision from it vs scanning every candidate")
     add_object_args(bench)
     bench.add_argument("--repeats", type=positive_int, default=30, help="scan: scans to time")
     bench.add_argument("--inspections", type=positive_int, default=5,
                        help="graph: inspections to run")
     bench.add_argument("--policy", default="heuristic", choices=POLICY_NAMES,
                        help="graph: planner policy")
+    bench.add_argument("--decisions", type=positive_int, default=3,
+                       help="greedy: decisions to time")
+    bench.add_argument("--cache-dir", default=None,
+                       help="greedy: visibility cache folder (default: a fresh temporary one)")
     bench.add_argument("--json", action="store_true", help="print JSON")
     bench.set_defaults(func=run_bench)
 
@@ -32,11 +37,14 @@ def run_bench(args: argparse.Namespace) -> int:
 
         print_result(bench_learning(), args.json)
         return 0
-    if args.what == "scan":
-        from ..core.bench import bench_scan
+    if args.what in ("scan", "greedy"):
+        from ..core.bench import bench_greedy, bench_scan
 
         mesh, name = load_object(args.mesh, args.motor_seed, args.target_size)
-        result = {"object": name, **bench_scan(mesh, repeats=args.repeats)}
+        if args.what == "scan":
+            result = {"object": name, **bench_scan(mesh, repeats=args.repeats)}
+        else:
+            result = {"object": name, **bench_greedy(mesh, args.cache_dir, args.decisions)}
     else:
         from ..nodes.graph_bench import bench_graph
 

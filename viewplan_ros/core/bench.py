@@ -97,3 +97,47 @@ def bench_scan(mesh: trimesh.Trimesh, repeats: int = 30, seed: int = 0) -> dict:
     result["update_coverage_and_state_ms"] = round(statistics.median(update_ms), 2)
     result["targets"] = {"scan_ms": 12.0, "speedup_vs_embree": 2.5, "update_ms": 15.0}
     return result
+
+
+def bench_greedy(mesh: trimesh.Trimesh, cache_dir: str | None = None, decisions: int = 3,
+                 seed: int = 0) -> dict:
+    """Visibility-cache build time for one object and one greedy decision from the cache
+    against scanning every candidate at full resolution (same candidates, same rule, same
+    choice), on states a greedy inspection passes through."""
+    import tempfile
+
+    from .policies import scan_gains
+    from .visibility import build_cache
+
+    folder = cache_dir or tempfile.mkdtemp(prefix="viewplan_cache_")
+    start = time.perf_counter()
+    cache = build_cache(mesh, cache_dir=folder)
+    build_s = time.perf_counter() - start
+    scanner = Scanner(mesh)
+    poses = [cache.pose(j) for j in range(len(cache))]
+    rng = np.random.default_rng(seed)
+    cache_ms, scan_ms, same = [], [], 0
+    seen = cache.seen(int(rng.integers(len(cache))))
+    for _ in range(decisions):
+        wanted = ~seen
+        start = time.perf_counter()
+        fast = int(np.argmax(cache.gains(wanted)))
+        cache_ms.append(1e3 * (time.perf_counter() - start))
+        start = time.perf_counter()
+        slow = int(np.argmax(scan_gains(scanner, poses, cache.gt_points[wanted],
+                                        cache.seen_threshold)))
+        scan_ms.append(1e3 * (time.perf_counter() - start))
+        same += fast == slow
+        seen |= cache.seen(fast)
+    return {
+        "mesh_triangles": int(len(mesh.faces)),
+        "candidates": len(cache),
+        "ground_truth_points": cache.num_points,
+        "cache_build_s": round(build_s, 2),
+        "cache_file_build_s": cache.build_seconds,
+        "decision_cache_ms": round(statistics.median(cache_ms), 3),
+        "decision_scan_all_ms": round(statistics.median(scan_ms), 1),
+        "speedup": round(statistics.median(scan_ms) / statistics.median(cache_ms), 1),
+        "same_choice": f"{same}/{decisions}",
+        "targets": {"speedup": 50.0},
+    }

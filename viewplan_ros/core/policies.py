@@ -83,27 +83,59 @@ def candidate_views(
 
 
 class GreedyPolicy(Policy):
-    """Simulation reference: scans every candidate view and takes the largest gain.
+    """Simulation reference: takes the candidate view with the largest gain.
 
     Knows the mesh (through its scanner), so it is an upper reference, not a deployable
-    policy. Candidates are scanned at reduced resolution; the seen threshold is widened to
-    that resolution's pixel footprint so gains rank as they would at full resolution.
+    policy. With a visibility cache of this mesh and sensor whose ground truth is the
+    tracker's (``cache_dir``; see core.visibility), a decision is a popcount over the cached
+    full-resolution seen masks: the same choice as scanning every cached candidate, and over
+    50x faster. Without one, candidates are scanned at reduced resolution, the seen
+    threshold widened to that resolution's pixel footprint so gains rank as they would at
+    full resolution.
     """
 
     name = "greedy"
 
-    def __init__(
-        self, scanner: Scanner, directions: int = 64, resolution_factor: float = 0.25
-    ) -> None:
+    def __init__(self, scanner: Scanner, directions: int = 64, resolution_factor: float = 0.25,
+                 cache_dir: str | None = None, use_cache: bool = True) -> None:
         self.scanner = scanner
         self.directions = directions
         self.resolution_factor = resolution_factor
+        self.cache_dir = cache_dir
+        self.use_cache = use_cache
+        self.cache = None  # the VisibilityCache in use, once one fits the tracker's truth
+        self._caches: list | None = None
+
+    def _cache_for(self, request: PlanningRequest):
+        """A cache whose ground truth holds the uncovered points, and their indices."""
+        if not self.use_cache:
+            return None, None
+        if self._caches is None:
+            from .visibility import find_caches
+
+            self._caches = find_caches(self.scanner.mesh, self.scanner.sensor, self.cache_dir)
+        for cache in ([self.cache] if self.cache is not None else []) + self._caches:
+            if abs(cache.seen_threshold - request.seen_threshold) > 1e-9:
+                continue
+            index = cache.indices_of(request.uncovered)
+            if index is not None:
+                self.cache = cache
+                return cache, index
+        return None, None
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
-        from .coverage import seen_mask
-
         if len(request.uncovered) == 0:
             raise ValueError("greedy policy needs the uncovered cloud; it is empty")
+        cache, index = self._cache_for(request)
+        if cache is not None:
+            wanted = np.zeros(cache.num_points, dtype=bool)
+            wanted[index] = True
+            return [cache.pose(int(np.argmax(cache.gains(wanted))))]
+        return [self._scan_choice(request)]
+
+    def _scan_choice(self, request: PlanningRequest) -> CameraPose:
+        from .coverage import seen_mask
+
         sensor = request.sensor.scaled(self.resolution_factor)
         footprint = sensor.far * math.radians(sensor.fov_x_deg) / sensor.width
         threshold = max(request.seen_threshold, 0.75 * footprint)
@@ -114,7 +146,16 @@ class GreedyPolicy(Policy):
             gain = int(np.count_nonzero(seen_mask(scan, request.uncovered, threshold)))
             if gain > best_gain:
                 best_gain, best_pose = gain, pose
-        return [best_pose]
+        return best_pose
+
+
+def scan_gains(scanner: Scanner, poses: list[CameraPose], wanted: np.ndarray,
+               threshold: float) -> np.ndarray:
+    """Gain of every pose by scanning it at full resolution (the cache's reference)."""
+    from .coverage import seen_mask
+
+    return np.array([np.count_nonzero(seen_mask(scanner.scan(p, images=False).points, wanted,
+                                                threshold)) for p in poses], dtype=np.int64)
 
 
 class HeuristicPolicy(Policy):
@@ -171,6 +212,7 @@ class PolicyOptions:
 
     :param task: ``coverage`` or ``roi``: picks the shipped checkpoint of learned policies.
     :param scanner: a simulated scanner over the object (entries with ``needs_scanner``).
+    :param cache_dir: where visibility caches are looked up (greedy; None: the default).
     :param checkpoint: weights to serve (empty/None: the shipped one for the task).
     :param action_mode: rl only: ``mean``, ``sample``, ``critic`` or None (as shipped).
     """
@@ -178,6 +220,7 @@ class PolicyOptions:
     task: str = "coverage"
     seed: int = 0
     scanner: Scanner | None = None
+    cache_dir: str | None = None
     checkpoint: str | None = None
     action_mode: str | None = None
     target_coverage: float = 90.0
@@ -210,7 +253,7 @@ def _sl(options: PolicyOptions) -> Policy:
 def _greedy(options: PolicyOptions) -> Policy:
     if options.scanner is None:
         raise ValueError("greedy policy needs a scanner over the object's mesh")
-    return GreedyPolicy(options.scanner)
+    return GreedyPolicy(options.scanner, cache_dir=options.cache_dir)
 
 
 #: The one list of policies: planner node, ``viewplan inspect`` and ``viewplan evaluate``

@@ -1,0 +1,83 @@
+"""Run chunks of work in local processes or on a Ray cluster, with one interface.
+
+Both take ``init(*args)`` (builds per-worker state once, e.g. a scanner over a mesh) and
+``work(item)``, and yield ``(key, result)`` as chunks finish; the results are the same
+whichever runs them, because the work is a pure function of its chunk. Ray is optional:
+it is used only when it is installed and an address is given (``auto`` joins or starts a
+local cluster, ``host:port`` joins one).
+"""
+from __future__ import annotations
+
+import signal
+from typing import Any, Callable, Iterable, Iterator
+
+
+def ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them cleanly (no worker tracebacks)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _pool_init(init: Callable, args: tuple) -> None:
+    ignore_sigint()
+    init(*args)
+
+
+def pool_map(init: Callable, work: Callable, args: tuple, items: Iterable[tuple[Any, Any]],
+             workers: int) -> Iterator[tuple[Any, Any]]:
+    """``(key, work(item))`` for ``(key, item)`` pairs on ``workers`` local processes."""
+    import multiprocessing as mp
+
+    items = list(items)
+    context = mp.get_context("forkserver")
+    with context.Pool(workers, initializer=_pool_init, initargs=(init, args)) as pool:
+        pending = [(key, pool.apply_async(work, (item,))) for key, item in items]
+        for key, result in pending:
+            yield key, result.get()
+
+
+def ray_available() -> bool:
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def ray_map(init: Callable, work: Callable, args: tuple, items: Iterable[tuple[Any, Any]],
+            address: str) -> Iterator[tuple[Any, Any]]:
+    """The same as :func:`pool_map` on a Ray cluster: one actor per available CPU, each
+    initialised once, chunks handed out as actors free up."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise RuntimeError("--ray needs the 'ray' package (pip install ray); without "
+                           "--ray the build runs on local processes") from exc
+    if not ray.is_initialized():
+        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+
+    @ray.remote
+    class Worker:
+        def __init__(self) -> None:
+            init(*args)
+
+        def run(self, item):
+            return work(item)
+
+    items = list(items)
+    count = max(1, min(len(items), int(ray.available_resources().get("CPU", 1))))
+    actors = [Worker.remote() for _ in range(count)]
+    queue = list(items)
+    running = {}
+    for actor in actors:
+        if queue:
+            key, item = queue.pop(0)
+            running[actor.run.remote(item)] = (key, actor)
+    while running:
+        ready, _ = ray.wait(list(running), num_returns=1)
+        key, actor = running.pop(ready[0])
+        yield key, ray.get(ready[0])
+        if queue:
+            next_key, item = queue.pop(0)
+            running[actor.run.remote(item)] = (next_key, actor)
+    for actor in actors:
+        ray.kill(actor)
