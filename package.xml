@@ -30,6 +30,7 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-gymnasium-pip</exec_depend>
   <exec_depend>python3-stable-baselines3-pip</exec_depend>
+  <exec_depend>python3-ray-pip</exec_depend>
   <!-- The exact pins of all Python packages live in launch_scripts/requirements.txt. -->
 
   <test_depend>python3-pytest</test_depend>

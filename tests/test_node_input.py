@@ -179,3 +179,21 @@ def test_planner_survives_a_broken_sl_checkpoint(make_graph, tmp_path, model_yam
     assert "model" in plan.header.frame_id
     assert planner.set_parameters([Parameter("policy", value="heuristic")])[0].successful
     assert planner.policy is not None and planner.policy.name == "heuristic"
+
+
+def test_planner_greedy_plans_from_a_visibility_cache(make_graph, sphere_path, tmp_path) -> None:
+    """With a cache of this mesh, sensor and ground truth, greedy decides from it."""
+    from viewplan_ros.core.coverage import CoverageConfig
+    from viewplan_ros.core.objects import load_object
+    from viewplan_ros.core.visibility import build_cache
+
+    sensor = {"width": 86, "height": 60}
+    mesh, _ = load_object(str(sphere_path))
+    build_cache(mesh, SensorModel(86, 60), CoverageConfig(gt_points=2000), cache_dir=tmp_path)
+    graph = make_graph({"mesh": sphere_path, "policy": "greedy", "cache_dir": str(tmp_path),
+                        **sensor, **FAST_TRACKER}, ScannerNode, TrackerNode, PlannerNode,
+                       InspectorNode)
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
+    assert ok, message
+    planner = next(n for n in graph.nodes if isinstance(n, PlannerNode))
+    assert planner.policy.cache is not None  # every decision came from the cache

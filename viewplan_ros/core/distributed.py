@@ -3,8 +3,9 @@
 Both take ``init(*args)`` (builds per-worker state once, e.g. a scanner over a mesh) and
 ``work(item)``, and yield ``(key, result)`` as chunks finish; the results are the same
 whichever runs them, because the work is a pure function of its chunk. Ray is optional:
-it is used only when it is installed and an address is given (``auto`` joins or starts a
-local cluster, ``host:port`` joins one).
+it is used only when it is installed and an address is given (``auto``: the cluster that
+``RAY_ADDRESS`` or a running ``ray start`` names, else a new local one; ``host:port``: join
+that cluster).
 """
 from __future__ import annotations
 
@@ -36,11 +37,9 @@ def pool_map(init: Callable, work: Callable, args: tuple, items: Iterable[tuple[
 
 
 def ray_available() -> bool:
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    import importlib.util
+
+    return importlib.util.find_spec("ray") is not None
 
 
 def ray_map(init: Callable, work: Callable, args: tuple, items: Iterable[tuple[Any, Any]],
@@ -53,7 +52,8 @@ def ray_map(init: Callable, work: Callable, args: tuple, items: Iterable[tuple[A
         raise RuntimeError("--ray needs the 'ray' package (pip install ray); without "
                            "--ray the build runs on local processes") from exc
     if not ray.is_initialized():
-        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
+        ray.init(address=None if address == "auto" else address, log_to_driver=False,
+                 include_dashboard=False)
 
     @ray.remote
     class Worker:

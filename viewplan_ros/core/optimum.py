@@ -72,9 +72,6 @@ def minimum_views(cache: VisibilityCache, target_coverage: float = 90.0,
     """The fewest candidates that, with the ``given`` views' seen masks, see
     ``target_coverage`` % of the ``required`` points (default all). Counts in the result
     include the given views."""
-    from scipy.optimize import Bounds, LinearConstraint, milp
-    from scipy.sparse import csr_matrix
-
     start = time.perf_counter()
     n_points = cache.num_points
     required = np.ones(n_points, bool) if required is None else np.asarray(required, bool)

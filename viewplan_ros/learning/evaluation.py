@@ -21,15 +21,83 @@ from .envs import InspectionEnv
 from .objects import ObjectSpec
 
 
+class Limits:
+    """The optimum of every episode, from each object's visibility cache (built once).
+
+    Coverage task: per object, the fewest views that reach the target given the fixed first
+    view every policy must take (and the free optimum without it); RoI task: per episode,
+    for its RoIs. Memoised, so several policies on the same episodes cost one solve each.
+
+    :param time_limit: seconds per optimum; beyond it the best plan and the proven bound
+        are reported with their gap.
+    """
+
+    def __init__(self, config: TaskConfig, cache_dir: str | None = None,
+                 time_limit: float = 30.0, progress=None) -> None:
+        self.config, self.cache_dir, self.time_limit = config, cache_dir, time_limit
+        self.progress = progress
+        self._caches: dict = {}
+        self._solved: dict = {}
+
+    @property
+    def cached_objects(self) -> list[str]:
+        """Objects whose cache is loaded (each built or read once)."""
+        return list(self._caches)
+
+    def cache(self, env: InspectionEnv):
+        """The visibility cache of the env's current object (its ground truth, checked)."""
+        from ..core.visibility import CandidateSpec, build_cache
+
+        name = env.object.name
+        if name not in self._caches:
+            config = self.config
+            cache = build_cache(env.scanner.mesh, config.sensor, config.coverage,
+                                CandidateSpec.for_task(config.task, config.max_radius),
+                                gt_seed=0, cache_dir=self.cache_dir,
+                                progress=self.progress and (lambda d, n: self.progress(name, d, n)))
+            if not np.array_equal(cache.gt_points, env.episode.ground_truth.points):
+                raise RuntimeError(f"visibility cache of {name} has another ground truth")
+            self._caches[name] = cache
+        return self._caches[name]
+
+    def of_episode(self, env: InspectionEnv) -> dict:
+        """Optimum of the episode env was just reset to (before any planned view)."""
+        from ..core.optimum import minimum_views
+
+        cache = self.cache(env)
+        episode = env.episode
+        required = episode.tracker.required
+        target = episode.config.reward.target_coverage
+        given = [episode.tracker.seen.copy()] if episode.views else []
+        key = (cache.key, target, required.tobytes(), given[0].tobytes() if given else b"")
+        if key not in self._solved:
+            best = minimum_views(cache, target, required=required, given=given,
+                                 time_limit=self.time_limit)
+            free = best if not given else minimum_views(cache, target, required=required,
+                                                        time_limit=self.time_limit)
+            self._solved[key] = {"optimum": best.to_dict(), "free": free.to_dict()}
+        solved = self._solved[key]
+        best, budget = solved["optimum"], episode.config.reward.max_views
+        reachable = best["reachable"] and best["lower_bound"] <= budget
+        return {"optimum_views": best["best_views"], "optimum_lower_bound": best["lower_bound"],
+                "optimum_proven": best["proven"], "free_optimum_views": solved["free"][
+                    "best_views"], "reachable_coverage": best["reachable_coverage"],
+                "target_reachable": bool(reachable), "candidates": len(cache),
+                "cache_build_s": cache.build_seconds}
+
+
 def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, episodes: int,
                     seed: int = 0, checkpoint: str | None = None, progress=None,
-                    action_mode: str | None = None) -> dict:
+                    action_mode: str | None = None, limits: Limits | None = None,
+                    cache_dir: str | None = None) -> dict:
     """Run ``episodes`` episodes (objects in turn) and summarise them.
 
     Every policy comes from the registry and plans poses from the same planning request
     the planner node builds; ``action_mode`` (rl only): mean, sample or critic (see
     RLPolicy), None: as the checkpoint says. The result's policy name is the policy's label
-    (``rl-critic``).
+    (``rl-critic``). With ``limits`` every episode also gets its optimum, and the summary
+    the views over optimum and the episodes whose target no plan reaches (reported apart,
+    not hidden in the success rate). ``cache_dir``: where greedy finds visibility caches.
     """
     if episodes < 1:
         raise ValueError(f"need at least one episode, got {episodes}")
@@ -40,6 +108,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     env = InspectionEnv(objects, config)
     env.reset(seed=seed)
     options = PolicyOptions(task=config.task, seed=seed, checkpoint=checkpoint,
+                            cache_dir=limits.cache_dir if limits else cache_dir,
                             action_mode=action_mode,
                             target_coverage=config.reward.target_coverage)
     policy, built_for = None, None
@@ -52,6 +121,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
             policy = make_policy(name, replace(options, scanner=env.scanner))
             built_for = env.scanner
         policy.reset()
+        limit = limits.of_episode(env) if limits is not None else {}
         coverages, views = [info["coverage"]], []
         pending: list = []
         done = False
@@ -73,7 +143,9 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                      "views": info["views"], "coverage_per_view": [round(c, 3) for c in coverages],
                      "final_coverage": round(coverages[-1], 3), "actions": views,
                      "path_length_m": round(length, 4), "rois": len(env.episode.rois),
-                     **first_view})
+                     **first_view, **limit})
+        if limit and limit["optimum_views"] is not None:
+            rows[-1]["views_over_optimum"] = info["views"] - limit["optimum_views"]
         if progress is not None:
             progress(k + 1, episodes)
     curve = np.array([[r["coverage_per_view"][min(i, len(r["coverage_per_view"]) - 1)]
@@ -96,6 +168,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
         "mean_path_length_m": round(float(np.mean([r["path_length_m"] for r in rows])), 4),
         "mean_coverage_per_view": [round(float(v), 3) for v in curve.mean(axis=0)],
         **_first_view_summary(rows),
+        **_limits_summary(rows),
         "seconds": round(time.perf_counter() - start, 2),
         "rows": rows,
     }
@@ -115,6 +188,29 @@ def first_view_metrics(env: InspectionEnv) -> dict:
     distance = chamfer(truth.points[roi], truth.points[seen])
     return {"first_view_roi_coverage": round(100.0 * float(seen[roi].mean()), 2),
             "first_view_chamfer_mm": round(1e3 * distance, 2) if np.isfinite(distance) else None}
+
+
+def _limits_summary(rows: list[dict]) -> dict:
+    """Optimum, views over it and success on the episodes whose target is reachable."""
+    if not rows or "target_reachable" not in rows[0]:
+        return {}
+    reachable = [r for r in rows if r["target_reachable"]]
+    over = [r["views_over_optimum"] for r in reachable if "views_over_optimum" in r]
+    return {
+        "mean_optimum_views": round(float(np.mean([r["optimum_views"] for r in reachable])), 3)
+        if reachable else None,
+        "mean_free_optimum_views": round(float(np.mean(
+            [r["free_optimum_views"] for r in reachable])), 3) if reachable else None,
+        "optimum_proven_share": round(float(np.mean([r["optimum_proven"] for r in reachable])),
+                                      3) if reachable else None,
+        "mean_views_over_optimum": round(float(np.mean(over)), 3) if over else None,
+        "reachable_episodes": len(reachable),
+        "unreachable_episodes": len(rows) - len(reachable),
+        "success_rate_reachable": round(float(np.mean([r["success"] for r in reachable])), 4)
+        if reachable else None,
+        "mean_reachable_coverage": round(float(np.mean([r["reachable_coverage"] for r in rows])),
+                                         3),
+    }
 
 
 def _first_view_summary(rows: list[dict]) -> dict:

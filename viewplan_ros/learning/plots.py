@@ -34,6 +34,10 @@ def plot_evaluations(files: list[Path], out: Path) -> Path:
             ax2.scatter(np.degrees(acts[:, 0]), np.degrees(acts[:, 1]), s=8, alpha=0.5,
                         label=label)
     ax.axhline(results[0][1]["target_coverage"], color="grey", ls="--", lw=1)
+    floor = results[0][1].get("mean_optimum_views")
+    if floor is not None:  # the set-cover optimum: no plan needs fewer views
+        ax.axvline(floor, color="black", ls=":", lw=1.5,
+                   label=f"optimum (set cover): {floor:.2f} views")
     ax.set_xlabel("views (acquisitions)")
     ax.set_ylabel("mean coverage Ψ [%]")
     ax.set_ylim(0, 100)

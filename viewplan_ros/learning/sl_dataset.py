@@ -16,15 +16,14 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from ..core.coverage import CoverageConfig, seen_mask
+from ..core.distributed import pool_map, ray_map
 from ..core.encodings import exact_count_indices
 from ..core.inspection import ROI_GT_POINTS, ROI_MAX_RADIUS
 from ..core.poses import five_parameter_box, five_parameter_pose
@@ -112,8 +111,10 @@ def _write_shard(args: tuple) -> str:
 
 
 def generate_dataset(out_dir: str | Path, cfg: DatasetConfig, workers: int = 2,
-                     progress: bool = True) -> Path:
-    """Write (or complete) the dataset in ``out_dir``; returns the manifest path."""
+                     progress: bool = True, ray_address: str | None = None) -> Path:
+    """Write (or complete) the dataset in ``out_dir``; returns the manifest path. Shards
+    are built by ``workers`` local processes, or on Ray at ``ray_address`` ('auto' or
+    host:port); each shard is a pure function of its index, so the result is the same."""
     if cfg.samples < 1 or cfg.motors < 1:
         raise ValueError("a dataset needs at least one motor and one sample")
     out = Path(out_dir)
@@ -133,12 +134,14 @@ def generate_dataset(out_dir: str | Path, cfg: DatasetConfig, workers: int = 2,
     _remove_partial_shards(out)  # left by a run killed harder than Ctrl-C
     bar = tqdm(total=len(jobs), desc="dataset shards", unit="shard", disable=not progress)
     try:
-        if workers > 1:
-            # leaving the block terminates the workers and waits for them, so no worker is
+        if ray_address:
+            for _ in ray_map(_no_setup, _write_shard, (), enumerate(jobs), ray_address):
+                bar.update(1)
+        elif workers > 1:
+            # leaving the pool terminates the workers and waits for them, so no worker is
             # still writing when the partial files are removed below
-            with get_context("forkserver").Pool(workers, initializer=_ignore_sigint) as pool:
-                for _ in pool.imap_unordered(_write_shard, jobs):
-                    bar.update(1)
+            for _ in pool_map(_no_setup, _write_shard, (), enumerate(jobs), workers):
+                bar.update(1)
         else:
             for job in jobs:
                 _write_shard(job)
@@ -151,10 +154,8 @@ def generate_dataset(out_dir: str | Path, cfg: DatasetConfig, workers: int = 2,
     return manifest
 
 
-def _ignore_sigint() -> None:
-    """Pool initializer: Ctrl-C reaches the whole process group, and only the parent should
-    act on it (each worker would otherwise print its own KeyboardInterrupt traceback)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _no_setup() -> None:
+    """Shard workers need no per-process state (objects are cached on first use)."""
 
 
 def _remove_partial_shards(out: Path) -> None:

@@ -61,6 +61,7 @@ class GraphConfig:
     n_rois: int | None = None
     roi_points: int | None = None
     object_name: str | None = None
+    cache_dir: str | None = None
     params_file: str | None = None
     extra: dict[str, dict] = field(default_factory=dict)
 

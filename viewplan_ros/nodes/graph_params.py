@@ -38,6 +38,7 @@ ROUTES: dict[str, tuple[str, ...]] = {
     "n_rois": ("tracker_node",),
     "roi_points": ("tracker_node",),
     "object_name": ("inspector_node",),
+    "cache_dir": ("planner_node",),
 }
 #: Launch arguments (ros2 launch ... name:=value): default '' = as the parameter file says.
 LAUNCH_ARGUMENTS: dict[str, str] = {
@@ -55,6 +56,7 @@ LAUNCH_ARGUMENTS: dict[str, str] = {
     "roi_points": "ground-truth points per RoI",
     "seed": "seed of ground truth, RoIs and policies",
     "object_name": "object name for the summary",
+    "cache_dir": "greedy: visibility cache folder (default: ~/.cache/viewplan/visibility)",
 }
 
 
@@ -111,7 +113,7 @@ def graph_parameters(task: str = "coverage", params_path: str | Path | None = No
 def launch_parameters(arguments: dict[str, str]) -> dict[str, dict[str, Any]]:
     """:func:`graph_parameters` from launch-argument strings ('' = not given)."""
     values = {k: yaml.safe_load(v) for k, v in arguments.items() if v not in ("", None)}
-    for name in ("mesh", "checkpoint", "object_name", "policy", "action_mode"):
+    for name in ("mesh", "checkpoint", "object_name", "policy", "action_mode", "cache_dir"):
         if name in values:  # names stay strings even when they look like numbers
             values[name] = str(arguments[name])
     task = str(values.pop("task", "coverage"))

@@ -50,7 +50,7 @@ class PlannerNode(Node):
 
     #: Parameters that (re)build the policy when they change.
     _REBUILD = {"policy", "checkpoint", "task", "action_mode", "mesh", "motor_seed",
-                "target_size", "seed", *SENSOR_PARAMETERS}
+                "target_size", "seed", "cache_dir", *SENSOR_PARAMETERS}
 
     def __init__(self, **kwargs) -> None:
         super().__init__("planner_node", **kwargs)  # kwargs: context=..., for in-process tests
@@ -72,6 +72,8 @@ class PlannerNode(Node):
         rules.declare("max_radius", COVERAGE_MAX_RADIUS, "largest view radius R around the "
                       "object centre [m]", range=(0.01, 10.0))
         rules.declare("seed", 0, "seed of stochastic policies", range=SEED_RANGE)
+        rules.declare("cache_dir", "", "greedy: folder of visibility caches (empty: "
+                      "$VIEWPLAN_CACHE or ~/.cache/viewplan/visibility)")
         rules.declare("world_frame", ifc.WORLD_FRAME, "frame of the planned poses")
         rules.declare("tracker_timeout", 2.0, "how long to wait for the tracker's report [s]",
                       range=(0.01, 600.0))
@@ -118,6 +120,7 @@ class PlannerNode(Node):
         mode = get("action_mode")
         options = PolicyOptions(
             task=get("task"), seed=int(get("seed")), scanner=scanner,
+            cache_dir=get("cache_dir") or None,
             checkpoint=get("checkpoint") or None,
             action_mode=None if mode == "checkpoint" else mode,
             target_coverage=float(get("target_coverage")))

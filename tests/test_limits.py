@@ -1,0 +1,62 @@
+"""Evaluation against the limit: every episode's optimum, views over it, unreachable targets,
+and the limits report (JSON, table, plot with the optimum as the floor)."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from viewplan_ros.core.inspection import TaskConfig
+from viewplan_ros.learning.evaluation import Limits, evaluate_policy
+from viewplan_ros.learning.limits import limits_report
+from viewplan_ros.learning.objects import motor_split
+from test_visibility import COVERAGE, SENSOR
+
+
+@pytest.fixture(scope="module")
+def config() -> TaskConfig:
+    return TaskConfig.from_flat("coverage", state_points=256, sensor=SENSOR,
+                                gt_points=COVERAGE.gt_points)
+
+
+@pytest.fixture(scope="module")
+def limits(config, tmp_path_factory) -> Limits:
+    return Limits(config, str(tmp_path_factory.mktemp("caches")), time_limit=20)
+
+
+def test_every_episode_gets_its_optimum_and_no_policy_beats_it(config, limits) -> None:
+    objects = motor_split("test", 2)
+    for name in ("greedy", "heuristic"):
+        result = evaluate_policy(name, objects, config, 2, limits=limits)
+        assert result["unreachable_episodes"] == 0 and result["reachable_episodes"] == 2
+        for row in result["rows"]:
+            assert row["target_reachable"] and row["optimum_proven"]
+            assert row["free_optimum_views"] <= row["optimum_views"]
+            if row["success"]:  # the optimum is a floor: no plan that reached it was shorter
+                assert row["views"] >= row["optimum_views"]
+                assert row["views_over_optimum"] == row["views"] - row["optimum_views"]
+        assert result["mean_views_over_optimum"] >= 0
+    assert len(limits.cached_objects) == 2  # one cache per object, shared by both policies
+
+
+def test_targets_no_plan_reaches_within_the_budget_are_reported_apart(config, limits) -> None:
+    tight = config.with_budget(2)  # the optimum needs 3 or more views on these motors
+    result = evaluate_policy("heuristic", motor_split("test", 1), tight, 2,
+                             limits=Limits(tight, limits.cache_dir, 20))
+    assert result["unreachable_episodes"] == 2 and result["reachable_episodes"] == 0
+    assert result["success_rate_reachable"] is None and result["success_rate"] == 0.0
+    assert all(not r["target_reachable"] for r in result["rows"])
+
+
+def test_limits_report_writes_json_table_and_plots(config, limits, tmp_path) -> None:
+    out = tmp_path / "limits.json"
+    report = limits_report({"test_motors": motor_split("test", 2)}, ["greedy", "random"],
+                           config, {"test_motors": 2}, out, cache_dir=limits.cache_dir)
+    saved = json.loads(out.read_text())
+    assert saved["sets"]["test_motors"]["policies"].keys() == {"greedy", "random"}
+    objects = saved["sets"]["test_motors"]["objects"]
+    assert len(objects) == 2 and all(o["optimum_proven"] for o in objects.values())
+    table = out.with_suffix(".md").read_text()
+    assert table.count("| test_motors |") == 2
+    assert (tmp_path / "limits_test_motors.png").stat().st_size > 10_000
+    assert report["sets"]["test_motors"]["policies"]["greedy"]["mean_views_over_optimum"] >= 0
