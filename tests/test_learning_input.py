@@ -223,3 +223,22 @@ def test_ctrl_c_in_dataset_stops_cleanly_and_resumes(tmp_path) -> None:
     data = load_dataset(out)
     assert sorted(data["sample_ids"].tolist()) == list(range(40))
     assert yaml.safe_load((out / "manifest.json").read_text())["samples"] == 40
+
+
+def test_training_objects_take_parts_and_augmentation_but_never_shared_meshes(
+        shared_meshes) -> None:
+    cfg = {"motors": {"set_seed": 0, "train": 2, "val": 1}, "parts": {"train": 3, "val": 1},
+           "augment": {"max_tilt_deg": 4.0, "copies": 2}}
+    training.validate_config(cfg)
+    train_objects = training.object_list(cfg, "train")
+    names = [o.name for o in train_objects]
+    assert len(names) == 2 * (2 + 3) and all("_aug" in n for n in names)
+    assert {o.family for o in train_objects} == {"motor", "part"}
+    val = training.object_list(cfg, "val")  # validation objects are never augmented
+    assert [o.family for o in val] == ["motor", "part"] and all("_aug" not in o.name
+                                                                for o in val)
+    shared = sorted(str(p) for p in shared_meshes.glob("*.*") if p.suffix.lower() == ".stl")
+    with pytest.raises(ValueError, match="shared"):
+        training.object_list({"meshes": shared[:1]}, "train")
+    with pytest.raises(training.ConfigError, match="augment.copy"):
+        training.validate_config({"augment": {"copy": 2}})

@@ -1,15 +1,15 @@
 """``viewplan``: one command-line entry point; each command group lives in its own module
-(inspection, objects, bench, rl, sl) and registers its subcommands in :data:`GROUPS`."""
+(inspection, objects, bench, cache, rl, sl) and registers its subcommands in :data:`GROUPS`."""
 from __future__ import annotations
 
 import argparse
 import sys
 
-from . import bench, inspection, objects, rl, sl
+from . import bench, cache, inspection, objects, rl, sl
 
 #: The dispatch table: every group adds its subcommands (``register``) and the function
 #: each one runs (``args.func``).
-GROUPS = (inspection, objects, bench, rl, sl)
+GROUPS = (inspection, objects, bench, cache, rl, sl)
 
 
 def build_parser() -> argparse.ArgumentParser:

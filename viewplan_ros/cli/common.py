@@ -32,6 +32,13 @@ def positive_float(text: str) -> float:
     return value
 
 
+def nonneg_float(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
 def add_object_args(parser: argparse.ArgumentParser) -> None:
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--mesh", help="mesh file to inspect (STL, PLY, OBJ; default: bundled motor)")
@@ -59,3 +66,58 @@ def preload_tcmalloc() -> None:
         return
     env = dict(os.environ, LD_PRELOAD=(lib + " " + os.environ.get("LD_PRELOAD", "")).strip())
     os.execve(sys.executable, [sys.executable, "-m", "viewplan_ros.cli", *sys.argv[1:]], env)
+
+
+def add_object_set_args(parser: argparse.ArgumentParser, motors: int = 10) -> None:
+    """Which objects a command runs on: generated motors and parts of a split, mesh files."""
+    parser.add_argument("--motors", type=int, default=motors,
+                        help="generated starter motors of --split (0: none)")
+    parser.add_argument("--parts", type=int, default=0,
+                        help="generated mechanical parts of --split (0: none)")
+    parser.add_argument("--split", choices=("train", "val", "test"), default="test")
+    parser.add_argument("--motor-set", type=int, default=0,
+                        help="seed of the generated sets (motors and parts)")
+    parser.add_argument("--mesh", action="append", help="mesh file(s) (repeat for several)")
+    parser.add_argument("--target-size", type=nonneg_float, default=0.2,
+                        help="scale meshes to this largest extent [m] (0: as the file is)")
+
+
+def object_set(args: argparse.Namespace) -> list:
+    """The ObjectSpecs the object-set arguments name; an error when they name none."""
+    from ..learning.objects import mesh_objects, object_split
+
+    if args.motors < 0 or args.parts < 0:
+        raise ValueError("--motors and --parts must be >= 0")
+    objects = []
+    if args.motors:
+        objects += object_split("motor", args.split, args.motors, args.motor_set)
+    if args.parts:
+        objects += object_split("part", args.split, args.parts, args.motor_set)
+    objects += mesh_objects(args.mesh or [], args.target_size)
+    if not objects:
+        raise ValueError("no objects: give --motors N, --parts N and/or --mesh FILE")
+    return objects
+
+
+def task_from_args(args: argparse.Namespace):
+    """The TaskConfig of the task arguments (evaluate, cache, limits)."""
+    from ..core.inspection import TaskConfig
+
+    return TaskConfig.from_flat(args.task, state=getattr(args, "state", "v2"),
+                                state_points=getattr(args, "state_points", 512),
+                                gt_points=args.gt_points or 0, n_rois=args.n_rois,
+                                roi_points=args.roi_points, max_views=args.budget,
+                                target_coverage=args.target)
+
+
+def add_task_args(parser: argparse.ArgumentParser) -> None:
+    from ..core.inspection import TASKS
+
+    parser.add_argument("--task", choices=TASKS, default="coverage")
+    parser.add_argument("--n-rois", type=positive_int, default=1)
+    parser.add_argument("--roi-points", type=positive_int, default=150)
+    parser.add_argument("--gt-points", type=positive_int, default=None,
+                        help="ground-truth points (default: 8192 coverage, 1024 roi)")
+    parser.add_argument("--budget", type=positive_int, default=None,
+                        help="view budget, initial view included (default: 10; roi 4+2(n-1))")
+    parser.add_argument("--target", type=percent, default=None, help="target coverage Ψ* [%%]")

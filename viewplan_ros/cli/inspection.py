@@ -40,6 +40,9 @@ def register(sub) -> None:
                          help="graph: longest wait for the nodes to come up [s]")
     inspect.add_argument("--inspect-timeout", type=positive_float, default=600.0,
                          help="graph: longest wait for the whole inspection [s]")
+    inspect.add_argument("--cache-dir", default=None,
+                         help="greedy: visibility caches (default $VIEWPLAN_CACHE or "
+                         "~/.cache/viewplan/visibility; see viewplan cache build)")
     inspect.add_argument("--seed", type=int, default=0, help="seed of sampling, RoIs and policy")
     inspect.add_argument("--report-dir", default=None, help="write inspection.json/.png here")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -90,7 +93,8 @@ def _inspect_graph(args: argparse.Namespace) -> int:
         checkpoint=str(Path(args.checkpoint).resolve()) if args.checkpoint else None,
         action_mode=args.action_mode, seed=args.seed, target_coverage=args.target,
         max_views=args.budget, n_rois=args.n_rois, roi_points=args.roi_points,
-        object_name=name, params_file=args.params)
+        object_name=name, params_file=args.params,
+        cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None)
     config.parameters()  # a bad parameter file or choice fails here, before any process
     graph = NodeGraph(config, log_dir=args.log_dir)
     try:
@@ -140,7 +144,7 @@ def _inspect_core(args: argparse.Namespace) -> int:
         raise ValueError(f"policy {args.policy!r} plans only the {'/'.join(entry.tasks)} task")
     policy = make_policy(args.policy, PolicyOptions(
         task=config.task, seed=args.seed, scanner=scanner, checkpoint=args.checkpoint,
-        action_mode=args.action_mode, target_coverage=args.target))
+        action_mode=args.action_mode, target_coverage=args.target, cache_dir=args.cache_dir))
     show = None if args.json else (lambda view: show_view(view.__dict__))
     summary = run_inspection(episode, scanner, policy, name, on_view=show).to_dict()
     return _finish(args, summary, name, episode.ground_truth.points)

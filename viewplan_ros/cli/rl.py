@@ -5,9 +5,12 @@ import argparse
 import json
 from pathlib import Path
 
-from ..core.inspection import STATES, TASKS
+from ..core.inspection import STATES
 from ..core.policies import POLICY_NAMES, RL_ACTION_MODES
-from .common import percent, positive_float, positive_int, preload_tcmalloc
+from .common import (
+    add_object_set_args, add_task_args, object_set, positive_float, positive_int,
+    preload_tcmalloc, task_from_args,
+)
 
 
 def register(sub) -> None:
@@ -31,9 +34,9 @@ def register(sub) -> None:
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(func=run_train)
 
-    ev = sub.add_parser("evaluate", help="evaluate policies on test motors and meshes",
-                        description="Episodes on the core; success rate, views, coverage.")
-    ev.add_argument("--task", choices=TASKS, default="coverage")
+    ev = sub.add_parser("evaluate", help="evaluate policies on test objects and meshes",
+                        description="Episodes on the core; success rate, views, coverage; "
+                        "with --optimum also each object's set-cover optimum.")
     ev.add_argument("--policy", action="append", choices=POLICY_NAMES,
                     help="policy to evaluate (repeat for several; default rl)")
     ev.add_argument("--checkpoint", default=None, help="rl: policy.pt (default: shipped)")
@@ -41,26 +44,41 @@ def register(sub) -> None:
     ev.add_argument("--action-mode", choices=RL_ACTION_MODES, default=None,
                     help="rl: mean action, sample, or the candidate the critic values most "
                     "(default: as the checkpoint says)")
-    ev.add_argument("--motors", type=int, default=10,
-                    help="generated motors of --split (0: meshes only)")
-    ev.add_argument("--split", choices=("train", "val", "test"), default="test")
-    ev.add_argument("--motor-set", type=int, default=0, help="seed of the motor set")
-    ev.add_argument("--mesh", action="append", help="extra mesh file(s) to evaluate on")
-    ev.add_argument("--target-size", type=positive_float, default=0.2,
-                    help="scale meshes to this [m]")
-    ev.add_argument("--n-rois", type=positive_int, default=1)
-    ev.add_argument("--roi-points", type=positive_int, default=150)
+    add_object_set_args(ev)
+    add_task_args(ev)
     ev.add_argument("--state", choices=STATES, default="v2")
     ev.add_argument("--state-points", type=positive_int, default=512, help="m of the policy state")
-    ev.add_argument("--gt-points", type=positive_int, default=None,
-                    help="ground-truth points (default: 8192 coverage, 1024 roi)")
-    ev.add_argument("--budget", type=positive_int, default=None)
-    ev.add_argument("--target", type=percent, default=None, help="target coverage Ψ* [%%]")
+    ev.add_argument("--optimum", action="store_true",
+                    help="also the set-cover optimum of every episode from the objects' "
+                    "visibility caches (built when missing), views over optimum, and "
+                    "episodes whose target is unreachable")
+    ev.add_argument("--optimum-time-limit", type=positive_float, default=30.0,
+                    help="seconds per optimum before best plan and bound are reported")
+    ev.add_argument("--cache-dir", default=None,
+                    help="visibility caches (default $VIEWPLAN_CACHE or ~/.cache/viewplan)")
     ev.add_argument("--episodes", type=positive_int, default=20)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--out", default=None, help="also write the JSON here")
     ev.add_argument("--json", action="store_true", help="print JSON")
     ev.set_defaults(func=run_evaluate)
+
+    lim = sub.add_parser("limits", help="optimum vs every policy per object set (limits.json)",
+                         description="Test motors, test parts and mesh files: each object's "
+                         "set-cover optimum and reachable coverage next to each policy's "
+                         "views; writes OUT (JSON), OUT.md (table) and one PNG per set.")
+    lim.add_argument("--motors", type=int, default=20, help="test motors (0: none)")
+    lim.add_argument("--parts", type=int, default=10, help="test parts (0: none)")
+    lim.add_argument("--mesh", action="append", help="mesh file(s): the 'meshes' set")
+    lim.add_argument("--target-size", type=positive_float, default=0.2)
+    lim.add_argument("--policy", action="append", choices=POLICY_NAMES,
+                     help="policies (default: greedy, heuristic, random, rl)")
+    lim.add_argument("--min-episodes", type=positive_int, default=8,
+                     help="episodes per set: one per object, at least this many")
+    lim.add_argument("--optimum-time-limit", type=positive_float, default=30.0)
+    lim.add_argument("--cache-dir", default=None)
+    lim.add_argument("--out", default="viewplan_ros/checkpoints/reports/limits.json")
+    add_task_args(lim)
+    lim.set_defaults(func=run_limits, state="v2", state_points=512)
 
     plot = sub.add_parser("plot", help="plot evaluation results (PNG)",
                           description="Coverage-vs-views curves and chosen view directions.")
@@ -92,28 +110,32 @@ def run_train(args: argparse.Namespace) -> int:
 def run_evaluate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from ..core.inspection import TaskConfig
-    from ..learning.evaluation import evaluate_policy
-    from ..learning.objects import mesh_objects, motor_split
+    from ..learning.evaluation import Limits, evaluate_policy
 
-    if args.motors < 0:
-        raise ValueError(f"--motors must be >= 0, got {args.motors}")
     policies = args.policy or ["rl"]
-    objects = (motor_split(args.split, args.motors, args.motor_set) if args.motors else [])
-    objects += mesh_objects(args.mesh or [], args.target_size)
-    if not objects:
-        raise ValueError("nothing to evaluate on: give --motors N and/or --mesh FILE")
-    config = TaskConfig.from_flat(args.task, state=args.state, state_points=args.state_points,
-                                  gt_points=args.gt_points or 0, n_rois=args.n_rois,
-                                  roi_points=args.roi_points, max_views=args.budget,
-                                  target_coverage=args.target)
+    objects = object_set(args)
+    config = task_from_args(args)
+    limits = None
+    if args.optimum:
+        bars: dict = {}
+
+        def cache_progress(name: str, done: int, total: int) -> None:
+            if args.json:
+                return
+            bar = bars.setdefault(name, tqdm(total=total, desc=f"cache {name}", unit="view"))
+            bar.update(done - bar.n)
+            if done >= total:
+                bar.close()
+
+        limits = Limits(config, args.cache_dir, args.optimum_time_limit, cache_progress)
     results = []
     for name in policies:
         bar = None if args.json else tqdm(total=args.episodes, desc=name, unit="episode")
         checkpoint = args.checkpoint_sl if name == "sl" else args.checkpoint
         result = evaluate_policy(name, objects, config, args.episodes, seed=args.seed,
                                  checkpoint=checkpoint, action_mode=args.action_mode,
-                                 progress=(lambda k, n: bar.update(1)) if bar else None)
+                                 progress=(lambda k, n: bar.update(1)) if bar else None,
+                                 limits=limits, cache_dir=args.cache_dir)
         if bar:
             bar.close()
         results.append(result)
@@ -125,9 +147,39 @@ def run_evaluate(args: argparse.Namespace) -> int:
         print(json.dumps(output))
     else:
         for r in results:
-            print(f"{r['policy']:>9}: success {100 * r['success_rate']:5.1f} %, mean views "
-                  f"{r['mean_views']:.2f} (median {r['median_views']:.1f}), final coverage "
-                  f"{r['mean_final_coverage']:.1f} %, {r['episodes']} episodes")
+            line = (f"{r['policy']:>9}: success {100 * r['success_rate']:5.1f} %, mean views "
+                    f"{r['mean_views']:.2f} (median {r['median_views']:.1f}), final coverage "
+                    f"{r['mean_final_coverage']:.1f} %, {r['episodes']} episodes")
+            if r.get("mean_optimum_views") is not None:
+                line += (f"; optimum {r['mean_optimum_views']:.2f} views, over it "
+                         f"{r['mean_views_over_optimum']:.2f}, unreachable "
+                         f"{r['unreachable_episodes']}")
+            print(line)
+    return 0
+
+
+def run_limits(args: argparse.Namespace) -> int:
+    from ..learning.limits import limits_report
+    from ..learning.objects import mesh_objects, object_split
+
+    sets = {}
+    if args.motors:
+        sets["test motors"] = object_split("motor", "test", args.motors)
+    if args.parts:
+        sets["test parts"] = object_split("part", "test", args.parts)
+    if args.mesh:
+        sets["shared meshes"] = mesh_objects(args.mesh, args.target_size)
+    if not sets:
+        raise ValueError("no objects: give --motors, --parts and/or --mesh")
+    episodes = {name: max(len(objects), args.min_episodes) for name, objects in sets.items()}
+    report = limits_report(
+        {name.replace(" ", "_"): objects for name, objects in sets.items()},
+        args.policy or ["greedy", "heuristic", "random", "rl"], task_from_args(args),
+        {name.replace(" ", "_"): n for name, n in episodes.items()}, Path(args.out),
+        args.cache_dir, args.optimum_time_limit,
+        progress=lambda s, p: print(f"{s}: {p} ...", flush=True))
+    print(Path(args.out).with_suffix(".md").read_text())
+    print(f"wrote {args.out} in {report['seconds']} s")
     return 0
 
 

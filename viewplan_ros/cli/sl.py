@@ -20,7 +20,9 @@ def register(sub) -> None:
     ds.add_argument("--samples", type=positive_int, default=4000)
     ds.add_argument("--state-points", type=positive_int, default=512, help="m points per sample")
     ds.add_argument("--shard-size", type=positive_int, default=250)
-    ds.add_argument("--workers", type=positive_int, default=2, help="processes")
+    ds.add_argument("--workers", type=positive_int, default=2, help="local processes")
+    ds.add_argument("--ray", default=None, metavar="ADDRESS",
+                    help="build the shards on a Ray cluster: 'auto' or host:port (needs ray)")
     ds.add_argument("--out", required=True)
     ds.add_argument("--quiet", action="store_true")
     ds.set_defaults(func=run_dataset)
@@ -57,7 +59,8 @@ def run_dataset(args: argparse.Namespace) -> int:
     cfg = DatasetConfig(motors=args.motors, seed=args.seed, samples=args.samples,
                         state_points=args.state_points, shard_size=args.shard_size,
                         split=args.split)
-    manifest = generate_dataset(args.out, cfg, workers=args.workers, progress=not args.quiet)
+    manifest = generate_dataset(args.out, cfg, workers=args.workers, progress=not args.quiet,
+                                ray_address=args.ray)
     print(f"dataset of {cfg.samples} samples in {args.out} ({manifest})")
     return 0
 

@@ -1,17 +1,19 @@
 """The limit of an object: the fewest candidate views that reach a target coverage.
 
-A partial set-cover integer program over the visibility cache, solved with scipy's HiGHS
-``milp``: binary x_j (take candidate j), y_r in [0, 1] (point group r counted),
-minimise sum x_j subject to sum w_r y_r >= T and y_r <= sum_{j sees r} x_j. What shrinks it
-enough to solve (SPEC §11: the raw 256 x 8191 problem proves nothing in 90 s):
+A partial set cover over the visibility cache. What makes it solvable (SPEC §11: the raw
+256 x 8191 integer program proves nothing in 90 s):
 
-- points seen by exactly the same candidates merge into one weighted row;
+- points seen by exactly the same candidates merge into one weighted row, only points not
+  yet seen count, and views already taken (e.g. the fixed first view) are given;
 - a candidate whose seen set lies inside another's is dropped (never needed in an optimum);
-- views already taken (e.g. the fixed first view) are given, their points are free;
-- greedy gives the first plan and an upper bound (sum x_j <= greedy's count).
+- greedy gives the first plan; then "is there a plan of one view fewer?" is decided, again
+  and again, by an exact depth-first search pruned by residual gains (up to 3 views) or by
+  scipy's HiGHS ``milp`` as a max-coverage program with k views (beyond), whose proven upper
+  bound below the need is the proof that k views are too few;
+- the counting bound (the k largest sets together fall short) proves small k impossible.
 
-The result is the best plan found and the proven lower bound; where the time limit ends
-the search first, both are reported with the gap, never only the plan.
+The result is the best plan found and the proven lower bound; where the time limit ends the
+search first, both are reported with the gap, never only the plan.
 """
 from __future__ import annotations
 

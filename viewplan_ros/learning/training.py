@@ -40,7 +40,7 @@ from tqdm import tqdm
 from ..core.inspection import TaskConfig
 from .envs import InspectionEnv
 from .extractors import PointCloudExtractor
-from .objects import SPLITS, mesh_objects, motor_split
+from .objects import FAMILIES, SPLITS, Augmentation, mesh_objects, object_split
 
 ALGOS = {"sac": SAC, "ppo": PPO}
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
@@ -83,6 +83,8 @@ def _constructor_keys(cls) -> frozenset[str]:
 CONFIG_SCHEMA: dict[str, frozenset[str]] = {
     "task": TASK_KEYS,
     "motors": frozenset({"set_seed", *SPLITS}),
+    "parts": frozenset({"set_seed", *SPLITS}),
+    "augment": frozenset({"max_tilt_deg", "scale_range", "resting_poses", "copies"}),
     "encoder": frozenset({"name", "sizes", "unseen_summary"}),
     "eval": frozenset({"every", "episodes"}),
     **{name: _constructor_keys(cls) for name, cls in ALGOS.items()},
@@ -186,11 +188,22 @@ def task_config(cfg: dict) -> TaskConfig:
 
 
 def object_list(cfg: dict, split: str) -> list:
-    motors = cfg.get("motors", {})
-    count = int(motors.get(split, 0))
-    objects = motor_split(split, count, int(motors.get("set_seed", 0))) if count else []
+    """The objects of ``split``: generated families (``motors:``, ``parts:``, counts per
+    split), augmented for training when ``augment:`` is given, and mesh files for training
+    (``meshes:``; the shared validation meshes are refused)."""
+    augment = dict(cfg.get("augment") or {})
+    copies = int(augment.pop("copies", 1))
+    objects = []
+    for family in FAMILIES:
+        section = cfg.get(f"{family}s", {})
+        count = int(section.get(split, 0))
+        if count:
+            objects += object_split(
+                family, split, count, int(section.get("set_seed", 0)),
+                augment=Augmentation(**augment) if cfg.get("augment") and split == "train"
+                else None, copies=copies if cfg.get("augment") and split == "train" else 1)
     if split == "train":
-        objects += mesh_objects(cfg.get("meshes", []))
+        objects += mesh_objects(cfg.get("meshes", []), split="train")
     return objects
 
 
