@@ -205,3 +205,20 @@ def test_finding_a_good_cache_warns_nothing(motor, cache, cache_dir) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert [c.key for c in find_caches(motor, SENSOR, cache_dir)] == [cache.key]
+
+
+def test_cache_build_command_builds_once_and_reports(sphere_path, tmp_path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    argv = [sys.executable, "-m", "viewplan_ros.cli", "cache", "build", "--motors", "0",
+            "--mesh", str(sphere_path), "--target-size", "0", "--cache-dir", str(tmp_path),
+            "--gt-points", "1000", "--json"]
+    first = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    row = json.loads(first.stdout.strip().splitlines()[-1])
+    assert row["candidates"] == 512 and row["reachable_coverage"] == 100.0
+    again = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert json.loads(again.stdout.strip().splitlines()[-1]) == row  # read, not rebuilt
+    assert len(list(tmp_path.glob("*.npz"))) == 1
