@@ -60,3 +60,15 @@ def test_limits_report_writes_json_table_and_plots(config, limits, tmp_path) -> 
     assert table.count("| test_motors |") == 2
     assert (tmp_path / "limits_test_motors.png").stat().st_size > 10_000
     assert report["sets"]["test_motors"]["policies"]["greedy"]["mean_views_over_optimum"] >= 0
+
+
+def test_roi_episodes_get_the_optimum_of_their_own_rois(tmp_path) -> None:
+    config = TaskConfig.from_flat("roi", n_rois=2, roi_points=40, state_points=128,
+                                  sensor=SENSOR.with_range(0.15, 0.30), gt_points=600)
+    limits = Limits(config, str(tmp_path), time_limit=20)
+    result = evaluate_policy("heuristic", motor_split("test", 1), config, 2, limits=limits)
+    rows = result["rows"]
+    assert all(r["candidates"] == 1440 for r in rows)  # look-at and off-centre aims
+    assert all(r["free_optimum_views"] == r["optimum_views"] for r in rows)  # no fixed view
+    assert all(1 <= r["optimum_views"] <= r["views"] or not r["success"] for r in rows)
+    assert len(limits.cached_objects) == 1
