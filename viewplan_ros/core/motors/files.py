@@ -1,13 +1,12 @@
 """Seeded motors as meshes, and motor sets written to disk with a manifest."""
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from ..families import write_object_set
 from .geometry import build_motor_mesh
 from .variants import COMPONENTS, MotorSpec, sample_motor_spec
 
@@ -32,24 +31,9 @@ def write_motor_set(out_dir: str | Path, count: int, seed: int,
     The manifest is a JSON list of records (file, seed, parameters, variant, components,
     triangle_count, extents, watertight); MotorSpec.from_dict accepts a record.
     """
-    if int(count) != count or count < 1:
-        raise ValueError(f"count must be a whole number >= 1, got {count!r}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    from tqdm import tqdm
-
-    records = []
-    for index in tqdm(range(int(count)), desc="motors", unit="motor", file=sys.stderr,
-                      disable=not (progress and count > 1)):
+    def build(index: int):
         mesh, spec = generate_motor(motor_seed(seed, index), variant_probability)
-        name = f"motor_{index:04d}.stl"
-        mesh.export(out / name, file_type="stl")
-        record = {"file": name, **spec.to_dict()}
-        record["components"] = [c for c in COMPONENTS if c not in spec.variant.missing]
-        record["triangle_count"] = int(len(mesh.faces))
-        record["extents"] = [float(v) for v in mesh.extents]
-        record["watertight"] = bool(mesh.is_watertight)
-        records.append(record)
-    manifest = out / "manifest.json"
-    manifest.write_text(json.dumps(records, indent=2) + "\n", encoding="utf-8")
-    return manifest
+        components = [c for c in COMPONENTS if c not in spec.variant.missing]
+        return mesh, {**spec.to_dict(), "components": components}
+
+    return write_object_set(out_dir, count, "motor", build, progress)

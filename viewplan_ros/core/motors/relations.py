@@ -1,23 +1,16 @@
 """Fixed relations between the parameters, their check and rejection sampling on them."""
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import Callable
-
 import numpy as np
 
+from ..families import Relation, check_values
 from .parameters import (
     OVERALL_LENGTH_LIMITS, PARAMETERS, PINION_MODULE_LIMITS, _CAP_RATIO, _INTEGER_PARAMETERS,
-    _Infeasible, _MM, _NUT_THICK, _SPECS, _draw_parameters, _nut_radius, overall_length,
+    _Infeasible, _MM, _NUT_THICK, _draw_parameters, _nut_radius, overall_length,
 )
 
 
-@dataclass(frozen=True)
-class _Relation:
-    name: str
-    text: str
-    holds: Callable[[dict[str, float]], bool]
+_Relation = Relation  # the families' shared type (core.families.Relation)
 
 
 def _module(p: dict[str, float]) -> float:
@@ -104,24 +97,7 @@ RELATIONS: tuple[_Relation, ...] = (
 
 def check_parameters(params: dict[str, float]) -> None:
     """Raise ValueError naming the first missing parameter, violated limit or relation."""
-    names = set(_SPECS)
-    missing = sorted(names - set(params))
-    if missing:
-        raise ValueError(f"missing parameters: {', '.join(missing)}")
-    unknown = sorted(set(params) - names)
-    if unknown:
-        raise ValueError(f"unknown parameters: {', '.join(unknown)}")
-    for spec in PARAMETERS:
-        value = float(params[spec.name])
-        if not math.isfinite(value) or not spec.low <= value <= spec.high:
-            raise ValueError(
-                f"parameter {spec.name}={value!r} outside its limits "
-                f"[{spec.low}, {spec.high}] {spec.unit}")
-        if spec.name in _INTEGER_PARAMETERS and value != round(value):
-            raise ValueError(f"parameter {spec.name}={value!r} must be a whole number")
-    for relation in RELATIONS:
-        if not relation.holds(params):
-            raise ValueError(f"relation {relation.name} violated: {relation.text}")
+    check_values(PARAMETERS, params, RELATIONS, lambda spec: spec.name in _INTEGER_PARAMETERS)
 
 
 def sample_parameters(rng: np.random.Generator, max_tries: int = 1000) -> dict[str, float]:

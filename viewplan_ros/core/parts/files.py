@@ -1,13 +1,12 @@
 """Seeded parts as meshes, and part sets written to disk with a manifest."""
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from ..families import write_object_set
 from .geometry import build_part_mesh
 from .variants import PartSpec, sample_part_spec
 
@@ -36,23 +35,8 @@ def write_part_set(out_dir: str | Path, count: int, seed: int, kind: str | None 
     The manifest is a JSON list of records (file, seed, kind, parameters, variant,
     triangle_count, extents, watertight); PartSpec.from_dict accepts a record.
     """
-    if int(count) != count or count < 1:
-        raise ValueError(f"count must be a whole number >= 1, got {count!r}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    from tqdm import tqdm
-
-    records = []
-    for index in tqdm(range(int(count)), desc="parts", unit="part", file=sys.stderr,
-                      disable=not (progress and count > 1)):
+    def build(index: int):
         mesh, spec = generate_part(part_seed(seed, index), variant_probability, kind)
-        name = f"part_{index:04d}.stl"
-        mesh.export(out / name, file_type="stl")
-        record = {"file": name, **spec.to_dict()}
-        record["triangle_count"] = int(len(mesh.faces))
-        record["extents"] = [float(v) for v in mesh.extents]
-        record["watertight"] = bool(mesh.is_watertight)
-        records.append(record)
-    manifest = out / "manifest.json"
-    manifest.write_text(json.dumps(records, indent=2) + "\n", encoding="utf-8")
-    return manifest
+        return mesh, spec.to_dict()
+
+    return write_object_set(out_dir, count, "part", build, progress)

@@ -1,6 +1,7 @@
 """Fixed relations between each kind's parameters, their check and rejection sampling.
 
-The relation type is the motors' one, so both families read alike and print alike.
+The relation type and the check are the families' shared ones (core.families), so both
+families read alike and print alike.
 """
 from __future__ import annotations
 
@@ -8,9 +9,9 @@ import math
 
 import numpy as np
 
-from ..motors.relations import _Relation as Relation
+from ..families import Relation, check_values
 from .parameters import (
-    KINDS, PARAMETERS, SIZE_LIMITS, SPECS, _COVER_CHAMFER, _LUG_OFFSET, _MARGIN, _MM, _Infeasible,
+    KINDS, PARAMETERS, SIZE_LIMITS, _COVER_CHAMFER, _LUG_OFFSET, _MARGIN, _MM, _Infeasible,
     bracket_layout, cover_layout, draw_parameters, gear_radii, housing_layout,
     lightening_hole_centres, part_extents, shaft_keyway, shaft_sections, is_integer,
 )
@@ -255,24 +256,7 @@ def check_parameters(kind: str, params: dict[str, float]) -> None:
     relation."""
     if kind not in PARAMETERS:
         raise ValueError(f"unknown part kind {kind!r}; choose one of {KINDS}")
-    names = set(SPECS[kind])
-    missing = sorted(names - set(params))
-    if missing:
-        raise ValueError(f"{kind}: missing parameters: {', '.join(missing)}")
-    unknown = sorted(set(params) - names)
-    if unknown:
-        raise ValueError(f"{kind}: unknown parameters: {', '.join(unknown)}")
-    for spec in PARAMETERS[kind]:
-        value = float(params[spec.name])
-        if not math.isfinite(value) or not spec.low <= value <= spec.high:
-            raise ValueError(
-                f"{kind}: parameter {spec.name}={value!r} outside its limits "
-                f"[{spec.low}, {spec.high}] {spec.unit}")
-        if is_integer(spec) and value != round(value):
-            raise ValueError(f"{kind}: parameter {spec.name}={value!r} must be a whole number")
-    for relation in RELATIONS[kind]:
-        if not relation.holds(params):
-            raise ValueError(f"{kind}: relation {relation.name} violated: {relation.text}")
+    check_values(PARAMETERS[kind], params, RELATIONS[kind], is_integer, label=kind)
 
 
 def sample_parameters(kind: str, rng: np.random.Generator, max_tries: int = 1000

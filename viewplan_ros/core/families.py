@@ -1,0 +1,79 @@
+"""What every procedural object family shares: named relations between parameters, the
+check of values against limits and relations, and writing a seeded set to disk.
+
+The starter motors (``core/motors``) and the mechanical parts (``core/parts``) both go
+through these, so their errors read alike and their manifests have the same fields.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Iterable
+
+if TYPE_CHECKING:
+    import trimesh
+
+
+@dataclass(frozen=True)
+class Relation:
+    """A named rule between parameters that keeps an object plausible."""
+
+    name: str
+    text: str
+    holds: Callable[[dict[str, float]], bool]
+
+
+def check_values(specs: Iterable[Any], params: dict[str, float],
+                 relations: Iterable[Relation], is_integer: Callable[[Any], bool],
+                 label: str = "") -> None:
+    """Raise ValueError naming the first missing or unknown parameter, value outside its
+    limits, non-whole integer or violated relation; ``label`` prefixes the message."""
+    specs = list(specs)
+    prefix = f"{label}: " if label else ""
+    names = {spec.name for spec in specs}
+    missing = sorted(names - set(params))
+    if missing:
+        raise ValueError(f"{prefix}missing parameters: {', '.join(missing)}")
+    unknown = sorted(set(params) - names)
+    if unknown:
+        raise ValueError(f"{prefix}unknown parameters: {', '.join(unknown)}")
+    for spec in specs:
+        value = float(params[spec.name])
+        if not math.isfinite(value) or not spec.low <= value <= spec.high:
+            raise ValueError(
+                f"{prefix}parameter {spec.name}={value!r} outside its limits "
+                f"[{spec.low}, {spec.high}] {spec.unit}")
+        if is_integer(spec) and value != round(value):
+            raise ValueError(f"{prefix}parameter {spec.name}={value!r} must be a whole number")
+    for relation in relations:
+        if not relation.holds(params):
+            raise ValueError(f"{prefix}relation {relation.name} violated: {relation.text}")
+
+
+def write_object_set(out_dir: str | Path, count: int, noun: str,
+                     build: Callable[[int], tuple[trimesh.Trimesh, dict]],
+                     progress: bool = True) -> Path:
+    """Write ``<noun>_XXXX.stl`` (binary) for index 0..count-1 and ``manifest.json``;
+    ``build(index)`` returns the mesh and its record (seed, parameters, variant, ...), to
+    which file, triangle_count, extents and watertight are added. Returns the manifest."""
+    if int(count) != count or count < 1:
+        raise ValueError(f"count must be a whole number >= 1, got {count!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    from tqdm import tqdm
+
+    records = []
+    for index in tqdm(range(int(count)), desc=f"{noun}s", unit=noun, file=sys.stderr,
+                      disable=not (progress and count > 1)):
+        mesh, fields = build(index)
+        name = f"{noun}_{index:04d}.stl"
+        mesh.export(out / name, file_type="stl")
+        records.append({"file": name, **fields, "triangle_count": int(len(mesh.faces)),
+                        "extents": [float(v) for v in mesh.extents],
+                        "watertight": bool(mesh.is_watertight)})
+    manifest = out / "manifest.json"
+    manifest.write_text(json.dumps(records, indent=2) + "\n", encoding="utf-8")
+    return manifest
