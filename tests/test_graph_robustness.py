@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
@@ -139,3 +140,18 @@ def test_viewplan_inspect_leaves_no_temporary_folder(tmp_path) -> None:
     assert json.loads(out.stdout.strip().splitlines()[-1])["target_reached"]
     left = [p.name for p in tmp_path.iterdir() if p.name.startswith("viewplan_graph_")]
     assert left == [], left
+
+
+def test_a_bad_start_up_parameter_stops_that_node_with_the_reason(tmp_path) -> None:
+    """initial_view of the wrong length used to be accepted, and the next inspect killed the
+    executive; now the node refuses to start with the reason, which the launcher shows."""
+    extra = {**FAST, "inspector_node": {"initial_view": [1.0, 2.0]}}
+    graph = NodeGraph(GraphConfig(policy="heuristic", extra=extra), log_dir=tmp_path,
+                      env=_env(next_domain_id()))
+    try:
+        with pytest.raises(RuntimeError, match="inspector_node exited") as failure:
+            graph.start(timeout=60)
+        assert "initial_view" in str(failure.value) and "needs 3 numbers" in str(failure.value)
+        assert "tracker_node" not in graph.dead_nodes()  # the others are still up
+    finally:
+        graph.stop()
