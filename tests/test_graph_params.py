@@ -11,7 +11,8 @@ import pytest
 from viewplan_ros.core.inspection import TaskConfig
 from viewplan_ros.nodes.graph import GraphConfig
 from viewplan_ros.nodes.graph_params import (
-    LAUNCH_ARGUMENTS, ROUTES, graph_parameters, load_params_file, params_file,
+    FLOAT_PARAMETERS, LAUNCH_ARGUMENTS, ROUTES, STRING_PARAMETERS, graph_parameters,
+    load_params_file, params_file,
 )
 
 REPO = Path(__file__).resolve().parent.parent
@@ -71,13 +72,13 @@ def _launch_nodes(arguments: dict[str, str]) -> dict[str, dict]:
 CASES = [
     ({}, GraphConfig()),
     ({"task": "coverage", "policy": "greedy", "motor_seed": "5", "max_views": "7",
-      "target_coverage": "85.0", "seed": "3", "object_name": "motor_5"},
+      "target_coverage": "90", "seed": "3", "object_name": "1234"},
      GraphConfig(task="coverage", policy="greedy", motor_seed=5, max_views=7,
-                 target_coverage=85.0, seed=3, object_name="motor_5")),
-    ({"task": "roi", "policy": "sl", "n_rois": "3", "roi_points": "50", "mesh": "/m/part.stl",
-      "target_size": "0.2"},
-     GraphConfig(task="roi", policy="sl", n_rois=3, roi_points=50, mesh="/m/part.stl",
-                 target_size=0.2)),
+                 target_coverage=90, seed=3, object_name="1234")),
+    ({"task": "roi", "policy": "sl", "n_rois": "3", "roi_points": "50",
+      "mesh": "/m/a: b.stl", "target_size": "1"},
+     GraphConfig(task="roi", policy="sl", n_rois=3, roi_points=50, mesh="/m/a: b.stl",
+                 target_size=1)),
     ({"task": "roi", "checkpoint": "/c/7.pt", "action_mode": "critic"},
      GraphConfig(task="roi", checkpoint="/c/7.pt", action_mode="critic")),
 ]
@@ -89,12 +90,30 @@ def test_launch_file_and_launcher_give_every_node_the_same_parameters(arguments,
     """``ros2 launch ... task:=roi`` used to give the planner no task and the scanner the
     coverage range; now both ways go through one function."""
     launched = _launch_nodes(arguments)
-    assert launched == config.parameters()
+    wanted = config.parameters()
+    assert _typed(launched) == _typed(wanted)  # values and types (rclpy refuses 90 for 90.0)
     task = arguments.get("task", "coverage")
     near = TaskConfig.from_flat(task).sensor.near
     assert all(launched[n]["near"] == near for n in ("scanner_node", "tracker_node",
                                                      "planner_node"))
     assert launched["planner_node"]["task"] == launched["tracker_node"]["task"] == task
+
+
+def _typed(params: dict) -> dict:
+    return {node: {k: (type(v).__name__, v) for k, v in values.items()}
+            for node, values in params.items()}
+
+
+def test_a_users_file_without_task_values_gets_them_from_the_task(tmp_path) -> None:
+    path = tmp_path / "cell.yaml"
+    path.write_text("scanner_node:\n  ros__parameters: {cloud_frame: camera}\n"
+                    "planner_node:\n  ros__parameters: {target_coverage: 85}\n")
+    params = graph_parameters("roi", path)
+    assert params["tracker_node"]["task"] == params["planner_node"]["task"] == "roi"
+    assert params["scanner_node"]["near"] == TaskConfig.from_flat("roi").sensor.near
+    assert params["inspector_node"]["initial_acquisition"] is False
+    assert params["planner_node"]["target_coverage"] == 85.0
+    assert isinstance(params["planner_node"]["target_coverage"], float)
 
 
 @pytest.mark.parametrize("task", ["coverage", "roi"])
@@ -129,6 +148,8 @@ def test_every_choice_reaches_nodes_that_declare_it() -> None:
     import rclpy
     from rclpy.context import Context
 
+    from rclpy.parameter import Parameter
+
     from viewplan_ros.nodes.inspector_node import InspectorNode
     from viewplan_ros.nodes.planner_node import PlannerNode
     from viewplan_ros.nodes.scanner_node import ScannerNode
@@ -142,7 +163,7 @@ def test_every_choice_reaches_nodes_that_declare_it() -> None:
         declared = {}
         for name, cls in classes.items():
             node = cls(context=context)
-            declared[name] = set(node.get_parameters_by_prefix(""))
+            declared[name] = node.get_parameters_by_prefix("")
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
@@ -151,7 +172,13 @@ def test_every_choice_reaches_nodes_that_declare_it() -> None:
             assert choice in declared[node], (choice, node)
     for task in ("coverage", "roi"):
         for node, values in load_params_file(params_file(task)).items():
-            assert set(values) <= declared[node], (task, node, set(values) - declared[node])
+            extra = set(values) - set(declared[node])
+            assert not extra, (task, node, extra)
+    floats = {n for node in declared.values() for n, p in node.items()
+              if p.type_ == Parameter.Type.DOUBLE}
+    strings = {n for node in declared.values() for n, p in node.items()
+               if p.type_ == Parameter.Type.STRING}
+    assert FLOAT_PARAMETERS == floats and STRING_PARAMETERS == strings
 
 
 def test_bad_parameter_files_are_refused_with_the_reason(tmp_path) -> None:

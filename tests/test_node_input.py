@@ -197,3 +197,43 @@ def test_planner_greedy_plans_from_a_visibility_cache(make_graph, sphere_path, t
     assert ok, message
     planner = next(n for n in graph.nodes if isinstance(n, PlannerNode))
     assert planner.policy.cache is not None  # every decision came from the cache
+
+
+def test_inspector_survives_an_uncalibrated_camera_info(make_graph, sphere_path) -> None:
+    """A driver's CameraInfo with K all zeros used to end the inspector at the first view."""
+    from sensor_msgs.msg import CameraInfo
+
+    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", **FAST_TRACKER},
+                       TrackerNode, PlannerNode, InspectorNode, ScannerNode)
+    bad = graph.publisher(CameraInfo, ifc.SCANNER_CAMERA_INFO, ifc.SENSOR_DATA)
+    bad.publish(CameraInfo(width=640, height=480))  # K = 0
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
+    assert ok, message
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)  # still serving
+    assert ok, message
+
+
+def test_initial_view_set_as_ros2_param_set_sends_it(make_graph) -> None:
+    """``ros2 param set`` delivers a double array as array.array, not a list."""
+    import array
+
+    graph = make_graph({}, InspectorNode)
+    inspector = graph.nodes[0]
+    value = array.array("d", [1.0, 0.5, 0.4])
+    result = inspector.set_parameters([Parameter("initial_view", Parameter.Type.DOUBLE_ARRAY,
+                                                 value)])[0]
+    assert result.successful, result.reason
+    assert list(inspector.get_parameter("initial_view").value) == [1.0, 0.5, 0.4]
+
+
+def test_unstamped_capture_requests_are_counted_when_superseded(make_graph, sphere_path
+                                                                ) -> None:
+    graph = make_graph({"mesh": sphere_path}, ScannerNode)
+    scanner = graph.nodes[0]
+    clouds = graph.subscribe(PointCloud2, ifc.SCANNER_POINTS, ifc.SENSOR_DATA)
+    request = graph.publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE, ifc.COMMANDS)
+    for i in range(30):  # as `ros2 topic pub --rate 50` with the shipped example: no stamp
+        request.publish(pose_stamped(view_pose(0.1 * i), Header(frame_id=ifc.WORLD_FRAME)))
+        time.sleep(0.01)
+    wait_until(lambda: len(clouds.items) + scanner.dropped_requests == 30, TIMEOUT,
+               "every unstamped request captured or counted as dropped")

@@ -126,6 +126,15 @@ def test_truncated_or_corrupt_cache_files_are_rebuilt_with_a_warning(motor, tmp_
     with pytest.warns(UserWarning, match="corrupt"):
         again = build_cache(motor, SENSOR, COVERAGE, spec, cache_dir=tmp_path)
     np.testing.assert_array_equal(again.bits, good.bits)
+    with np.load(path) as data:
+        parts = dict(data)
+    parts["meta"] = np.array("[1, 2]")  # readable, but not a cache's description
+    np.savez(path, **parts)
+    with pytest.warns(UserWarning, match="unreadable"):
+        build_cache(motor, SENSOR, COVERAGE, spec, cache_dir=tmp_path)
+    with pytest.raises(ValueError, match="noise-free"):
+        build_cache(motor, SensorModel(depth_noise_std=0.001), COVERAGE, spec,
+                    cache_dir=tmp_path)
 
 
 def test_an_interrupted_build_resumes_from_its_finished_chunks(motor, tmp_path) -> None:

@@ -41,7 +41,8 @@ def nonneg_float(text: str) -> float:
 
 def add_object_args(parser: argparse.ArgumentParser) -> None:
     group = parser.add_mutually_exclusive_group()
-    group.add_argument("--mesh", help="mesh file to inspect (STL, PLY, OBJ; default: bundled motor)")
+    group.add_argument("--mesh",
+                       help="mesh file to inspect (STL, PLY, OBJ; default: bundled motor)")
     group.add_argument("--motor-seed", type=int, help="inspect a freshly generated starter motor")
     parser.add_argument(
         "--target-size", type=positive_float, default=None,

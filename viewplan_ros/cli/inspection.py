@@ -73,7 +73,8 @@ def _finish(args: argparse.Namespace, summary: dict, name: str, points) -> int:
             print(f"{name}: inspection FAILED: {summary['error']}")
         verdict = "reached" if summary["target_reached"] else "NOT reached"
         print(f"{name}: {summary['num_views']} views, final coverage "
-              f"{summary['final_coverage']:.2f} % (target {summary['target_coverage']} % {verdict})")
+              f"{summary['final_coverage']:.2f} % (target {summary['target_coverage']} % "
+              f"{verdict})")
         if args.report_dir:
             print(f"report: {summary['report']['json']}, plot: {summary['report']['png']}")
     return 0 if not summary.get("error") else 1

@@ -9,6 +9,7 @@ that cluster).
 """
 from __future__ import annotations
 
+import functools
 import signal
 from typing import Any, Callable, Iterable, Iterator
 
@@ -28,12 +29,14 @@ def pool_map(init: Callable, work: Callable, args: tuple, items: Iterable[tuple[
     """``(key, work(item))`` for ``(key, item)`` pairs on ``workers`` local processes."""
     import multiprocessing as mp
 
-    items = list(items)
     context = mp.get_context("forkserver")
     with context.Pool(workers, initializer=_pool_init, initargs=(init, args)) as pool:
-        pending = [(key, pool.apply_async(work, (item,))) for key, item in items]
-        for key, result in pending:
-            yield key, result.get()
+        yield from pool.imap_unordered(functools.partial(_keyed, work), list(items))
+
+
+def _keyed(work: Callable, pair: tuple[Any, Any]) -> tuple[Any, Any]:
+    key, item = pair
+    return key, work(item)
 
 
 def ray_available() -> bool:

@@ -103,11 +103,6 @@ class TaskConfig:
             config = config.with_target(float(target_coverage))
         return config
 
-    @classmethod
-    def default_sensor(cls, task: str) -> SensorModel:
-        """The sensor (working range) a task uses unless told otherwise."""
-        return cls.from_flat(task).sensor
-
     @property
     def action_box(self) -> ParameterBox:
         return spherical_box(self.max_radius)

@@ -217,12 +217,15 @@ class _Reduced:
                    constraints=[LinearConstraint(link, -np.inf, 0.0),
                                 LinearConstraint(count, k, k)],
                    bounds=Bounds(np.zeros(n_cand + n_rows), np.ones(n_cand + n_rows)),
-                   options={"time_limit": float(left), "disp": False})
-        if res.x is not None and -res.fun >= self.need - 1e-6:
+                   options={"time_limit": float(left), "disp": False, "mip_rel_gap": 0.0})
+        if res.x is not None:
             chosen = np.flatnonzero(res.x[:n_cand] > 0.5)
-            return [int(self.candidates[i]) for i in chosen], True
+            covered = self.cover[chosen].any(axis=0)  # recount: never trust the solver's sum
+            if int(self.weights[covered].sum()) >= self.need:
+                return [int(self.candidates[i]) for i in chosen], True
         bound = getattr(res, "mip_dual_bound", None)
-        proven = res.status == 0 or (bound is not None and -bound < self.need - 1e-6)
+        # proof only from the proven bound itself (a relative gap could hide a short plan)
+        proven = bound is not None and np.isfinite(bound) and -bound < self.need - 1e-6
         return None, bool(proven)
 
 

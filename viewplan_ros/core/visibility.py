@@ -18,6 +18,8 @@ import hashlib
 import json
 import math
 import os
+import shutil
+import uuid
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -212,7 +214,7 @@ class VisibilityCache:
     def save(self, path: Path) -> None:
         """Atomically (a reader never sees half a file)."""
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
+        tmp = path.with_name(f"{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp.npz")
         meta = {"key": self.key, "format": FORMAT_VERSION, "seen_threshold": self.seen_threshold,
                 "build_seconds": self.build_seconds,
                 "bits_sha256": hashlib.sha256(self.bits.tobytes()).hexdigest()}
@@ -228,34 +230,25 @@ class VisibilityCache:
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
                 views, bits, gt = data["views"], data["bits"], data["gt_points"]
+            threshold = float(meta["seen_threshold"])
+            stored_key = str(meta["key"])
         except Exception as exc:  # noqa: BLE001 - any unreadable file is rebuilt
             raise ValueError(f"visibility cache {path} is unreadable: {exc}") from exc
-        if (key is not None and meta.get("key") != key) or meta.get("format") != FORMAT_VERSION:
+        if not (bits.dtype == np.uint8 and views.ndim == 2 and views.shape[1] == 5
+                and gt.ndim == 2 and gt.shape[1] == 3 and np.isfinite(threshold)):
+            raise ValueError(f"visibility cache {path} has a wrong layout")
+        if (key is not None and stored_key != key) or meta.get("format") != FORMAT_VERSION:
             raise ValueError(f"visibility cache {path} is of another object, sensor or "
                              f"candidate set")
         if hashlib.sha256(bits.tobytes()).hexdigest() != meta.get("bits_sha256"):
             raise ValueError(f"visibility cache {path} is corrupt (checksum)")
         if bits.shape != (len(views), math.ceil(len(gt) / 8)):
             raise ValueError(f"visibility cache {path} has inconsistent shapes")
-        return cls(meta["key"], views, bits, gt, float(meta["seen_threshold"]),
+        return cls(stored_key, views, bits, gt, threshold,
                    float(meta.get("build_seconds", 0.0)))
 
 
 # -- building ---------------------------------------------------------------------------------
-def scan_visibility(mesh: trimesh.Trimesh, sensor: SensorModel, truth: GroundTruth,
-                    views: np.ndarray) -> np.ndarray:
-    """Packed seen masks of ``views`` (one row each): full-resolution scans, the tracker's
-    seen rule. The reference every faster path must equal."""
-    from .scanner import Scanner
-
-    scanner = Scanner(mesh, sensor)
-    rows = []
-    for params in views:
-        points = scanner.scan(view_pose(params), images=False).points
-        rows.append(np.packbits(seen_mask(points, truth.points, truth.seen_threshold)))
-    return np.array(rows, dtype=np.uint8).reshape(len(views), -1)
-
-
 _WORKER: dict = {}
 
 
@@ -287,6 +280,10 @@ def build_cache(mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
     import time
 
     sensor = sensor or SensorModel()
+    if sensor.depth_noise_std > 0:
+        raise ValueError("a visibility cache is of the noise-free sensor: build it with "
+                         "depth_noise_std 0 (noisy scans would make the bits depend on the "
+                         "order chunks are scanned in)")
     coverage = coverage or CoverageConfig()
     spec = spec or CandidateSpec()
     key = cache_key(mesh, sensor, coverage, gt_seed, spec)
@@ -304,7 +301,8 @@ def build_cache(mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
     partial = path.with_suffix(".partial")
     partial.mkdir(parents=True, exist_ok=True)
     chunks = [(k, views[k:k + CHUNK]) for k in range(0, len(views), CHUNK)]
-    todo = [(k, v) for k, v in chunks if not _chunk_file(partial, k).exists()]
+    width = math.ceil(len(truth.points) / 8)
+    todo = [(k, v) for k, v in chunks if not _chunk_ok(partial, k, len(v), width)]
     done = len(views) - sum(len(v) for _, v in todo)
     if progress:
         progress(done, len(views))
@@ -319,8 +317,17 @@ def build_cache(mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
     cache.save(path)
     for k, _ in chunks:
         _chunk_file(partial, k).unlink(missing_ok=True)
-    partial.rmdir()
+    shutil.rmtree(partial, ignore_errors=True)  # another builder of the same cache may race
     return cache
+
+
+def _chunk_ok(folder: Path, start: int, rows: int, width: int) -> bool:
+    """A finished chunk of the expected shape (anything else is scanned again)."""
+    try:
+        data = np.load(_chunk_file(folder, start), allow_pickle=False)
+    except (OSError, ValueError):
+        return False
+    return data.dtype == np.uint8 and data.shape == (rows, width)
 
 
 def _chunk_file(folder: Path, start: int) -> Path:
@@ -328,7 +335,7 @@ def _chunk_file(folder: Path, start: int) -> Path:
 
 
 def _save_chunk(folder: Path, start: int, rows: np.ndarray) -> None:
-    tmp = folder / f"chunk_{start:06d}.tmp.npy"
+    tmp = folder / f"chunk_{start:06d}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp.npy"
     np.save(tmp, rows)
     os.replace(tmp, _chunk_file(folder, start))
 

@@ -144,7 +144,9 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                      "final_coverage": round(coverages[-1], 3), "actions": views,
                      "path_length_m": round(length, 4), "rois": len(env.episode.rois),
                      **first_view, **limit})
-        if limit and limit["optimum_views"] is not None:
+        if limit and limit["optimum_views"] is not None and info["is_success"]:
+            # over the optimum only where the target was reached: a failed episode's views
+            # are the budget, and failures are counted apart (success_rate_reachable)
             rows[-1]["views_over_optimum"] = info["views"] - limit["optimum_views"]
         if progress is not None:
             progress(k + 1, episodes)

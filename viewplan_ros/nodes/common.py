@@ -22,8 +22,6 @@ from rclpy.node import Node
 
 from ..core.sensor import MAX_DEPTH_NOISE_STD, MAX_FAR, MAX_HEIGHT, MAX_WIDTH, SensorModel
 
-#: The largest integer a parameter range can hold (int64).
-INT_MAX = 2**63 - 1
 #: Seeds: numpy accepts any non-negative integer; keep them in int32 for other tools.
 SEED_RANGE = (0, 2**31 - 1)
 
@@ -91,23 +89,20 @@ def _choice_check(name: str, choices: tuple[str, ...], then: Callable | None,
 def finite_vector(length: int, positive_last: bool = False) -> Callable[[Any], str | None]:
     """A check for a fixed-length list of finite numbers (e.g. a (φ, θ, r) view)."""
     def check(value: Any) -> str | None:
-        values = list(value) if isinstance(value, (list, tuple)) else None
-        if values is None or len(values) != length:
+        try:  # a list from -p, an array.array from `ros2 param set`
+            if isinstance(value, (str, bytes)):
+                raise TypeError
+            values = [float(v) for v in value]
+        except (TypeError, ValueError):
             return f"needs {length} numbers, got {value!r}"
-        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+        if len(values) != length:
+            return f"needs {length} numbers, got {values}"
+        if not all(math.isfinite(v) for v in values):
             return f"needs finite numbers, got {values}"
         if positive_last and not values[-1] > 0:
             return f"the last entry (a radius) must be > 0, got {values[-1]}"
         return None
     return check
-
-
-def declare(node: Node, name: str, default: Any, description: str) -> Any:
-    """Declare a free-form parameter with a description (``ros2 param describe``); numeric
-    parameters go through :class:`ParameterRules` with a range instead."""
-    return node.declare_parameter(
-        name, default, ParameterDescriptor(description=description)
-    ).value
 
 
 def declare_object_parameters(rules: ParameterRules) -> None:
@@ -118,7 +113,9 @@ def declare_object_parameters(rules: ParameterRules) -> None:
                   range=(0.0, 10.0))
 
 
-def _getter(node: Node, overrides: dict | None) -> Callable[[str], Any]:
+def getter(node: Node, overrides: dict | None) -> Callable[[str], Any]:
+    """``get(name)``: the value about to be set (``overrides``) or the current one, so a
+    change is checked before it is taken."""
     overrides = overrides or {}
     return lambda name: overrides[name] if name in overrides else node.get_parameter(name).value
 
@@ -130,7 +127,7 @@ def object_from_parameters(node: Node, overrides: dict | None = None):
     """
     from ..core.objects import load_object  # trimesh: only nodes that load objects pay for it
 
-    get = _getter(node, overrides)
+    get = getter(node, overrides)
     seed = int(get("motor_seed"))
     return load_object(get("mesh") or None, seed if seed >= 0 else None,
                        float(get("target_size")) or None)
@@ -161,7 +158,7 @@ def declare_sensor_parameters(rules: ParameterRules) -> None:
 def sensor_from_parameters(node: Node, overrides: dict | None = None) -> SensorModel:
     """The sensor model; raises ValueError on values the model refuses (e.g. near >= far,
     more pixels than sensor.MAX_PIXELS)."""
-    get = _getter(node, overrides)
+    get = getter(node, overrides)
     return SensorModel(int(get("width")), int(get("height")), float(get("fov_x_deg")),
                        float(get("fov_y_deg")), float(get("near")), float(get("far")),
                        depth_noise_std=float(get("depth_noise_std")))

@@ -78,9 +78,12 @@ def _ros_value(value) -> str:
         return "true" if value else "false"
     if isinstance(value, (list, tuple)):
         return "[" + ",".join(_ros_value(v) for v in value) + "]"
-    if isinstance(value, str):
-        return value if value else "''"
-    return repr(value)
+    if isinstance(value, str):  # quoted: '1234' or 'true' stay text for rclpy's YAML
+        return "'" + value.replace("'", "''") + "'"
+    text = repr(value)
+    if isinstance(value, float) and "e" in text and "." not in text:
+        text = text.replace("e", ".0e")  # YAML 1.1 reads 1e-05 as text, 1.0e-05 as a float
+    return text
 
 
 def graph_environment(base: dict | None = None) -> dict:

@@ -23,6 +23,17 @@ PARAMS_DIR = CONFIG_DIR / "graph"
 FASTDDS_PROFILE = CONFIG_DIR / "fastdds_large_clouds.xml"
 
 _OBJECT_NODES = ("scanner_node", "tracker_node", "planner_node")
+#: Declared types of the nodes' numeric parameters that a file or a launch argument may
+#: write as another number type (``90`` for 90.0): rclpy refuses a wrong type outright.
+#: A test checks this table against the nodes' own declarations.
+FLOAT_PARAMETERS = frozenset({
+    "target_size", "fov_x_deg", "fov_y_deg", "near", "far", "depth_noise_std",
+    "max_pose_distance", "roi_radius", "target_coverage", "max_radius", "tracker_timeout",
+    "step_timeout", "resend_interval"})
+#: Parameters that are text whatever they look like (a mesh called 1234.stl, an object 7).
+STRING_PARAMETERS = frozenset({
+    "mesh", "policy", "checkpoint", "action_mode", "task", "state", "object_name",
+    "cache_dir", "world_frame", "camera_frame", "cloud_frame", "sensor_qos"})
 #: Which nodes take each user choice (a choice a node does not declare never reaches it).
 ROUTES: dict[str, tuple[str, ...]] = {
     "mesh": _OBJECT_NODES,
@@ -107,15 +118,50 @@ def graph_parameters(task: str = "coverage", params_path: str | Path | None = No
     for name, value in chosen.items():
         for node in ROUTES[name]:
             params[node][name] = value
-    return params
+    _fill_task(params, task)
+    return {node: {name: coerce(name, value) for name, value in values.items()}
+            for node, values in params.items()}
+
+
+def _fill_task(params: dict[str, dict[str, Any]], task: str) -> None:
+    """What the task defines, where a (user's) file leaves it out: the task itself, the
+    working range, the radius, the fixed first view. The task argument always wins."""
+    from ..core.inspection import TaskConfig
+
+    core = TaskConfig.from_flat(task)
+    for node in ("tracker_node", "planner_node"):
+        params[node]["task"] = task
+    for node in ("scanner_node", "tracker_node", "planner_node"):
+        params[node].setdefault("near", core.sensor.near)
+        params[node].setdefault("far", core.sensor.far)
+    params["planner_node"].setdefault("max_radius", core.max_radius)
+    params["inspector_node"].setdefault("initial_acquisition", core.initial_view is not None)
+
+
+def coerce(name: str, value: Any) -> Any:
+    """``value`` as the type the parameter is declared with (ints for doubles, text for
+    strings); anything else as it is, for rclpy to judge."""
+    if name in FLOAT_PARAMETERS and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if name in STRING_PARAMETERS and not isinstance(value, str):
+        return str(value)
+    return value
 
 
 def launch_parameters(arguments: dict[str, str]) -> dict[str, dict[str, Any]]:
     """:func:`graph_parameters` from launch-argument strings ('' = not given)."""
-    values = {k: yaml.safe_load(v) for k, v in arguments.items() if v not in ("", None)}
-    for name in ("mesh", "checkpoint", "object_name", "policy", "action_mode", "cache_dir"):
-        if name in values:  # names stay strings even when they look like numbers
-            values[name] = str(arguments[name])
+    values = {}
+    for name, text in arguments.items():
+        if text in ("", None):
+            continue
+        if name in STRING_PARAMETERS or name == "params_file":
+            values[name] = str(text)  # never parsed: 'a: b.stl' or '1234' stay names
+        else:
+            try:
+                values[name] = coerce(name, yaml.safe_load(text))
+            except yaml.YAMLError as exc:
+                raise ValueError(f"launch argument {name}:={text!r} is not a value: {exc}"
+                                 ) from exc
     task = str(values.pop("task", "coverage"))
     path = values.pop("params_file", None)
     return graph_parameters(task, str(path) if path else None, **values)

@@ -27,7 +27,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ..core.poses import INITIAL_VIEW, CameraPose, spherical_pose
 from ..core.summary import InspectionSummary, ViewRecord
 from . import interfaces as ifc
-from .common import ParameterRules, StampWaiter, call_service, finite_vector, spin_node
+from .common import (
+    ParameterRules, StampWaiter, call_service, finite_vector, guarded, spin_node,
+)
 from .conversions import msg_to_pose, pose_stamped, stamp_key
 
 
@@ -80,8 +82,15 @@ class InspectorNode(Node):
     def _on_state(self, msg: PointCloud2) -> None:
         self.waiter.put("state", stamp_key(msg.header.stamp), True)
 
+    @guarded("camera_info")
     def _on_camera_info(self, msg: CameraInfo) -> None:
-        """The camera's own intrinsics draw the frusta (a real camera is not our default)."""
+        """The camera's own intrinsics draw the frusta (a real camera is not our default);
+        an uncalibrated one (no focal length, no size) is refused."""
+        k = list(msg.k)
+        if not (msg.width > 0 and msg.height > 0 and k[0] > 0 and k[4] > 0
+                and all(np.isfinite(k))):
+            raise ValueError(f"camera_info without a usable K or size: K={k}, "
+                             f"{msg.width} x {msg.height}")
         self._camera_info = msg
 
     # -- service --------------------------------------------------------------------------
@@ -131,6 +140,9 @@ class InspectorNode(Node):
         except InspectionFailed as exc:
             summary.error = str(exc)
             self.get_logger().error(f"inspection failed: {exc}")
+        except Exception as exc:  # noqa: BLE001 - bad replies end the inspection, not the node
+            summary.error = f"{type(exc).__name__}: {exc}"
+            self.get_logger().error(f"inspection failed: {summary.error}")
         return summary
 
     # -- steps ----------------------------------------------------------------------------
@@ -200,7 +212,10 @@ class InspectorNode(Node):
         if self._camera_info is None:
             self.get_logger().warning(f"no {ifc.SCANNER_CAMERA_INFO} received: frusta not drawn")
             return
-        self.frusta_pub.publish(frusta_markers(path, self._camera_info))
+        try:
+            self.frusta_pub.publish(frusta_markers(path, self._camera_info))
+        except ValueError as exc:
+            self.get_logger().warning(f"frusta not drawn: {exc}")
 
 
 def frusta_markers(path: Path, info: CameraInfo, depth: float = 0.08) -> MarkerArray:

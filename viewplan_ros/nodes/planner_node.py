@@ -30,7 +30,8 @@ from ..core.poses import spherical_box
 from . import interfaces as ifc
 from .common import (
     SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, StampWaiter, call_service,
-    declare_object_parameters, declare_sensor_parameters, guarded, object_from_parameters,
+    declare_object_parameters, declare_sensor_parameters, getter, guarded,
+    object_from_parameters,
     sensor_from_parameters, spin_node,
 )
 from .conversions import CloudFormatError, msg_to_fields, pose_stamped, stamp_key
@@ -50,7 +51,7 @@ class PlannerNode(Node):
 
     #: Parameters that (re)build the policy when they change.
     _REBUILD = {"policy", "checkpoint", "task", "action_mode", "mesh", "motor_seed",
-                "target_size", "seed", "cache_dir", *SENSOR_PARAMETERS}
+                "target_size", "seed", "cache_dir", "target_coverage", *SENSOR_PARAMETERS}
 
     def __init__(self, **kwargs) -> None:
         super().__init__("planner_node", **kwargs)  # kwargs: context=..., for in-process tests
@@ -108,7 +109,7 @@ class PlannerNode(Node):
 
     def _setup_policy(self, overrides: dict | None) -> None:
         """Build the configured policy through the registry; raises with the reason."""
-        get = lambda n: (overrides or {}).get(n, self.get_parameter(n).value)  # noqa: E731
+        get = getter(self, overrides)
         name = get("policy")
         entry = policy_entry(name)
         scanner = None
@@ -186,9 +187,10 @@ class PlannerNode(Node):
         if policy is None:
             raise PlanError(error or "no policy configured")
         report = self._tracker_report()
-        if report.get("inspection") != self._inspection:  # the tracker was reset: new inspection
-            policy.reset()
-            self._inspection = report.get("inspection")
+        with self._policy_lock:
+            if report.get("inspection") != self._inspection:  # tracker reset: new inspection
+                policy.reset()
+                self._inspection = report.get("inspection")
         if report.get("views", 0) < 1 and report.get("task") != "roi":
             raise PlanError("no tracker state yet: take the initial acquisition first")
         if report["coverage"] >= float(self.get_parameter("target_coverage").value) - 1e-9:
@@ -203,9 +205,11 @@ class PlannerNode(Node):
             raise PlanError(f"tracker state of capture {stamp} did not arrive within {timeout} s")
         columns = [state["x"], state["y"], state["z"]] + ([state["d"]] if "d" in state else [])
         rois = []
-        latest_rois = self.waiter.latest("rois")
-        if report.get("task") == "roi" and latest_rois is not None:
-            fields = latest_rois[1]
+        fields = (self.waiter.wait_for("rois", stamp, timeout) if report.get("task") == "roi"
+                  else None)  # the RoIs of this very state, not the previous inspection's
+        if report.get("task") == "roi" and fields is None:
+            raise PlanError(f"tracker RoIs of capture {stamp} did not arrive within {timeout} s")
+        if fields is not None:
             xyz = np.stack([fields["x"], fields["y"], fields["z"]], axis=1)
             labels = fields.get("roi", np.zeros(len(xyz)))
             rois = [xyz[labels == label] for label in np.unique(labels)]

@@ -122,7 +122,9 @@ class ScannerNode(Node):
             return
         with self._request_cond:
             old = self._request
-            if old is not None and stamp_key(old.header.stamp) != stamp_key(msg.header.stamp):
+            twin = stamp_key(msg.header.stamp) != (0, 0) and (
+                old is not None and stamp_key(old.header.stamp) == stamp_key(msg.header.stamp))
+            if old is not None and not twin:  # unstamped requests are never twins
                 self.dropped_requests += 1
                 self.get_logger().warning(
                     f"capture request {stamp_key(old.header.stamp)} dropped: superseded by "

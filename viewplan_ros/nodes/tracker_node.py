@@ -20,7 +20,7 @@ from ..core.sensor import MAX_PIXELS
 from . import interfaces as ifc
 from .common import (
     SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, declare_object_parameters,
-    declare_sensor_parameters, guarded, object_from_parameters, sensor_from_parameters,
+    declare_sensor_parameters, getter, guarded, object_from_parameters, sensor_from_parameters,
     spin_node, trigger_json,
 )
 from .conversions import (
@@ -94,7 +94,7 @@ class TrackerNode(Node):
 
     # -- set-up ---------------------------------------------------------------------------
     def _task_config(self, overrides: dict | None = None) -> TaskConfig:
-        get = lambda n: (overrides or {}).get(n, self.get_parameter(n).value)  # noqa: E731
+        get = getter(self, overrides)
         return TaskConfig.from_flat(
             get("task"), state=get("state"), state_points=get("state_points"),
             gt_points=get("gt_points"), n_rois=get("n_rois"), roi_points=get("roi_points"),
@@ -103,7 +103,7 @@ class TrackerNode(Node):
     def _build_episode(self, overrides: dict | None = None) -> None:
         config = self._task_config(overrides)
         mesh, name = object_from_parameters(self, overrides)
-        seed = int((overrides or {}).get("seed", self.get_parameter("seed").value))
+        seed = int(getter(self, overrides)("seed"))
         episode = InspectionEpisode.from_mesh(mesh, config, seed=seed)
         with self._lock:
             self.episode, self.object_name = episode, name
