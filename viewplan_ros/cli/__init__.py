@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import bench, cache, inspection, objects, rl, sl
+from . import bench, cache, inspection, nbv, objects, rl, sl
 
 #: The dispatch table: every group adds its subcommands (``register``) and the function
 #: each one runs (``args.func``).
-GROUPS = (inspection, objects, bench, cache, rl, sl)
+GROUPS = (inspection, objects, bench, cache, rl, sl, nbv)
 
 
 def build_parser() -> argparse.ArgumentParser:

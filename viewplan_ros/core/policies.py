@@ -250,6 +250,12 @@ def _sl(options: PolicyOptions) -> Policy:
     return SLPolicy(options.checkpoint or DEFAULT_SL_CHECKPOINT, options.target_coverage)
 
 
+def _nbv(options: PolicyOptions) -> Policy:
+    from ..learning.nbv import DEFAULT_NBV_CHECKPOINT, NBVPolicy  # torch: only when asked
+
+    return NBVPolicy(options.checkpoint or DEFAULT_NBV_CHECKPOINT)
+
+
 def _greedy(options: PolicyOptions) -> Policy:
     if options.scanner is None:
         raise ValueError("greedy policy needs a scanner over the object's mesh")
@@ -263,6 +269,8 @@ POLICIES: dict[str, PolicyEntry] = {
     "sl": PolicyEntry(_sl, "supervised pose regression, one view per RoI",
                       needs_checkpoint=True, tasks=("roi",)),
     "heuristic": PolicyEntry(lambda o: HeuristicPolicy(), "mesh-free: faces the unseen points"),
+    "nbv": PolicyEntry(_nbv, "view-gain network over candidate views (DAgger on the cache "
+                       "oracle)", needs_checkpoint=True, tasks=("coverage",)),
     "greedy": PolicyEntry(_greedy, "simulation reference: knows the mesh", needs_scanner=True),
     "random": PolicyEntry(lambda o: RandomPolicy(o.seed), "uniform actions (paper benchmark)"),
 }

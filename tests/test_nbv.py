@@ -1,0 +1,228 @@
+"""nbv view-gain policy: slot geometry from the state, labels, a tiny DAgger run, the shipped
+checkpoint through the registry, broken checkpoints, and ``viewplan evaluate --policy nbv``."""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from viewplan_ros.core.coverage import CoverageConfig, GroundTruth
+from viewplan_ros.core.policies import PlanningRequest, PolicyOptions, make_policy
+from viewplan_ros.core.poses import five_parameter_pose
+from viewplan_ros.core.sensor import SensorModel
+from viewplan_ros.core.visibility import VisibilityCache
+from viewplan_ros.learning import nbv
+from viewplan_ros.learning.policy_io import CheckpointError
+from viewplan_ros.learning.training import ConfigError, RunFolderError
+
+REPO = Path(__file__).resolve().parent.parent
+SENSOR = SensorModel()
+
+
+def test_slot_views_from_the_state_are_the_candidate_layout_of_the_object() -> None:
+    spec = nbv.coverage_candidates()
+    box = trimesh.creation.box(extents=(0.2, 0.1, 0.06))
+    # the box's corners are its vertices: the state-derived slots are the cache's candidates
+    np.testing.assert_array_equal(nbv.slot_views(box.vertices, SENSOR, spec),
+                                  spec.views(box.vertices, SENSOR))
+    # a dense state on a sphere of radius 0.08: r = 0.08 + near + f (far - near), every slot
+    xyz = trimesh.creation.icosphere(subdivisions=5, radius=0.08).vertices
+    views = nbv.slot_views(xyz, SENSOR, spec)
+    assert views.shape == (512, 5) and np.all(views[:, 3:] == 0.0)
+    expected = np.tile([0.08 + 0.30 + f * 0.20 for f in spec.range_fractions], 128)
+    np.testing.assert_allclose(views[:, 2], expected, atol=2e-3)
+    # slot j = direction j // 4, fraction j % 4, in the cache's order
+    np.testing.assert_allclose(views[::4, :2], spec.views(box.vertices, SENSOR)[::4, :2])
+
+
+def test_hidden_point_removal_keeps_the_near_side_of_a_sphere() -> None:
+    xyz = trimesh.creation.icosphere(subdivisions=3, radius=0.08).vertices
+    camera = np.array([0.0, 0.0, 0.4])
+    visible = nbv.hidden_point_removal(xyz, camera, gamma=1.5)
+    # exactly visible: the cap inside the tangent cone, p . c / |c| > rho^2 / |c|
+    cap = xyz @ camera / 0.4 > 0.08 ** 2 / 0.4
+    assert not np.any(visible & (xyz[:, 2] < 0))          # never the far side
+    assert np.mean(visible[cap]) > 0.9                    # the cap, nearly all of it
+    assert np.mean(visible[~cap]) < 0.1
+
+
+def _cache(masks: np.ndarray) -> VisibilityCache:
+    masks = np.asarray(masks, dtype=bool)
+    gt = np.zeros((masks.shape[1], 3))
+    return VisibilityCache("k", np.zeros((len(masks), 5)), np.packbits(masks, axis=1), gt, 1e-3)
+
+
+def test_labels_are_the_gains_on_the_unseen_points_over_the_best() -> None:
+    masks = np.zeros((3, 16), dtype=bool)
+    masks[0, 0:8] = masks[1, 4:12] = masks[2, 12:16] = True
+    cache = _cache(masks)
+    seen = np.zeros(16, dtype=bool)
+    seen[0:6] = True  # unseen gains: 2, 6, 4
+    np.testing.assert_allclose(nbv.gain_targets(cache, seen), [2 / 6, 1.0, 4 / 6])
+    assert nbv.gain_targets(cache, np.ones(16, dtype=bool)).tolist() == [0.0, 0.0, 0.0]
+
+
+def test_slot_geometry_features_of_a_sphere() -> None:
+    xyz = trimesh.creation.icosphere(subdivisions=3, radius=0.08).vertices
+    spec = nbv.coverage_candidates()
+    geometry = nbv.SlotGeometry.of_state(xyz, SENSOR, spec)
+    np.testing.assert_array_equal(geometry.views, nbv.slot_views(xyz, SENSOR, spec))
+    f = geometry.features.astype(np.float64) / 255.0
+    assert f.shape == (512, len(xyz), len(nbv.PAIR_FEATURES))
+    assert np.all(f[~geometry.in_range] == 0.0)  # nothing outside the frustum and range
+    top = int(np.argmin(geometry.views[:, 1]))  # the slot nearest straight above
+    camera = five_parameter_pose(*geometry.views[top]).position
+    hpr, front = f[top, :, 0] > 0.5, f[top, :, 2] > 0.5
+    for visible in (hpr, front):  # both occlusion tests keep the near side only
+        assert visible.sum() > 0.3 * len(xyz) and np.all(xyz[visible, 2] > -0.005)
+    # incidence: |cos| between the ray and the radial normal, known exactly on a sphere
+    rays = xyz - camera
+    exact = np.abs(np.sum(rays / np.linalg.norm(rays, axis=1, keepdims=True) * xyz, axis=1)) / 0.08
+    ok = geometry.in_range[top]
+    error = np.abs(f[top, ok, 4] - exact[ok])
+    assert error.max() < 0.05 and error.mean() < 0.01
+    dist = np.linalg.norm(rays, axis=1)[ok]
+    np.testing.assert_allclose(f[top, ok, 5], (dist - 0.30) / 0.20, atol=0.005)
+    # openness: the share of slots whose hidden point removal keeps the point, same for all
+    assert np.ptp(f[:, :, 7].max(axis=0)) < 0.15
+
+
+TINY = {"motors": {"train": 1}, "parts": {"train": 1}, "state_points": 128,
+        "candidates": {"directions": 16},
+        "labels": {"sensor_scale": 0.2, "gt_points": 1024},
+        "geometry": {"zbuffer_width": 48},
+        "net": {"head": [32, 16], "visibility": [16, 8]},
+        "dagger": {"rounds": 1, "episodes_per_object": 6, "subsets": 2, "random_action": 0.3},
+        "train": {"epochs": 20, "subsets_per_batch": 1, "learning_rate": 0.003}}
+
+
+def _tiny(run: Path) -> dict:
+    """TINY with its label caches in the run folder (not the user's cache folder)."""
+    cfg = json.loads(json.dumps(TINY))
+    cfg["labels"]["cache_dir"] = str(run / "cache")
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    """One DAgger round, then --resume to a second (the config may add rounds)."""
+    run = tmp_path_factory.mktemp("nbv_run")
+    cfg = _tiny(run)
+    nbv.train_nbv(cfg, run, progress=False)
+    with pytest.raises(RunFolderError, match="--resume"):
+        nbv.train_nbv(cfg, run, progress=False)
+    more = json.loads(json.dumps(cfg))
+    more["dagger"]["rounds"] = 2
+    nbv.train_nbv(more, run, resume=True, progress=False)
+    return run
+
+
+def test_tiny_dagger_run_learns_and_beats_random_slots_on_its_states(tiny_run: Path) -> None:
+    facts = json.loads((tiny_run / "training.json").read_text())
+    assert [h["round"] for h in facts["history"]] == [0, 1]
+    assert facts["history"][1]["samples"] > facts["history"][0]["samples"]  # aggregated
+    losses = [row["epoch_losses"] for row in facts["history"]]
+    assert all(loss[-1] < 0.9 * loss[0] for loss in losses)  # every round improves its fit
+    assert losses[-1][-1] < 0.5 * losses[0][0]
+    net, meta = nbv.load_nbv(tiny_run / "policy.pt")
+    assert meta["state_points"] == 128 and meta["training"]["states"] == facts["states"]
+    agg = nbv.Aggregate.load(tiny_run / "dagger" / "dataset.npz", 128)
+    objects = _label_objects(tiny_run)
+    chosen, random_choice = [], []
+    with torch.no_grad():
+        for s, seen, label in agg.samples:
+            subset = agg.subsets[s]
+            state = nbv.subset_state(objects[subset.obj], subset, None, seen)
+            scores = net(torch.from_numpy(state)[None],
+                         net.visibility(*subset.geometry.tensors())[None])[0]
+            chosen.append(float(label[int(scores.argmax())]))
+            random_choice.append(float(np.mean(label)))  # a slot drawn at random, expected
+    assert np.mean(chosen) > 0.8 and np.mean(chosen) > np.mean(random_choice) + 0.3
+
+
+def _label_objects(run: Path) -> list:
+    """The tiny run's training objects with their caches (read back from the run)."""
+    from viewplan_ros.learning.training import object_list
+
+    cfg = nbv.full_config(_tiny(run))
+    sensor, coverage, candidates = nbv.label_setup(cfg)
+    return [nbv.label_object(spec, sensor, coverage, candidates, cfg["labels"]["cache_dir"])
+            for spec in object_list(cfg, "train")]
+
+
+def _request(xyz: np.ndarray, seen: np.ndarray) -> PlanningRequest:
+    return PlanningRequest(state=np.column_stack([xyz, np.where(seen, 1.0, -1.0)]))
+
+
+def test_shipped_checkpoint_plans_valid_distinct_views_through_the_registry(sphere) -> None:
+    policy = make_policy("nbv", PolicyOptions())
+    assert policy.label == "nbv"
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
+    xyz = truth.points[np.random.default_rng(0).choice(len(truth), 512, replace=False)]
+    request = _request(xyz, xyz[:, 2] > 0.02)  # the top seen: look at the rest
+    first = policy.plan(request)
+    assert len(first) == 1
+    pose = first[0]
+    r = float(np.linalg.norm(pose.position))
+    assert 0.08 + SENSOR.near - 1e-6 <= r <= 0.08 + SENSOR.far + 1e-6
+    np.testing.assert_allclose(pose.optical_axis, -pose.position / r, atol=1e-9)  # look-at
+    assert pose.position[2] < 0.06  # not from straight above, where everything is seen
+    second = policy.plan(request)[0]
+    assert not np.allclose(second.position, pose.position)  # a proposed slot is not repeated
+    policy.reset()
+    np.testing.assert_allclose(policy.plan(request)[0].position, pose.position)
+    views = nbv.slot_views(xyz, SENSOR, nbv.coverage_candidates())
+    assert any(np.allclose(five_parameter_pose(*v).position, pose.position) for v in views)
+    with pytest.raises(ValueError, match="V2"):
+        policy.plan(PlanningRequest(state=xyz))
+
+
+def test_broken_checkpoints_are_checkpoint_errors(tmp_path: Path) -> None:
+    shipped = nbv.DEFAULT_NBV_CHECKPOINT
+    with pytest.raises(CheckpointError, match="not found"):
+        nbv.load_nbv(tmp_path / "policy.pt")
+    cases = {
+        "garbage weights": lambda d: (d / "policy.pt").write_bytes(b"not a torch file"),
+        "broken yaml": lambda d: (d / "policy.yaml").write_text("kind: [nbv\n"),
+        "wrong kind": lambda d: (d / "policy.yaml").write_text("kind: sac\n"),
+        "missing net": lambda d: (d / "policy.yaml").write_text("kind: nbv\n"),
+        "other sizes": lambda d: (d / "policy.yaml").write_text(
+            (d / "policy.yaml").read_text().replace("visibility:\n  - ", "visibility:\n  - 1")),
+    }
+    for name, damage in cases.items():
+        folder = tmp_path / name.replace(" ", "_")
+        folder.mkdir()
+        shutil.copy(shipped, folder / "policy.pt")
+        shutil.copy(shipped.with_suffix(".yaml"), folder / "policy.yaml")
+        damage(folder)
+        with pytest.raises(CheckpointError):
+            nbv.load_nbv(folder / "policy.pt")
+        with pytest.raises(CheckpointError):
+            make_policy("nbv", PolicyOptions(checkpoint=str(folder / "policy.pt")))
+
+
+def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("dagger: {rounds: 2, betas: [1.0]}\n")
+    with pytest.raises(ConfigError, match="dagger.betas.*dagger.beta"):
+        nbv.load_nbv_config(bad)
+    assert nbv.load_nbv_config("nbv_coverage.yaml")["net"]["encoder"] == "pointnet"
+
+
+def test_viewplan_evaluate_serves_nbv() -> None:
+    out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", "evaluate", "--policy",
+                          "nbv", "--motors", "1", "--episodes", "1", "--json"], cwd=REPO,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)["results"][0]
+    assert result["policy"] == "nbv" and result["episodes"] == 1
+    assert 1 < result["rows"][0]["views"] <= 10
+    assert math.isfinite(result["mean_final_coverage"])

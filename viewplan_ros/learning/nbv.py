@@ -1,0 +1,970 @@
+"""View-gain policy ``nbv`` (PC-NBV, adapted): a point-cloud network scores every candidate.
+
+The network takes the V2 state and predicts, for each of the coverage task's 512 candidate
+slots (``CandidateSpec``: 128 Fibonacci directions x 4 range fractions, the radius adapted to
+the object's extent in that direction), the gain of that view relative to the best one; the
+policy takes the best slot it has not proposed yet in this inspection (ties: lowest index).
+
+Mesh-free at plan time: a slot's pose comes from the state alone (the state's points stand
+in for the mesh vertices in ``CandidateSpec.views``), and so does everything the network
+sees. How the gain is predicted, and why:
+
+- A slot's gain is the number of unseen points it sees. With the true seen masks of the 512
+  state points (from the cache), greedy over the slots needs 3.83 views on the validation
+  objects, the cache oracle 3.81: everything lost is lost in *which state points a slot
+  sees*. Greedy on a geometric estimate of that (hidden point removal on the state cloud,
+  weighted by incidence) needs 4.1-4.3; a network over global features that predicts the
+  512 gains directly did no better than that estimate, from a few thousand states.
+- So the network predicts visibility per (slot, state point) pair from local geometry that
+  generalises across objects: in the frustum and range or not, hidden point removal
+  (Katz et al. 2007) at two exponents, a surfel z-buffer of the state cloud and the point's
+  depth behind it, incidence on the point's PCA normal, where in the range and the image it
+  lies, and how many slots see it at all (cavities). That is a small MLP over every pair,
+  supervised densely by the cache's seen masks (262,144 labels per state subset, whatever
+  is seen). Gains = visibility x unseen, summed per slot.
+- A per-slot head on top (the state's PointNet/PCN feature from ``build_encoder`` plus the
+  unseen summary, the slot's direction and fraction) corrects the relative gains; its last
+  layer starts at zero. The gain loss (MSE on relative gains + listwise KL) trains both.
+
+Labels come from each training object's visibility cache, on the states the learner itself
+visits: DAgger rounds roll out a mixture of oracle and network (the oracle acts with
+probability beta, which decays), label every visited state with ``cache.gains`` (relative
+to the best), aggregate and retrain. Rollouts run on the cache bits alone (a view taken =
+its cached seen mask), so a state costs milliseconds instead of scans; the learner's slot is
+the cache's candidate of the same direction and fraction (radius from the mesh instead of
+the state: a few mm apart).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+from torch import nn
+from tqdm import tqdm
+
+from ..core.coverage import CoverageConfig, seen_mask
+from ..core.encodings import exact_count_indices
+from ..core.inspection import COVERAGE_MAX_RADIUS, INITIAL_VIEW
+from ..core.policies import PlanningRequest, Policy
+from ..core.poses import CameraPose, fibonacci_sphere, five_parameter_pose, spherical_pose
+from ..core.sensor import SensorModel
+from ..core.visibility import CandidateSpec, VisibilityCache, build_cache
+from .encoders import build_encoder, count_parameters, shared_mlp
+from .extractors import summarise_unseen
+from .policy_io import CHECKPOINT_DIR, CheckpointError
+
+DEFAULT_NBV_CHECKPOINT = CHECKPOINT_DIR / "nbv_coverage" / "policy.pt"
+
+#: Per (slot, state point) inputs of the visibility MLP, in this order (uint8 / 255).
+PAIR_FEATURES = ("hpr_low", "hpr_high", "zbuffer_front", "zbuffer_depth", "incidence",
+                 "range_position", "image_edge", "openness")
+
+#: Every key an nbv config may hold, per section (None: a plain top-level value).
+NBV_SCHEMA: dict[str, frozenset[str] | None] = {
+    "seed": None, "torch_threads": None, "state_points": None, "meshes": None,
+    "candidates": frozenset({"directions", "range_fractions"}),
+    "motors": frozenset({"set_seed", "train", "val", "test"}),
+    "parts": frozenset({"set_seed", "train", "val", "test"}),
+    "augment": frozenset({"max_tilt_deg", "scale_range", "resting_poses", "copies"}),
+    "labels": frozenset({"sensor_scale", "gt_points", "cache_dir", "target_coverage",
+                         "max_views"}),
+    "geometry": frozenset({"gammas", "zbuffer_width", "surfel_radius", "depth_tolerance"}),
+    "net": frozenset({"encoder", "sizes", "head", "visibility", "residual", "xyz_scale"}),
+    "dagger": frozenset({"rounds", "beta", "episodes_per_object", "subsets", "val_subsets",
+                         "random_action"}),
+    "train": frozenset({"epochs", "subsets_per_batch", "states_per_subset", "learning_rate",
+                        "weight_decay", "visibility_weight", "mse_weight", "listwise_weight",
+                        "temperature"}),
+}
+DEFAULTS: dict = {
+    "seed": 0, "torch_threads": 2, "state_points": 512, "meshes": [],
+    "candidates": {"directions": 128, "range_fractions": [0.1, 0.35, 0.6, 0.85]},
+    "labels": {"sensor_scale": 1.0, "gt_points": 8192, "cache_dir": "", "target_coverage": 90.0,
+               "max_views": 10},
+    "geometry": {"gammas": [1.5, 3.0], "zbuffer_width": 128, "surfel_radius": 0.7,
+                 "depth_tolerance": 1.5},
+    "net": {"encoder": "pointnet", "sizes": "cpu", "head": [64, 32], "visibility": [32, 16],
+            "residual": True, "xyz_scale": 10.0},
+    "dagger": {"rounds": 4, "beta": [1.0, 0.5, 0.25, 0.0], "episodes_per_object": 4,
+               "subsets": 2, "val_subsets": 3, "random_action": 0.1},
+    "train": {"epochs": 8, "subsets_per_batch": 4, "states_per_subset": 8,
+              "learning_rate": 1e-3, "weight_decay": 1e-4, "visibility_weight": 1.0,
+              "mse_weight": 1.0, "listwise_weight": 1.0, "temperature": 0.1},
+}
+#: What a run writes into its folder: what ``overwrite`` removes and what makes a fresh run
+#: refuse the folder. The label caches (content-hashed, in the cache folder) are kept.
+NBV_RUN_OUTPUTS = ("config.yaml", "policy.pt", "policy.yaml", "training.json",
+                   "validation.csv", "dagger")
+
+
+# ---------------------------------------------------------------- geometry from the state
+
+
+def coverage_candidates(max_radius: float = COVERAGE_MAX_RADIUS) -> CandidateSpec:
+    """The coverage task's candidate layout: the network's output slots."""
+    return CandidateSpec.for_task("coverage", max_radius)
+
+
+def slot_views(state_xyz: np.ndarray, sensor: SensorModel, spec: CandidateSpec) -> np.ndarray:
+    """(N, 5) view parameters of every slot for *this* object, from the state alone: the
+    state's points (object-centred) stand in for the mesh vertices, so the planner needs
+    no mesh. Same layout (direction, fraction order) as every object's cache."""
+    return spec.views(np.asarray(state_xyz, dtype=np.float64), sensor)
+
+
+def hidden_point_removal(points: np.ndarray, camera: np.ndarray, gamma: float) -> np.ndarray:
+    """Bool mask of ``points`` visible from ``camera`` by Katz et al.'s operator: spherical
+    flip about the camera (radius 10^gamma x the farthest point), convex hull with the
+    camera; hull vertices are visible. Works on sparse clouds without normals or a mesh."""
+    points = np.asarray(points, dtype=np.float64)
+    if len(points) < 4:
+        return np.ones(len(points), dtype=bool)
+    rel = points - camera
+    norm = np.maximum(np.linalg.norm(rel, axis=1), 1e-12)
+    radius = float(norm.max()) * 10.0 ** gamma
+    flipped = rel * (1.0 + 2.0 * (radius - norm) / norm)[:, None]
+    try:
+        hull = ConvexHull(np.vstack([flipped, np.zeros((1, 3))]))
+    except (QhullError, ValueError):  # degenerate (e.g. collinear) input: occlusion unknown
+        return np.ones(len(points), dtype=bool)
+    visible = np.zeros(len(points), dtype=bool)
+    vertices = hull.vertices
+    visible[vertices[vertices < len(points)]] = True
+    return visible
+
+
+def state_normals(state_xyz: np.ndarray, neighbours: int = 12) -> tuple[np.ndarray, float]:
+    """(m, 3) unit normals (sign unknown) of the state cloud, the smallest principal axis of
+    each point's ``neighbours`` nearest points, and the mean distance to the 4 nearest (the
+    surfel radius unit of the z-buffer)."""
+    xyz = np.asarray(state_xyz, dtype=np.float64)
+    k = min(neighbours, len(xyz))
+    if k < 5:
+        return np.tile([0.0, 0.0, 1.0], (len(xyz), 1)), 1e-3
+    dist, near = cKDTree(xyz).query(xyz, k)
+    local = xyz[near] - xyz[near].mean(axis=1, keepdims=True)
+    _, vectors = np.linalg.eigh(np.einsum("mki,mkj->mij", local, local))
+    return vectors[:, :, 0], max(float(np.mean(dist[:, 1:5])), 1e-6)
+
+
+def _zbuffer(cam: np.ndarray, candidates: np.ndarray, width: int, height: int, fx: float,
+             fy: float, radius: float) -> np.ndarray:
+    """Depth per pixel of the state points ``candidates`` splatted as discs of ``radius``
+    (camera frame, inf where nothing): nearer discs win."""
+    rmax = 8
+    z = cam[candidates, 2]
+    u = fx * cam[candidates, 0] / z + width / 2.0
+    v = fy * cam[candidates, 1] / z + height / 2.0
+    order = np.argsort(-z)  # far first: nearer discs overwrite them
+    z, u, v = z[order], u[order], v[order]
+    rpx = np.clip(radius * fx / z, 0.5, rmax)
+    grid = np.arange(-math.ceil(rpx.max()), math.ceil(rpx.max()) + 1)
+    du, dv = (a.ravel() for a in np.meshgrid(grid, grid))
+    pu = np.floor(u).astype(np.int64)[:, None] + du[None]
+    pv = np.floor(v).astype(np.int64)[:, None] + dv[None]
+    keep = ((np.hypot(du, dv)[None] <= rpx[:, None]) & (pu >= 0) & (pu < width) & (pv >= 0)
+            & (pv < height))
+    buffer = np.full(width * height, np.inf)
+    buffer[(pv * width + pu)[keep]] = np.broadcast_to(z[:, None], keep.shape)[keep]
+    return buffer
+
+
+@dataclass
+class SlotGeometry:
+    """What the network sees of every slot of one state's points (computed once per
+    inspection: the state points stay the same): the slots' views, which points lie in each
+    view's frustum and working range, and the PAIR_FEATURES of every such pair (uint8)."""
+
+    views: np.ndarray       # (N, 5)
+    in_range: np.ndarray    # (N, m) bool
+    features: np.ndarray    # (N, m, F) uint8, value x 255
+
+    @classmethod
+    def of_state(cls, state_xyz: np.ndarray, sensor: SensorModel, spec: CandidateSpec,
+                 gammas: tuple[float, float] = (1.5, 3.0), zbuffer_width: int = 128,
+                 surfel_radius: float = 0.7, depth_tolerance: float = 1.5) -> "SlotGeometry":
+        """The geometry of ``state_xyz`` (object-centred) seen from every slot (~2 s for 512
+        slots x 512 points). ``surfel_radius`` and ``depth_tolerance`` are in units of the
+        state's mean neighbour distance."""
+        xyz = np.asarray(state_xyz, dtype=np.float64)
+        views = slot_views(xyz, sensor, spec)
+        normals, spacing = state_normals(xyz)
+        tan_x = math.tan(math.radians(sensor.fov_x_deg) / 2.0)
+        tan_y = math.tan(math.radians(sensor.fov_y_deg) / 2.0)
+        width = int(zbuffer_width)
+        height = max(1, int(round(width * sensor.height / sensor.width)))
+        fx, fy = (width / 2.0) / tan_x, (height / 2.0) / tan_y
+        n, m = len(views), len(xyz)
+        in_range = np.zeros((n, m), dtype=bool)
+        feats = np.zeros((n, m, len(PAIR_FEATURES)), dtype=np.float32)
+        for j, params in enumerate(views):
+            pose = five_parameter_pose(*(float(v) for v in params))
+            cam = (xyz - pose.position) @ pose.rotation
+            z = cam[:, 2]
+            lateral = (z > 1e-9) & (np.abs(cam[:, 0]) <= tan_x * z) & (
+                np.abs(cam[:, 1]) <= tan_y * z)
+            dist = np.linalg.norm(cam, axis=1)
+            ok = lateral & (dist >= sensor.near) & (dist <= sensor.far)
+            in_range[j] = ok
+            if not ok.any():
+                continue
+            inside = np.flatnonzero(lateral)
+            for g, gamma in enumerate(gammas[:2]):
+                feats[j, inside, g] = hidden_point_removal(xyz[inside], pose.position, gamma)
+            buffer = _zbuffer(cam, inside, width, height, fx, fy, surfel_radius * spacing)
+            pu = np.clip(np.floor(fx * cam[ok, 0] / z[ok] + width / 2.0), 0, width - 1)
+            pv = np.clip(np.floor(fy * cam[ok, 1] / z[ok] + height / 2.0), 0, height - 1)
+            behind = (z[ok] - buffer[(pv * width + pu).astype(np.int64)]) / spacing
+            feats[j, ok, 2] = behind <= depth_tolerance
+            feats[j, ok, 3] = np.clip(behind, 0.0, 4.0) / 4.0
+            rays = (xyz[ok] - pose.position) / dist[ok, None]
+            feats[j, ok, 4] = np.abs(np.sum(rays * normals[ok], axis=1))
+            feats[j, ok, 5] = (dist[ok] - sensor.near) / (sensor.far - sensor.near)
+            feats[j, ok, 6] = np.maximum(np.abs(cam[ok, 0]) / (tan_x * z[ok]),
+                                         np.abs(cam[ok, 1]) / (tan_y * z[ok]))
+        feats[:, :, 7] = np.mean(feats[:, :, 0] * in_range, axis=0)[None, :]
+        feats *= in_range[:, :, None]
+        return cls(views, in_range,
+                   np.round(255.0 * np.clip(feats, 0.0, 1.0)).astype(np.uint8))
+
+    def tensors(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(features (N, m, F) float32 in [0, 1], in_range (N, m) bool) for the network."""
+        return (torch.from_numpy(self.features).float() / 255.0,
+                torch.from_numpy(self.in_range))
+
+    def estimate(self) -> np.ndarray:
+        """(N, m) the geometric estimate without learning: hidden point removal (low gamma)
+        x sqrt(incidence), the ablation the network is compared with."""
+        f = self.features.astype(np.float32) / 255.0
+        return f[:, :, 0] * np.sqrt(f[:, :, 4])
+
+
+def gain_targets(cache: VisibilityCache, seen: np.ndarray) -> np.ndarray:
+    """The label of a state: every candidate's gain on the still unseen ground truth
+    (``cache.gains``), divided by the best gain (all zeros when nothing is left to gain).
+    Relative to the best, so late states with small gains weigh as much as early ones."""
+    gains = cache.gains(~np.asarray(seen, dtype=bool)).astype(np.float64)
+    best = float(gains.max()) if len(gains) else 0.0
+    return (gains / best if best > 0 else np.zeros_like(gains)).astype(np.float32)
+
+
+# ---------------------------------------------------------------- the network
+
+
+def slot_static_features(spec: CandidateSpec) -> np.ndarray:
+    """(N, 3 + fractions) per slot: its direction and a one-hot of its range fraction (aims
+    repeat the same rows)."""
+    fractions = len(spec.range_fractions)
+    rows = []
+    for direction in fibonacci_sphere(spec.directions):
+        for f in range(fractions):
+            for _ in spec.aims:
+                rows.append([*direction, *np.eye(fractions)[f]])
+    return np.array(rows, dtype=np.float32)
+
+
+class GainNet(nn.Module):
+    """Visibility of every (slot, state point) pair, then relative gains per slot.
+
+    ``visibility(features, in_range)`` -> (.., N, m) probabilities (0 outside the frustum
+    and range); ``forward(state, visibility)`` -> (B, N) relative gains: the expected unseen
+    points per slot over the best slot's, plus the per-slot head's correction (encoder
+    feature of the scaled state + unseen summary, slot direction and fraction, the slot's
+    expected gains); that head's last layer starts at zero.
+    """
+
+    def __init__(self, slot_static: np.ndarray, encoder: str = "pointnet",
+                 sizes: str | dict = "cpu", head: tuple[int, ...] = (64, 32),
+                 visibility: tuple[int, ...] = (32, 16), residual: bool = True,
+                 xyz_scale: float = 10.0) -> None:
+        super().__init__()
+        scale = torch.ones(4)
+        scale[:3] = xyz_scale
+        self.register_buffer("scale", scale, persistent=False)
+        self.register_buffer("slot_static", torch.as_tensor(slot_static, dtype=torch.float32),
+                             persistent=False)
+        self.pair_mlp = shared_mlp([len(PAIR_FEATURES), *visibility, 1], last_activation=False)
+        self.residual = bool(residual)
+        if self.residual:
+            self.encoder = build_encoder(encoder, 4, sizes)
+            width = 2 + self.slot_static.shape[1] + self.encoder.out_features + 10
+            self.head = shared_mlp([width, *head, 1], last_activation=False)
+            nn.init.zeros_(self.head[-1].weight)
+            nn.init.zeros_(self.head[-1].bias)
+
+    def visibility_logits(self, features: torch.Tensor, in_range: torch.Tensor) -> torch.Tensor:
+        """Logits of the pairs in range (a flat vector, in ``in_range``'s order)."""
+        return self.pair_mlp(features[in_range]).squeeze(-1)
+
+    def visibility(self, features: torch.Tensor, in_range: torch.Tensor) -> torch.Tensor:
+        prob = torch.zeros(in_range.shape, dtype=features.dtype)
+        prob[in_range] = torch.sigmoid(self.visibility_logits(features, in_range))
+        return prob
+
+    def forward(self, state: torch.Tensor, visibility: torch.Tensor) -> torch.Tensor:
+        unseen = (state[..., 3] < -0.5).to(visibility.dtype)                     # (B, m)
+        gains = torch.matmul(visibility, unseen[:, :, None]).squeeze(-1)        # (B, N)
+        relative = gains / gains.amax(dim=-1, keepdim=True).clamp(min=1e-6)
+        if not self.residual:
+            return relative
+        x = state * self.scale
+        glob = torch.cat([self.encoder(x), summarise_unseen(x)], dim=1)
+        b, n = relative.shape
+        per_unseen = gains / unseen.sum(1, keepdim=True).clamp(min=1.0)
+        z = torch.cat([relative[..., None], per_unseen[..., None],
+                       self.slot_static.expand(b, n, -1), glob[:, None, :].expand(b, n, -1)],
+                      dim=-1)
+        return relative + self.head(z).squeeze(-1)
+
+
+def gain_loss(pred: torch.Tensor, target: torch.Tensor, mse_weight: float,
+              listwise_weight: float, temperature: float) -> torch.Tensor:
+    """MSE on the relative gains plus a listwise term, KL(softmax(target / T) ||
+    softmax(pred / T)): the second cares only about which slots are best, which is all the
+    argmax uses. Both are 0 for a perfect prediction."""
+    loss = mse_weight * ((pred - target) ** 2).mean()
+    if listwise_weight:
+        soft = torch.log_softmax(target / temperature, dim=-1)
+        kl = (soft.exp() * (soft - torch.log_softmax(pred / temperature, dim=-1))).sum(-1)
+        loss = loss + listwise_weight * kl.mean()
+    return loss
+
+
+def candidate_spec(meta: dict) -> CandidateSpec:
+    """The candidate layout (the output slots) a ``policy.yaml`` describes."""
+    cand = meta["candidates"]
+    return CandidateSpec(int(cand["directions"]), tuple(float(f) for f in cand["range_fractions"]),
+                         float(cand.get("offset_deg", 0.0)), float(cand["max_radius"]))
+
+
+def build_net(meta: dict) -> GainNet:
+    """The network a ``policy.yaml`` describes (its ``net`` and ``candidates`` sections)."""
+    net = meta["net"]
+    return GainNet(slot_static_features(candidate_spec(meta)), net["encoder"],
+                   net.get("sizes", "cpu"), tuple(net["head"]), tuple(net["visibility"]),
+                   bool(net["residual"]), float(net.get("xyz_scale", 10.0)))
+
+
+def geometry_options(meta: dict) -> dict:
+    """SlotGeometry.of_state's keyword arguments from a ``geometry`` section."""
+    geo = meta["geometry"]
+    return {"gammas": tuple(float(g) for g in geo["gammas"]),
+            "zbuffer_width": int(geo["zbuffer_width"]),
+            "surfel_radius": float(geo["surfel_radius"]),
+            "depth_tolerance": float(geo["depth_tolerance"])}
+
+
+def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
+    """(network in eval mode, its description) from ``policy.pt`` + ``policy.yaml``;
+    weights-only. A missing, corrupt or mismatched file is a CheckpointError (the planner
+    reports it) rather than a KeyError or a torch traceback."""
+    file = Path(path)
+    if file.is_dir():
+        file = file / "policy.pt"
+    meta_file = file.with_suffix(".yaml")
+    if not file.is_file() or not meta_file.is_file():
+        raise CheckpointError(f"nbv checkpoint not found: {file} (+ {meta_file.name})")
+    try:
+        meta = yaml.safe_load(meta_file.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"nbv checkpoint description {meta_file} is unreadable: "
+                              f"{str(exc).splitlines()[0]}") from None
+    if not isinstance(meta, dict) or meta.get("kind") != "nbv":
+        raise CheckpointError(f"{meta_file} does not describe an nbv network (kind: nbv)")
+    try:
+        net = build_net(meta)
+        geometry_options(meta)
+    except (TypeError, ValueError, KeyError) as exc:
+        raise CheckpointError(f"nbv checkpoint description {meta_file} does not describe a "
+                              f"network: {exc!r}") from exc
+    try:
+        net.load_state_dict(torch.load(file, map_location="cpu", weights_only=True))
+    except Exception as exc:  # noqa: BLE001 - any unreadable weights are the same error
+        raise CheckpointError(f"nbv checkpoint {file} is corrupt or does not match "
+                              f"{meta_file.name}: {str(exc).splitlines()[0]}") from exc
+    net.eval()
+    return net, meta
+
+
+# ---------------------------------------------------------------- the policy
+
+
+def choose_slot(scores: np.ndarray, tried: set[int]) -> int:
+    """The best slot not proposed yet in this inspection (a repeated view gains nothing);
+    the first of equal scores, i.e. the lowest index."""
+    scores = np.array(scores, dtype=np.float64)
+    if tried and len(tried) < len(scores):
+        scores[list(tried)] = -np.inf
+    return int(np.argmax(scores))
+
+
+class NBVPolicy(Policy):
+    """Scores every candidate slot with the gain network and takes the best new one."""
+
+    name = "nbv"
+
+    def __init__(self, checkpoint: str | Path = DEFAULT_NBV_CHECKPOINT) -> None:
+        self.net, self.meta = load_nbv(checkpoint)
+        self.spec = candidate_spec(self.meta)
+        self.points = int(self.meta.get("state_points", 512))
+        self.options = geometry_options(self.meta)
+        self._tried: set[int] = set()
+        self._geometry: tuple[bytes, SlotGeometry, torch.Tensor] | None = None
+
+    def reset(self) -> None:
+        self._tried = set()
+        self._geometry = None
+
+    def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float
+                 ) -> tuple[SlotGeometry, torch.Tensor]:
+        """Slot geometry and predicted visibility of a state's points: both depend on the
+        points only, which stay the same through an inspection, so they are computed once
+        per inspection (about 2 s); every later plan is one small forward pass."""
+        key = xyz.tobytes() + repr((sensor, max_radius)).encode()
+        if self._geometry is None or self._geometry[0] != key:
+            spec = CandidateSpec(self.spec.directions, self.spec.range_fractions,
+                                 self.spec.offset_deg, max_radius)
+            geometry = SlotGeometry.of_state(xyz, sensor, spec, **self.options)
+            with torch.no_grad():
+                visibility = self.net.visibility(*geometry.tensors())
+            self._geometry = (key, geometry, visibility)
+        return self._geometry[1], self._geometry[2]
+
+    def plan(self, request: PlanningRequest) -> list[CameraPose]:
+        state = np.asarray(request.state, dtype=np.float64)
+        if state.ndim != 2 or state.shape[1] < 4 or len(state) == 0:
+            raise ValueError("nbv policy needs the V2 state (x, y, z, d); got V1 or none")
+        if len(state) != self.points:
+            state = state[exact_count_indices(len(state), self.points, np.random.default_rng(0))]
+        xyz = state[:, :3] - np.asarray(request.centre, dtype=np.float64)
+        max_radius = min(self.spec.max_radius, float(request.box.high[2]))
+        geometry, visibility = self.geometry(xyz, request.sensor, max_radius)
+        with torch.no_grad():
+            scores = self.net(torch.tensor(np.column_stack([xyz, state[:, 3]]),
+                                           dtype=torch.float32)[None], visibility[None])[0]
+        best = choose_slot(scores.numpy(), self._tried)
+        self._tried.add(best)
+        return [five_parameter_pose(*(float(v) for v in geometry.views[best]),
+                                    centre=request.centre)]
+
+
+# ---------------------------------------------------------------- labels (training)
+
+
+@dataclass
+class LabelObject:
+    """One training or validation object as the labels see it: its cache and what the
+    fixed first view sees of the cache's ground truth."""
+
+    name: str
+    cache: VisibilityCache
+    initial: np.ndarray
+
+
+@dataclass
+class StateSubset:
+    """A fixed V2 point subset of one object (an episode's state points), its slot geometry
+    and the true visibility of its points from the cache's candidates (the visibility
+    labels): all fixed through an episode, so computed once and shared by its episodes."""
+
+    obj: int
+    index: np.ndarray         # (m,) into the cache's ground truth
+    geometry: SlotGeometry    # of the state-derived slots
+    visible: np.ndarray       # (N, m) bool: candidate j sees state point i (cache)
+
+
+def label_object(spec, sensor: SensorModel, coverage: CoverageConfig, candidates: CandidateSpec,
+                 cache_dir: str | Path | None) -> LabelObject:
+    """The object's cache (built once, content-hashed) and the fixed first view's seen mask
+    on its ground truth (scanned with the same sensor)."""
+    from ..core.scanner import Scanner
+
+    mesh = spec.load()
+    cache = build_cache(mesh, sensor, coverage, candidates, gt_seed=0, cache_dir=cache_dir,
+                        workers=1)
+    scan = Scanner(mesh, sensor).scan(spherical_pose(*INITIAL_VIEW), images=False).points
+    return LabelObject(spec.name, cache, seen_mask(scan, cache.gt_points, cache.seen_threshold))
+
+
+def make_subset(obj_id: int, obj: LabelObject, points: int, rng: np.random.Generator,
+                sensor: SensorModel, candidates: CandidateSpec, options: dict) -> StateSubset:
+    """A random state subset of ``points`` ground-truth points of ``obj``, with geometry."""
+    index = exact_count_indices(obj.cache.num_points, points, rng)
+    geometry = SlotGeometry.of_state(obj.cache.gt_points[index], sensor, candidates, **options)
+    return StateSubset(obj_id, index, geometry, obj.cache.masks()[:, index])
+
+
+def subset_state(obj: LabelObject, subset: StateSubset, seen: np.ndarray | None,
+                 state_seen: np.ndarray | None = None) -> np.ndarray:
+    """The V2 state (m x 4; coverage task: every point required) of a seen mask over the
+    ground truth (or ``state_seen``, over the subset's points)."""
+    d = np.where(seen[subset.index] if state_seen is None else state_seen, 1.0, -1.0)
+    return np.column_stack([obj.cache.gt_points[subset.index], d]).astype(np.float32)
+
+
+def simulate_episode(obj: LabelObject, subset: StateSubset, choose, target: float,
+                     max_views: int, rng: np.random.Generator, beta: float = 0.0,
+                     random_action: float = 0.0, record: list | None = None) -> dict:
+    """One coverage episode on the cache bits: the fixed first view, then per view the
+    oracle (cache argmax, with probability ``beta``), a random slot (``random_action``) or
+    ``choose(subset, state, tried)``. With ``record``, every visited state is appended as
+    (subset, seen state bits, label). Returns views, success and the coverage per view."""
+    cache = obj.cache
+    seen = obj.initial.copy()
+    coverages = [100.0 * float(seen.mean())]
+    tried: set[int] = set()
+    while coverages[-1] < target and len(coverages) < max_views:
+        labels = gain_targets(cache, seen)
+        if not labels.any():
+            break  # nothing any candidate could add: the target is out of reach
+        if record is not None:
+            record.append((subset, seen[subset.index].copy(), labels.astype(np.float16)))
+        u = rng.random()
+        if u < beta:
+            j = int(np.argmax(labels))
+        elif u < beta + (1.0 - beta) * random_action:
+            j = int(rng.integers(len(cache)))
+        else:
+            j = int(choose(subset, subset_state(obj, subset, seen), tried))
+        tried.add(j)
+        seen |= cache.seen(j)
+        coverages.append(100.0 * float(seen.mean()))
+    return {"views": len(coverages), "success": coverages[-1] >= target,
+            "coverage_per_view": coverages}
+
+
+def net_chooser(net: GainNet):
+    """``choose(subset, state, tried)`` of the network, as NBVPolicy decides (visibility
+    predicted once per subset, as once per inspection there)."""
+    memo: dict[int, torch.Tensor] = {}
+
+    def choose(subset: StateSubset, state: np.ndarray, tried: set[int]) -> int:
+        with torch.no_grad():
+            if id(subset) not in memo:
+                memo.clear()
+                memo[id(subset)] = net.visibility(*subset.geometry.tensors())
+            scores = net(torch.from_numpy(state)[None], memo[id(subset)][None])[0]
+        return choose_slot(scores.numpy(), tried)
+    return choose
+
+
+def estimate_chooser():
+    """Greedy on the geometric estimate alone (SlotGeometry.estimate; no learning)."""
+    def choose(subset: StateSubset, state: np.ndarray, tried: set[int]) -> int:
+        return choose_slot(subset.geometry.estimate() @ (state[:, 3] < -0.5).astype(
+            np.float32), tried)
+    return choose
+
+
+def exact_chooser():
+    """Greedy on the true visibility of the state points (the cache's masks): the bound
+    of any visibility model over these points."""
+    def choose(subset: StateSubset, state: np.ndarray, tried: set[int]) -> int:
+        return choose_slot(subset.visible.astype(np.float32) @ (state[:, 3] < -0.5).astype(
+            np.float32), tried)
+    return choose
+
+
+# ---------------------------------------------------------------- config and run folder
+
+
+def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") -> None:
+    """Refuse keys train_nbv does not read: a typo would silently train with the default."""
+    from .training import ConfigError, unknown_key_problems
+
+    problems = unknown_key_problems(cfg, set(NBV_SCHEMA))
+    for section, known in NBV_SCHEMA.items():
+        if known is None or section not in cfg:
+            continue
+        if not isinstance(cfg[section], dict):
+            problems.append(f"{section!r} must be a mapping, got {type(cfg[section]).__name__}")
+            continue
+        problems += unknown_key_problems(cfg[section], known, f"{section}.")
+    if problems:
+        raise ConfigError(f"nbv config {source}: " + "; ".join(problems))
+
+
+def load_nbv_config(path: str | Path) -> dict:
+    """An nbv config (a file, or a name in the shipped config folder), checked: broken YAML
+    and unknown keys are errors naming the file."""
+    from .training import read_yaml, resolve_config_path
+
+    file = resolve_config_path(path, "nbv config")
+    cfg = read_yaml(file, "nbv config")
+    check_nbv_config(cfg, file)
+    return cfg
+
+
+def full_config(cfg: dict) -> dict:
+    """``cfg`` over DEFAULTS (sections merged key by key)."""
+    out = json.loads(json.dumps(DEFAULTS))
+    for key, value in cfg.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key].update(value)
+        else:
+            out[key] = value
+    return out
+
+
+def label_setup(cfg: dict) -> tuple[SensorModel, CoverageConfig, CandidateSpec]:
+    """Sensor, ground truth and candidate layout of a config's label caches."""
+    full = full_config(cfg)
+    labels, cand = full["labels"], full["candidates"]
+    return (SensorModel().scaled(float(labels["sensor_scale"])),
+            CoverageConfig(gt_points=int(labels["gt_points"])),
+            CandidateSpec(int(cand["directions"]),
+                          tuple(float(f) for f in cand["range_fractions"]), 0.0,
+                          COVERAGE_MAX_RADIUS))
+
+
+def prepare_nbv_folder(run: Path, resume: bool, overwrite: bool) -> bool:
+    """True to resume the DAgger run in ``run``; False for a fresh run in a folder made ready
+    for it. The run-folder rules of ``training.prepare_run_folder``: a fresh run refuses a
+    folder with results unless ``overwrite`` (which removes those outputs, nothing else)."""
+    from .training import RunFolderError
+
+    if run.exists() and not run.is_dir():
+        raise RunFolderError(f"run folder {run} is a file")
+    if resume and overwrite:
+        raise RunFolderError("resume and overwrite exclude each other: --resume continues "
+                             f"the run in {run}, --overwrite discards it")
+    if resume:
+        if not (run / "dagger" / "state.json").is_file():
+            raise RunFolderError(f"no finished DAgger round to resume from in {run / 'dagger'}; "
+                                 "drop --resume to start a new run")
+        return True
+    found = sorted(p for name in NBV_RUN_OUTPUTS for p in run.glob(name)) if run.is_dir() else []
+    if found and not overwrite:
+        raise RunFolderError(f"run folder {run} already holds results "
+                             f"({', '.join(p.name for p in found)}): use --resume to continue "
+                             "or --overwrite to start afresh")
+    for path in found:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+    return False
+
+
+def _fixed_part(cfg: dict) -> dict:
+    """What a resumed run must share with the run it continues: everything the aggregate
+    and the network depend on (not the number of rounds, beta or the optimiser)."""
+    full = full_config(cfg)
+    full.pop("train")
+    full.pop("torch_threads")
+    full["dagger"] = {k: v for k, v in full["dagger"].items() if k not in ("rounds", "beta")}
+    return full
+
+
+# ---------------------------------------------------------------- DAgger training
+
+
+class Aggregate:
+    """The aggregated DAgger data: state subsets (geometry, visibility labels) and the
+    labelled states visited on them; saved after every round (``dagger/dataset.npz``)."""
+
+    def __init__(self) -> None:
+        self.subsets: list[StateSubset] = []
+        self.samples: list[tuple[int, np.ndarray, np.ndarray]] = []  # subset id, seen, label
+
+    def add(self, records: list) -> None:
+        ids = {id(s): i for i, s in enumerate(self.subsets)}
+        for subset, seen, label in records:
+            self.samples.append((ids[id(subset)], seen, label))
+
+    def save(self, path: Path) -> None:
+        tmp = path.with_name(path.name + ".tmp.npz")
+        subsets = self.subsets
+        np.savez_compressed(
+            tmp, subset_obj=np.array([s.obj for s in subsets]),
+            subset_index=np.array([s.index for s in subsets]),
+            subset_views=np.array([s.geometry.views for s in subsets]),
+            subset_in_range=np.packbits(np.array([s.geometry.in_range for s in subsets]), -1),
+            subset_features=np.array([s.geometry.features for s in subsets]),
+            subset_visible=np.packbits(np.array([s.visible for s in subsets]), axis=-1),
+            sample_subset=np.array([s for s, _, _ in self.samples], dtype=np.int64),
+            sample_seen=np.packbits(np.array([v for _, v, _ in self.samples]), axis=-1),
+            sample_label=np.array([y for _, _, y in self.samples]))
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: Path, points: int) -> "Aggregate":
+        agg = cls()
+        with np.load(path) as data:
+            unpack = lambda key: np.unpackbits(  # noqa: E731
+                data[key], axis=-1, count=points).astype(bool)
+            agg.subsets = [StateSubset(int(o), i, SlotGeometry(w, r, f), v)
+                           for o, i, w, r, f, v in zip(
+                               data["subset_obj"], data["subset_index"], data["subset_views"],
+                               unpack("subset_in_range"), data["subset_features"],
+                               unpack("subset_visible"))]
+            agg.samples = [(int(s), v, y) for s, v, y in zip(
+                data["sample_subset"], unpack("sample_seen"), data["sample_label"])]
+        return agg
+
+
+def fit(net: GainNet, agg: Aggregate, objects: list[LabelObject], train_ids: list[int],
+        train: dict, rng: np.random.Generator, bar: tqdm | None = None) -> list[float]:
+    """Train ``net`` for ``train['epochs']`` epochs over the training subsets, a few per
+    step: the visibility BCE of all their in-range pairs (labels: the cache's seen masks)
+    plus the gain loss of up to ``states_per_subset`` of their labelled states. Adam, the
+    learning rate decaying linearly to a tenth; returns the mean loss of every epoch."""
+    by_subset: dict[int, list[int]] = {}
+    for k, (s, _, _) in enumerate(agg.samples):
+        by_subset.setdefault(s, []).append(k)
+    group, per = int(train["subsets_per_batch"]), int(train["states_per_subset"])
+    steps = max(1, math.ceil(len(train_ids) / group))
+    total = int(train["epochs"]) * steps
+    optimiser = torch.optim.Adam(net.parameters(), lr=float(train["learning_rate"]),
+                                 weight_decay=float(train["weight_decay"]))
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimiser, lambda s: 1.0 - 0.9 * s / total)
+    bce = nn.BCEWithLogitsLoss()
+    losses = []
+    net.train()
+    for _ in range(int(train["epochs"])):
+        order = rng.permutation(train_ids)
+        epoch = []
+        for b in range(steps):
+            ids = order[b * group:(b + 1) * group]
+            subsets = [agg.subsets[int(i)] for i in ids]
+            tensors = [s.geometry.tensors() for s in subsets]
+            features = torch.stack([f for f, _ in tensors])
+            in_range = torch.stack([r for _, r in tensors])
+            visible = torch.from_numpy(np.array([s.visible for s in subsets]))
+            logits = net.visibility_logits(features, in_range)
+            loss = float(train["visibility_weight"]) * bce(logits, visible[in_range].float())
+            prob = torch.zeros(in_range.shape)
+            prob[in_range] = torch.sigmoid(logits)
+            states, probs, labels = [], [], []
+            for k, i in enumerate(ids):
+                picked = by_subset.get(int(i), [])
+                if len(picked) > per:
+                    picked = list(rng.choice(picked, per, replace=False))
+                for sample in picked:
+                    _, seen, label = agg.samples[sample]
+                    subset = agg.subsets[int(i)]
+                    states.append(subset_state(objects[subset.obj], subset, None, seen))
+                    probs.append(k)
+                    labels.append(label)
+            if states:
+                pred = net(torch.from_numpy(np.array(states)), prob[probs])
+                loss = loss + gain_loss(pred, torch.from_numpy(np.array(labels, np.float32)),
+                                        float(train["mse_weight"]),
+                                        float(train["listwise_weight"]),
+                                        float(train["temperature"]))
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            scheduler.step()
+            epoch.append(loss.item())
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(loss=f"{np.mean(epoch):.4f}")
+        losses.append(float(np.mean(epoch)))
+    net.eval()
+    return losses
+
+
+def validate(choose, objects: list[LabelObject], subsets: list[StateSubset], target: float,
+             max_views: int) -> dict:
+    """Cache-simulated episodes, one per validation subset, of ``choose`` and of the oracle:
+    success, mean views and the oracle's (greedy on the same cache)."""
+    rows = []
+    for subset in subsets:
+        obj = objects[subset.obj]
+        rng = np.random.default_rng(0)
+        mine = simulate_episode(obj, subset, choose, target, max_views, rng)
+        oracle = simulate_episode(obj, subset, choose, target, max_views, rng, beta=1.0)
+        rows.append((mine["success"], mine["views"], oracle["views"], oracle["success"]))
+    rows = np.array(rows, dtype=np.float64)
+    return {"success_rate": round(float(rows[:, 0].mean()), 4),
+            "mean_views": round(float(rows[:, 1].mean()), 3),
+            "oracle_views": round(float(rows[:, 2].mean()), 3),
+            "oracle_success_rate": round(float(rows[:, 3].mean()), 4)}
+
+
+def _net_meta(cfg: dict, candidates: CandidateSpec) -> dict:
+    net, geo = cfg["net"], cfg["geometry"]
+    return {"kind": "nbv", "task": "coverage", "state_points": int(cfg["state_points"]),
+            "net": {"encoder": net["encoder"], "sizes": net["sizes"],
+                    "head": [int(h) for h in net["head"]],
+                    "visibility": [int(h) for h in net["visibility"]],
+                    "residual": bool(net["residual"]), "xyz_scale": float(net["xyz_scale"])},
+            "geometry": {"gammas": [float(g) for g in geo["gammas"]],
+                         "zbuffer_width": int(geo["zbuffer_width"]),
+                         "surfel_radius": float(geo["surfel_radius"]),
+                         "depth_tolerance": float(geo["depth_tolerance"]),
+                         "pair_features": list(PAIR_FEATURES)},
+            "candidates": {"directions": candidates.directions,
+                           "range_fractions": list(candidates.range_fractions),
+                           "offset_deg": candidates.offset_deg,
+                           "max_radius": candidates.max_radius}}
+
+
+VALIDATION_COLUMNS = ("round", "beta", "samples", "loss", "success_rate", "mean_views",
+                      "oracle_views", "oracle_success_rate", "seconds")
+
+
+def _write_validation(run: Path, row: dict, new: bool = False) -> None:
+    with (run / "validation.csv").open("w" if new else "a", newline="") as f:
+        writer = csv.writer(f)
+        if new:
+            writer.writerow(VALIDATION_COLUMNS)
+        writer.writerow([row.get(k, "") for k in VALIDATION_COLUMNS])
+
+
+def train_nbv(cfg: dict, run_dir: str | Path, resume: bool = False, overwrite: bool = False,
+              progress: bool = True) -> dict:
+    """DAgger for the gain network per ``cfg`` into ``run_dir``; returns training.json.
+
+    Round 0 rolls out the cache oracle on the training objects; every later round rolls out
+    the network (the oracle with probability beta of that round), labels every state
+    visited, aggregates and retrains (warm start). After each round the network plays the
+    validation objects on their caches; the best round (success, then fewer views) is
+    exported as ``policy.pt`` + ``policy.yaml``. ``validation.csv`` starts with two
+    reference rows on the same episodes: round -2, greedy on the true visibility of the
+    state points (the bound of any visibility model), and round -1, greedy on the geometric
+    estimate without learning. ``--resume`` continues after the last finished round."""
+    from .training import RunFolderError, object_list
+
+    check_nbv_config(cfg)
+    run = Path(run_dir)
+    resuming = prepare_nbv_folder(run, resume, overwrite)
+    run.mkdir(parents=True, exist_ok=True)
+    if resuming:
+        saved = yaml.safe_load((run / "config.yaml").read_text()) or {}
+        if _fixed_part(saved) != _fixed_part(cfg):
+            raise RunFolderError(f"run folder {run} was trained with other objects, labels or "
+                                 "network (config.yaml); only dagger.rounds, dagger.beta, "
+                                 "train and torch_threads may change on --resume")
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    full = full_config(cfg)
+    labels_cfg, dagger, train = full["labels"], full["dagger"], full["train"]
+    seed, points = int(full["seed"]), int(full["state_points"])
+    torch.manual_seed(seed)
+    torch.set_num_threads(int(full["torch_threads"]))
+    sensor, coverage, candidates = label_setup(full)
+    meta = _net_meta(full, candidates)
+    options = geometry_options(meta)
+    target, max_views = float(labels_cfg["target_coverage"]), int(labels_cfg["max_views"])
+    cache_dir = labels_cfg["cache_dir"] or None  # None: the default cache folder
+    train_specs, val_specs = object_list(full, "train"), object_list(full, "val")
+    if not train_specs:
+        raise ValueError("the config names no training objects (motors.train, parts.train)")
+    start = time.perf_counter()
+
+    bar = tqdm(total=len(train_specs) + len(val_specs), desc="label caches", unit="object",
+               disable=not progress)
+    objects = []
+    for spec in train_specs + val_specs:
+        objects.append(label_object(spec, sensor, coverage, candidates, cache_dir))
+        bar.update(1)
+    bar.close()
+    n_train = len(train_specs)
+    cache_seconds = time.perf_counter() - start
+
+    net = build_net(meta)
+    dagger_dir = run / "dagger"
+    dagger_dir.mkdir(exist_ok=True)
+    rng = np.random.default_rng(seed)
+    if resuming:
+        state = json.loads((dagger_dir / "state.json").read_text())
+        agg = Aggregate.load(dagger_dir / "dataset.npz", points)
+        net.load_state_dict(torch.load(dagger_dir / "net.pt", weights_only=True))
+        rng = np.random.default_rng([seed, int(state["rounds_done"])])
+        print(f"resuming after DAgger round {state['rounds_done'] - 1}", flush=True)
+    else:
+        state = {"rounds_done": 0, "best": None, "history": []}
+        agg = Aggregate()
+        sub_rng = np.random.default_rng([seed, 1])
+        per_object = [int(dagger["subsets"])] * n_train + [int(dagger["val_subsets"])] * len(
+            val_specs)
+        bar = tqdm(total=sum(per_object), desc="state geometry", unit="subset",
+                   disable=not progress)
+        for k, count in enumerate(per_object):
+            for _ in range(count):
+                agg.subsets.append(make_subset(k, objects[k], points, sub_rng, sensor,
+                                               candidates, options))
+                bar.update(1)
+        bar.close()
+    train_ids = [i for i, s in enumerate(agg.subsets) if s.obj < n_train]
+    val_subsets = [s for s in agg.subsets if s.obj >= n_train]
+    if not resuming:
+        state["references"] = {}
+        for r, name, chooser in ((-2, "exact_visibility", exact_chooser()),
+                                 (-1, "geometric_estimate", estimate_chooser())):
+            val = validate(chooser, objects, val_subsets, target, max_views) if val_subsets \
+                else {}
+            state["references"][name] = val
+            _write_validation(run, {"round": r, "samples": 0, **val,
+                                    "seconds": round(time.perf_counter() - start, 1)},
+                              new=r == -2)
+    betas = [float(b) for b in dagger["beta"]]
+    rounds = int(dagger["rounds"])
+    choose = net_chooser(net)
+    episodes = int(dagger["episodes_per_object"])
+    by_object: dict[int, list[StateSubset]] = {}
+    for i in train_ids:
+        by_object.setdefault(agg.subsets[i].obj, []).append(agg.subsets[i])
+    for r in range(int(state["rounds_done"]), rounds):
+        beta = betas[min(r, len(betas) - 1)] if r else 1.0
+        bar = tqdm(total=n_train * episodes, desc=f"round {r} rollouts (beta {beta:.2f})",
+                   unit="episode", disable=not progress)
+        records: list = []
+        for k, subs in by_object.items():
+            for e in range(episodes):
+                simulate_episode(objects[k], subs[e % len(subs)], choose, target, max_views, rng,
+                                 beta=beta, random_action=float(dagger["random_action"]),
+                                 record=records)
+                bar.update(1)
+        bar.close()
+        agg.add(records)
+        steps = max(1, math.ceil(len(train_ids) / int(train["subsets_per_batch"])))
+        bar = tqdm(total=int(train["epochs"]) * steps,
+                   desc=f"round {r} training ({len(agg.samples)} states)", unit="step",
+                   disable=not progress)
+        losses = fit(net, agg, objects, train_ids, train, rng, bar)
+        bar.close()
+        choose = net_chooser(net)  # fresh visibility memo for the new weights
+        val = validate(choose, objects, val_subsets, target, max_views) if val_subsets else {}
+        row = {"round": r, "beta": beta, "samples": len(agg.samples),
+               "loss": round(losses[-1], 5), "epoch_losses": [round(v, 5) for v in losses],
+               **val, "seconds": round(time.perf_counter() - start, 1)}
+        _write_validation(run, row)
+        if progress:
+            print(f"round {r}: {json.dumps(row)}", flush=True)
+        score = (val.get("success_rate", 0.0), -val.get("mean_views", 0.0), r)
+        if state["best"] is None or score > tuple(state["best"]["score"]):
+            state["best"] = {"round": r, "score": list(score), **val}
+            torch.save(net.state_dict(), run / "policy.pt")
+        state["rounds_done"] = r + 1
+        state["history"].append(row)
+        torch.save(net.state_dict(), dagger_dir / "net.pt")
+        agg.save(dagger_dir / "dataset.npz")
+        (dagger_dir / "state.json").write_text(json.dumps(state, indent=1) + "\n")
+
+    seconds = round(time.perf_counter() - start, 1)
+    facts = {"rounds": rounds, "best_round": state["best"]["round"] if state["best"] else None,
+             "states": len(agg.samples), "train_objects": n_train,
+             "val_objects": len(val_specs), "subsets": len(agg.subsets),
+             "label_sensor": {"width": sensor.width, "height": sensor.height,
+                              "scale": float(labels_cfg["sensor_scale"])},
+             "label_gt_points": int(labels_cfg["gt_points"]),
+             "parameters": count_parameters(net), "seconds": seconds,
+             "cache_seconds": round(cache_seconds, 1), "validation": state["best"],
+             "references": state.get("references"), "history": state["history"]}
+    meta["training"] = {k: facts[k] for k in (
+        "rounds", "best_round", "states", "train_objects", "label_sensor", "label_gt_points",
+        "parameters", "seconds")}
+    (run / "policy.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    (run / "training.json").write_text(json.dumps(facts, indent=1) + "\n")
+    return facts
