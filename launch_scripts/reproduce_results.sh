@@ -9,7 +9,7 @@ bash launch_scripts/setup.sh
 source launch_scripts/env.sh
 CK=viewplan_ros/checkpoints
 REP=$CK/reports
-STEP="${1:-all}"  # all, train, sl, evaluate (= coverage + roi), coverage, roi
+STEP="${1:-all}"  # all, train, nbv, sl, evaluate (= coverage + roi + limits), coverage, roi, limits
 
 ship() {  # ship RUN NAME WHICH MODE: a run's best/ or final/ policy and its serving mode
   mkdir -p "$CK/$2"
@@ -30,6 +30,15 @@ if [[ $STEP == all || $STEP == train ]]; then
   ship sac_roi sac_roi final critic
   ship sac_coverage_v2_plain sac_coverage_v2_plain final sample
   ship sac_coverage_v1 sac_coverage_v1 final sample
+fi
+
+if [[ $STEP == all || $STEP == nbv ]]; then
+  # View-gain policy: DAgger on the cache oracle (about 10 min plus the label caches, which
+  # are built once into the cache folder: about 20 min the first time).
+  viewplan train-nbv --overwrite --config nbv_coverage.yaml --run-dir runs/nbv_coverage
+  mkdir -p "$CK/nbv_coverage"
+  cp runs/nbv_coverage/{policy.pt,policy.yaml,config.yaml,validation.csv,training.json} \
+    "$CK/nbv_coverage/"
 fi
 
 if [[ $STEP == all || $STEP == sl ]]; then
@@ -73,6 +82,17 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
     $EV --task roi --n-rois 1 --roi-points $m --policy rl --policy sl --policy greedy \
       --out "$REP/roi_n1_${m}.json"
   done
+  for n in 1 2 3; do  # the paper's RoI size: 150 of 2048 ground-truth points (7.3 %)
+    $EV --task roi --n-rois $n --roi-points 150 --gt-points 2048 --policy rl --policy sl \
+      --policy greedy --policy heuristic --out "$REP/roi_n${n}_paper.json"
+  done
   viewplan plot --evals "$REP/roi_n1_150.json" --out "$REP/roi_n1.png"
   viewplan plot --evals "$REP/roi_n3_150.json" --out "$REP/roi_n3.png"
+fi
+
+if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
+  MESHES="--mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
+    --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl"
+  viewplan limits --motors 20 --parts 10 $MESHES --out "$REP/limits.json"
+  viewplan limits --motors 20 --parts 10 $MESHES --policy nbv --out "$REP/limits_nbv.json"
 fi
