@@ -4,14 +4,14 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "viewplan_ros"
-NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node")
+NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node", "robot_node")
 
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["tests", "tests.*"]),
     package_data={PACKAGE: ["data/*", "config/*.yaml", "config/*.xml", "config/graph/*.yaml",
-                           "checkpoints/*/*"]},
+                           "config/cells/*.yaml", "checkpoints/*/*"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

@@ -19,7 +19,7 @@ PACKAGE = "viewplan_ros"
 #: What the package is built from (the tracked files setup.py reads).
 SOURCES = ("package.xml", "setup.py", "setup.cfg", "resource", PACKAGE, "launch_scripts",
            "msg_examples")
-NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node")
+NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node", "robot_node")
 EXECUTABLES = NODES + ("viewplan",)
 COLCON = Path(sys.executable).parent / "colcon"
 BUILD_TIMEOUT_S = 300

@@ -152,6 +152,7 @@ def test_every_choice_reaches_nodes_that_declare_it() -> None:
 
     from viewplan_ros.nodes.inspector_node import InspectorNode
     from viewplan_ros.nodes.planner_node import PlannerNode
+    from viewplan_ros.nodes.robot_node import RobotNode
     from viewplan_ros.nodes.scanner_node import ScannerNode
     from viewplan_ros.nodes.tracker_node import TrackerNode
 
@@ -159,7 +160,8 @@ def test_every_choice_reaches_nodes_that_declare_it() -> None:
     rclpy.init(context=context, args=["--ros-args", "-p", "gt_points:=200"])
     try:
         classes = {"scanner_node": ScannerNode, "tracker_node": TrackerNode,
-                   "planner_node": PlannerNode, "inspector_node": InspectorNode}
+                   "planner_node": PlannerNode, "inspector_node": InspectorNode,
+                   "robot_node": RobotNode}
         declared = {}
         for name, cls in classes.items():
             node = cls(context=context)

@@ -82,7 +82,7 @@ def test_console_scripts_are_declared_for_ros2_run() -> None:
     setup = (REPO / "setup.py").read_text()
     cfg = (REPO / "setup.cfg").read_text()
     assert "install_scripts=$base/lib/viewplan_ros" in cfg
-    for node in ("scanner_node", "tracker_node", "planner_node", "inspector_node"):
+    for node in ("scanner_node", "tracker_node", "planner_node", "inspector_node", "robot_node"):
         assert node in setup
     assert (REPO / "resource" / "viewplan_ros").exists()
     xml = (REPO / "package.xml").read_text()

@@ -10,10 +10,11 @@ from .common import add_object_args, positive_int, preload_tcmalloc, print_resul
 def register(sub) -> None:
     bench = sub.add_parser("bench", help="print speed figures",
                            description="Benchmarks that print figures (medians).")
-    bench.add_argument("what", choices=("scan", "graph", "learn", "greedy"),
+    bench.add_argument("what", choices=("scan", "graph", "learn", "greedy", "cell"),
                        help="scan: simulation core; graph: through the running node graph; "
                        "learn: environment and training steps/s; greedy: visibility-cache "
-                       "build and a greedy decision from it vs scanning every candidate")
+                       "build and a greedy decision from it vs scanning every candidate; "
+                       "cell: robot-cell feasibility checks (IK, collisions) and motions")
     add_object_args(bench)
     bench.add_argument("--repeats", type=positive_int, default=30, help="scan: scans to time")
     bench.add_argument("--inspections", type=positive_int, default=5,
@@ -24,6 +25,10 @@ def register(sub) -> None:
                        help="greedy: decisions to time")
     bench.add_argument("--cache-dir", default=None,
                        help="greedy: visibility cache folder (default: a fresh temporary one)")
+    bench.add_argument("--cell", default=None,
+                       help="cell: cell YAML (default: config/cells/ur5_turntable.yaml)")
+    bench.add_argument("--views", type=positive_int, default=200,
+                       help="cell: random views around the object to check")
     bench.add_argument("--json", action="store_true", help="print JSON")
     bench.set_defaults(func=run_bench)
 
@@ -37,12 +42,14 @@ def run_bench(args: argparse.Namespace) -> int:
 
         print_result(bench_learning(), args.json)
         return 0
-    if args.what in ("scan", "greedy"):
-        from ..core.bench import bench_greedy, bench_scan
+    if args.what in ("scan", "greedy", "cell"):
+        from ..core.bench import bench_cell, bench_greedy, bench_scan
 
         mesh, name = load_object(args.mesh, args.motor_seed, args.target_size)
         if args.what == "scan":
             result = {"object": name, **bench_scan(mesh, repeats=args.repeats)}
+        elif args.what == "cell":
+            result = {"object": name, **bench_cell(mesh, args.cell, args.views)}
         else:
             result = {"object": name, **bench_greedy(mesh, args.cache_dir, args.decisions)}
     else:

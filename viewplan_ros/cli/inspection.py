@@ -43,6 +43,10 @@ def register(sub) -> None:
     inspect.add_argument("--cache-dir", default=None,
                          help="greedy: visibility caches (default $VIEWPLAN_CACHE or "
                          "~/.cache/viewplan/visibility; see viewplan cache build)")
+    inspect.add_argument("--cell", default=None,
+                         help="robot cell YAML (viewplan_ros/config/cells/; 'default': the "
+                         "shipped UR5 + turntable): every view feasible in it; reports motion, "
+                         "capture and cycle time, joint path and the reachable coverage")
     inspect.add_argument("--seed", type=int, default=0, help="seed of sampling, RoIs and policy")
     inspect.add_argument("--report-dir", default=None, help="write inspection.json/.png here")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -51,7 +55,8 @@ def register(sub) -> None:
 
 def show_view(view: dict) -> None:
     print(f"view {view['index']:2d}: coverage {view['coverage']:6.2f} % (+{view['gain']:5.2f}) "
-          f"from r={view['spherical'][2]:.3f} m, {view['seconds'] * 1e3:.0f} ms", flush=True)
+          f"from r={view['spherical'][2]:.3f} m, {view['seconds'] * 1e3:.0f} ms"
+          + (" (moved to be feasible)" if view.get("replaced") else ""), flush=True)
 
 
 def run_inspect(args: argparse.Namespace) -> int:
@@ -75,9 +80,56 @@ def _finish(args: argparse.Namespace, summary: dict, name: str, points) -> int:
         print(f"{name}: {summary['num_views']} views, final coverage "
               f"{summary['final_coverage']:.2f} % (target {summary['target_coverage']} % "
               f"{verdict})")
+        if summary.get("cell"):
+            show_cell(summary["cell"])
         if args.report_dir:
             print(f"report: {summary['report']['json']}, plot: {summary['report']['png']}")
     return 0 if not summary.get("error") else 1
+
+
+def show_cell(cell: dict) -> None:
+    """The cell's figures of an inspection (``summary['cell']``)."""
+    if cell.get("error"):
+        print(f"cell {cell['name']}: no cycle time: {cell['error']}")
+        return
+    reach = cell.get("reachable_coverage")
+    print(f"cell {cell['name']}: reachable coverage "
+          + (f"{reach:.2f} %" if reach is not None else "unknown (no visibility cache; "
+             "viewplan cache build)")
+          + f", motion {cell['motion_time_s']:.2f} s + capture {cell['capture_time_s']:.2f} s "
+          f"= cycle {cell['cycle_time_s']:.2f} s, joint path {cell['joint_path_length_rad']:.2f} "
+          f"rad"
+          + (f", {cell['replaced_views']} views moved to be feasible"
+             if "replaced_views" in cell else "")
+          + (f", {len(cell['blocked_moves'])} moves without a path"
+             if cell.get("blocked_moves") else ""))
+
+
+def _graph_cell(args: argparse.Namespace, summary: dict, mesh) -> None:
+    """The reachable coverage under the cell, and the cycle-time model over the views a
+    graph inspection took when its nodes did not report one (robot_node does; an external
+    arm may not): the views as camera poses, each reached from the one before."""
+    import numpy as np
+
+    from ..core.cell_planning import NoFeasibleView, load_cell, task_reachable_coverage, \
+        views_cycle_time
+    from ..core.inspection import TaskConfig
+    from ..core.poses import CameraPose
+
+    cell = load_cell(args.cell).with_object(mesh)
+    out = {"name": cell.name, "path": str(cell.path or "")}
+    if not (summary.get("cell") or {}).get("cycle_time_s"):
+        poses = [CameraPose.from_position_quaternion(np.array(v["position"]),
+                                                     np.array(v["quaternion_xyzw"]))
+                 for v in summary.get("views", [])]
+        try:
+            out.update(views_cycle_time(cell, poses).to_dict())
+        except NoFeasibleView as exc:
+            out["error"] = str(exc)
+    config = TaskConfig.from_flat(args.task, n_rois=args.n_rois or 1)
+    out["reachable_coverage"] = task_reachable_coverage(cell, mesh, config,
+                                                        cache_dir=args.cache_dir)
+    summary["cell"] = {**out, **(summary.get("cell") or {})}
 
 
 def _inspect_graph(args: argparse.Namespace) -> int:
@@ -95,7 +147,8 @@ def _inspect_graph(args: argparse.Namespace) -> int:
         action_mode=args.action_mode, seed=args.seed, target_coverage=args.target,
         max_views=args.budget, n_rois=args.n_rois, roi_points=args.roi_points,
         object_name=name, params_file=args.params,
-        cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None)
+        cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
+        cell=_cell_choice(args.cell))
     config.parameters()  # a bad parameter file or choice fails here, before any process
     graph = NodeGraph(config, log_dir=args.log_dir)
     try:
@@ -121,8 +174,21 @@ def _inspect_graph(args: argparse.Namespace) -> int:
         summary["error"] = f"nodes did not stop cleanly: {bad}"
     if summary.get("error") and graph.log_dir.exists():
         summary["error"] += f" (node logs in {graph.log_dir})"
+    if args.cell:
+        _graph_cell(args, summary, mesh)
     points = trimesh.sample.sample_surface(mesh, 3000, seed=0)[0]
     return _finish(args, summary, name, points)
+
+
+def _cell_choice(cell: str | None) -> str | None:
+    """``default`` as it is (the graph resolves it), a file as an absolute path; a file that
+    does not load fails here, before any process starts."""
+    if not cell:
+        return None
+    from ..core.cell_planning import DEFAULT_CELL_CHOICE, load_cell
+
+    load_cell(cell)
+    return cell if cell == DEFAULT_CELL_CHOICE else str(Path(cell).resolve())
 
 
 def _inspect_core(args: argparse.Namespace) -> int:
@@ -143,9 +209,22 @@ def _inspect_core(args: argparse.Namespace) -> int:
     entry = policy_entry(args.policy)
     if config.task not in entry.tasks:
         raise ValueError(f"policy {args.policy!r} plans only the {'/'.join(entry.tasks)} task")
+    cell = feasible = None
+    if args.cell:
+        from ..core.cell_planning import FeasibleCandidates, load_cell
+
+        cell = load_cell(args.cell).with_object(mesh)
+        feasible = FeasibleCandidates(cell, mesh, args.cache_dir)
     policy = make_policy(args.policy, PolicyOptions(
         task=config.task, seed=args.seed, scanner=scanner, checkpoint=args.checkpoint,
-        action_mode=args.action_mode, target_coverage=args.target, cache_dir=args.cache_dir))
+        action_mode=args.action_mode, target_coverage=args.target, cache_dir=args.cache_dir,
+        cell=cell, feasible=feasible))
     show = None if args.json else (lambda view: show_view(view.__dict__))
     summary = run_inspection(episode, scanner, policy, name, on_view=show).to_dict()
+    if cell is not None:
+        from ..core.cell_planning import task_reachable_coverage
+
+        summary["cell"]["reachable_coverage"] = task_reachable_coverage(
+            cell, mesh, config, episode.tracker.required, episode.ground_truth.points,
+            args.cache_dir)
     return _finish(args, summary, name, episode.ground_truth.points)

@@ -56,6 +56,11 @@ def register(sub) -> None:
                     help="seconds per optimum before best plan and bound are reported")
     ev.add_argument("--cache-dir", default=None,
                     help="visibility caches (default $VIEWPLAN_CACHE or ~/.cache/viewplan)")
+    ev.add_argument("--cell", default=None,
+                    help="robot cell YAML ('default': the shipped UR5 + turntable): every "
+                    "policy's views made feasible there, greedy and the optimum among the "
+                    "feasible candidates; adds cycle time, joint path and the coverage left "
+                    "below what the cell reaches")
     ev.add_argument("--episodes", type=positive_int, default=20)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--out", default=None, help="also write the JSON here")
@@ -76,7 +81,13 @@ def register(sub) -> None:
                      help="episodes per set: one per object, at least this many")
     lim.add_argument("--optimum-time-limit", type=positive_float, default=30.0)
     lim.add_argument("--cache-dir", default=None)
-    lim.add_argument("--out", default="viewplan_ros/checkpoints/reports/limits.json")
+    lim.add_argument("--out", default=None,
+                     help="JSON report (default viewplan_ros/checkpoints/reports/limits.json; "
+                     "with --cell reports/cell_<task>.json)")
+    lim.add_argument("--cell", default=None,
+                     help="robot cell YAML ('default': the shipped one): every policy in free "
+                     "space and under the cell on the same episodes, with the cell's optimum, "
+                     "reachable coverage and cycle times (OUT.md, one PNG per set)")
     add_task_args(lim)
     lim.set_defaults(func=run_limits, state="v2", state_points=512)
 
@@ -115,6 +126,11 @@ def run_evaluate(args: argparse.Namespace) -> int:
     policies = args.policy or ["rl"]
     objects = object_set(args)
     config = task_from_args(args)
+    cell = None
+    if args.cell:
+        from ..core.cell_planning import load_cell
+
+        cell = load_cell(args.cell)
     limits = None
     if args.optimum:
         bars: dict = {}
@@ -127,7 +143,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
             if done >= total:
                 bar.close()
 
-        limits = Limits(config, args.cache_dir, args.optimum_time_limit, cache_progress)
+        limits = Limits(config, args.cache_dir, args.optimum_time_limit, cache_progress,
+                        cell=cell)
     results = []
     for name in policies:
         bar = None if args.json else tqdm(total=args.episodes, desc=name, unit="episode")
@@ -135,11 +152,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
         result = evaluate_policy(name, objects, config, args.episodes, seed=args.seed,
                                  checkpoint=checkpoint, action_mode=args.action_mode,
                                  progress=(lambda k, n: bar.update(1)) if bar else None,
-                                 limits=limits, cache_dir=args.cache_dir)
+                                 limits=limits, cache_dir=args.cache_dir, cell=cell)
         if bar:
             bar.close()
         results.append(result)
     output = {"task": config.task, "split": args.split, "results": results}
+    if cell is not None:
+        output["cell"] = cell.describe()
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(output, indent=1) + "\n")
@@ -154,12 +173,21 @@ def run_evaluate(args: argparse.Namespace) -> int:
                 line += (f"; optimum {r['mean_optimum_views']:.2f} views, over it "
                          f"{r['mean_views_over_optimum']:.2f}, unreachable "
                          f"{r['unreachable_episodes']}")
+            if r.get("mean_cycle_time_s") is not None:
+                line += (f"; cell {r['cell']}: cycle {r['mean_cycle_time_s']:.1f} s (motion "
+                         f"{r['mean_motion_time_s']:.1f} + capture {r['mean_capture_time_s']:.1f}"
+                         f"), joint path {r['mean_joint_path_length_rad']:.1f} rad, "
+                         f"{100 * r['replaced_share']:.0f} % of views moved")
+                if r.get("mean_coverage_short_of_reachable") is not None:
+                    line += (f", reachable {r['mean_reachable_coverage']:.1f} %, short of it "
+                             f"{r['mean_coverage_short_of_reachable']:.2f} (max "
+                             f"{r['max_coverage_short_of_reachable']:.2f})")
             print(line)
     return 0
 
 
 def run_limits(args: argparse.Namespace) -> int:
-    from ..learning.limits import limits_report
+    from ..learning.limits import cell_report, limits_report
     from ..learning.objects import mesh_objects, object_split
 
     sets = {}
@@ -172,6 +200,21 @@ def run_limits(args: argparse.Namespace) -> int:
     if not sets:
         raise ValueError("no objects: give --motors, --parts and/or --mesh")
     episodes = {name: max(len(objects), args.min_episodes) for name, objects in sets.items()}
+    if args.cell:
+        from ..core.cell_planning import load_cell
+
+        config = task_from_args(args)
+        out = Path(args.out or f"viewplan_ros/checkpoints/reports/cell_{config.task}.json")
+        report = cell_report(
+            {name.replace(" ", "_"): objects for name, objects in sets.items()},
+            args.policy or ["greedy", "heuristic", "random", "rl"], config,
+            load_cell(args.cell), {name.replace(" ", "_"): n for name, n in episodes.items()},
+            out, args.cache_dir, args.optimum_time_limit,
+            progress=lambda s, p: print(f"{s}: {p} (free space and cell) ...", flush=True))
+        print(out.with_suffix(".md").read_text())
+        print(f"wrote {out} in {report['seconds']} s")
+        return 0
+    args.out = args.out or "viewplan_ros/checkpoints/reports/limits.json"
     report = limits_report(
         {name.replace(" ", "_"): objects for name, objects in sets.items()},
         args.policy or ["greedy", "heuristic", "random", "rl"], task_from_args(args),

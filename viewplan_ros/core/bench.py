@@ -141,3 +141,88 @@ def bench_greedy(mesh: trimesh.Trimesh, cache_dir: str | None = None, decisions:
         "same_choice": f"{same}/{decisions}",
         "targets": {"speedup": 50.0},
     }
+
+
+def bench_cell(mesh: trimesh.Trimesh, cell_path: str | None = None, views: int = 200,
+               seed: int = 0) -> dict:
+    """Feasibility checks of a robot cell with the object on it: median and p90 ms of
+    ``Cell.feasible`` over random views around the object (each from the previous feasible
+    configuration, as an inspection moves), the share feasible, IK success (a configuration
+    reaching the view was found, colliding or not), the reached pose's error, path planning
+    and motion time between consecutive feasible views, and the share of the coverage
+    cache candidates that are reachable (``Cell.feasible_mask``)."""
+    from .cell import Cell
+    from .inspection import COVERAGE_MAX_RADIUS
+    from .motion import PathError, plan_path, time_parameterize
+    from .poses import position_error
+    from .visibility import CandidateSpec, view_pose
+
+    start = time.perf_counter()
+    base = Cell.load(cell_path) if cell_path else Cell.default()
+    cell = base.with_object(mesh)
+    load_s = time.perf_counter() - start
+    start = time.perf_counter()
+    cell.feasible(spherical_pose(0.0, 0.0, 0.45))   # builds the IK seed library
+    library_s = time.perf_counter() - start
+    current = cell.home
+    results, feasible_configs, iterations = [], [current], []
+    for phi, theta, r in _varied_views(views, seed):
+        view = spherical_pose(phi, theta, r)
+        before = cell.ik_iterations
+        result = cell.feasible(view, current)
+        iterations.append(cell.ik_iterations - before)
+        results.append((view, result))
+        if result.ok:
+            current = result.config
+            feasible_configs.append(current)
+    ms = np.array([1e3 * r.seconds for _, r in results])
+    ok = np.array([r.ok for _, r in results])
+    # IK success: a configuration reaching the view was found (it may collide); a camera
+    # body that collides at any roll never gets that far.
+    ik_ok = np.array([r.ok or r.reason.startswith("outside joint limits") or (
+        r.reason.startswith("collision:") and "any roll" not in r.reason) for _, r in results])
+    # Time per IK iteration (collision checks included): the work count ik_iterations_median
+    # does not depend on the machine's load, this figure shows the load.
+    ms_per_iteration = float(np.sum(ms)) / max(int(np.sum(iterations)), 1)
+    pos_mm = [1e3 * position_error(r.camera, v) for v, r in results if r.ok]
+    axis_deg = [float(np.degrees(np.arccos(np.clip(r.camera.optical_axis @ v.optical_axis,
+                                                   -1.0, 1.0)))) for v, r in results if r.ok]
+    plan_ms, motion_s, path_errors = [], [], 0
+    for a, b in zip(feasible_configs[:-1], feasible_configs[1:]):
+        start = time.perf_counter()
+        try:
+            waypoints = plan_path(cell, a, b)
+        except PathError:
+            path_errors += 1
+            continue
+        plan_ms.append(1e3 * (time.perf_counter() - start))
+        motion_s.append(time_parameterize(cell, waypoints).duration)
+    candidates = CandidateSpec.for_task("coverage", COVERAGE_MAX_RADIUS).views(
+        mesh.vertices, SensorModel())
+    start = time.perf_counter()
+    mask = cell.feasible_mask([view_pose(p) for p in candidates])
+    mask_s = time.perf_counter() - start
+    return {
+        "cell": cell.name,
+        "views": int(views),
+        "cell_load_s": round(load_s, 3),
+        "ik_seed_library_s": round(library_s, 3),
+        "feasibility_median_ms": round(float(np.median(ms)), 2),
+        "feasibility_p90_ms": round(float(np.percentile(ms, 90)), 2),
+        "feasibility_median_ms_feasible": round(float(np.median(ms[ok])), 2) if ok.any() else None,
+        "feasibility_median_ms_infeasible": (round(float(np.median(ms[~ok])), 2)
+                                             if (~ok).any() else None),
+        "ik_iterations_median": float(np.median(iterations)),
+        "feasibility_ms_per_ik_iteration": round(ms_per_iteration, 4),
+        "share_feasible": round(float(ok.mean()), 3),
+        "ik_success": round(float(ik_ok.mean()), 3),
+        "reached_position_error_max_mm": round(max(pos_mm), 4) if pos_mm else None,
+        "reached_axis_error_max_deg": round(max(axis_deg), 4) if axis_deg else None,
+        "plan_path_median_ms": round(float(np.median(plan_ms)), 2) if plan_ms else None,
+        "motion_time_median_s": round(float(np.median(motion_s)), 3) if motion_s else None,
+        "path_errors": path_errors,
+        "coverage_candidates": int(len(candidates)),
+        "coverage_candidates_reachable": round(float(mask.mean()), 3),
+        "feasible_mask_s": round(mask_s, 2),
+        "targets": {"feasibility_median_ms": 5.0},
+    }

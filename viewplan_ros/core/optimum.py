@@ -70,10 +70,17 @@ def greedy_plan(cache: VisibilityCache, wanted: np.ndarray, need: int,
 
 def minimum_views(cache: VisibilityCache, target_coverage: float = 90.0,
                   required: np.ndarray | None = None, given: list[np.ndarray] | None = None,
-                  time_limit: float = 60.0) -> Optimum:
+                  time_limit: float = 60.0, candidates: np.ndarray | None = None) -> Optimum:
     """The fewest candidates that, with the ``given`` views' seen masks, see
     ``target_coverage`` % of the ``required`` points (default all). Counts in the result
-    include the given views."""
+    include the given views. ``candidates``: a bool mask of the candidates allowed (a robot
+    cell's feasible views; default all); ``chosen`` indexes the whole cache either way."""
+    if candidates is not None:
+        index = np.flatnonzero(np.asarray(candidates, dtype=bool))
+        result = minimum_views(cache.subset(candidates), target_coverage, required, given,
+                               time_limit)
+        result.chosen = [int(index[j]) for j in result.chosen]
+        return result
     start = time.perf_counter()
     n_points = cache.num_points
     required = np.ones(n_points, bool) if required is None else np.asarray(required, bool)

@@ -20,6 +20,8 @@ from .poses import (
 from .sensor import SensorModel
 
 if TYPE_CHECKING:
+    from .cell import Cell
+    from .cell_planning import FeasibleCandidates
     from .scanner import Scanner
 
 
@@ -36,6 +38,7 @@ class PlanningRequest:
     box: ParameterBox = field(default_factory=spherical_box)
     rois: list[np.ndarray] = field(default_factory=list)
     start_position: np.ndarray | None = None
+    joints: np.ndarray | None = None  # the robot's joint configuration, in a cell when known
 
 
 class Policy(ABC):
@@ -54,6 +57,12 @@ class Policy(ABC):
     @abstractmethod
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         """Return at least one pose in the world frame."""
+
+    def restrict(self, candidates: FeasibleCandidates) -> bool:
+        """Plan only among the views ``candidates`` allows (a robot cell's feasible views),
+        so the choice is the policy's best feasible one. False where the policy has no
+        candidate set of its own: the cell wrapper then moves its proposals instead."""
+        return False
 
 
 class RandomPolicy(Policy):
@@ -105,6 +114,11 @@ class GreedyPolicy(Policy):
         self.use_cache = use_cache
         self.cache = None  # the VisibilityCache in use, once one fits the tracker's truth
         self._caches: list | None = None
+        self.candidates: FeasibleCandidates | None = None  # a cell's feasible views only
+
+    def restrict(self, candidates: FeasibleCandidates) -> bool:
+        self.candidates = candidates
+        return True
 
     def _cache_for(self, request: PlanningRequest):
         """A cache whose ground truth holds the uncovered points, and their indices."""
@@ -130,7 +144,13 @@ class GreedyPolicy(Policy):
         if cache is not None:
             wanted = np.zeros(cache.num_points, dtype=bool)
             wanted[index] = True
-            return [cache.pose(int(np.argmax(cache.gains(wanted))))]
+            gains = cache.gains(wanted)
+            if self.candidates is not None:
+                allowed = self.candidates.mask(cache)
+                if not allowed.any():
+                    raise ValueError("greedy policy: no candidate view is feasible in the cell")
+                gains = np.where(allowed, gains, -1)
+            return [cache.pose(int(np.argmax(gains)))]
         return [self._scan_choice(request)]
 
     def _scan_choice(self, request: PlanningRequest) -> CameraPose:
@@ -142,10 +162,14 @@ class GreedyPolicy(Policy):
         best_gain, best_pose = -1, None
         for phi, theta, r in candidate_views(sensor, request.box, self.directions):
             pose = spherical_pose(phi, theta, r, request.centre)
+            if self.candidates is not None and not self.candidates.allows(pose):
+                continue
             scan = self.scanner.scan(pose, sensor, images=False).points
             gain = int(np.count_nonzero(seen_mask(scan, request.uncovered, threshold)))
             if gain > best_gain:
                 best_gain, best_pose = gain, pose
+        if best_pose is None:
+            raise ValueError("greedy policy: no candidate view is feasible in the cell")
         return best_pose
 
 
@@ -215,6 +239,9 @@ class PolicyOptions:
     :param cache_dir: where visibility caches are looked up (greedy; None: the default).
     :param checkpoint: weights to serve (empty/None: the shipped one for the task).
     :param action_mode: rl only: ``mean``, ``sample``, ``critic`` or None (as shipped).
+    :param cell: a robot cell with the object's collision body (``Cell.with_object``): the
+        policy is wrapped so every proposal is feasible there (core.cell_planning).
+    :param feasible: that cell's feasible candidates: greedy plans among them only.
     """
 
     task: str = "coverage"
@@ -224,6 +251,8 @@ class PolicyOptions:
     checkpoint: str | None = None
     action_mode: str | None = None
     target_coverage: float = 90.0
+    cell: Cell | None = None
+    feasible: FeasibleCandidates | None = None
 
 
 @dataclass(frozen=True)
@@ -285,5 +314,12 @@ def policy_entry(name: str) -> PolicyEntry:
 
 
 def make_policy(name: str, options: PolicyOptions | None = None) -> Policy:
-    """Build a registered policy by name (the only way callers build one)."""
-    return policy_entry(name).factory(options or PolicyOptions())
+    """Build a registered policy by name (the only way callers build one); with
+    ``options.cell`` wrapped so that it plans feasible views of that cell."""
+    options = options or PolicyOptions()
+    policy = policy_entry(name).factory(options)
+    if options.cell is None:
+        return policy
+    from .cell_planning import CellPolicy
+
+    return CellPolicy(policy, options.cell, options.feasible)

@@ -1,18 +1,27 @@
-"""The inspection loop on the core alone: initial view, then policy -> scan -> coverage."""
+"""The inspection loop on the core alone: initial view, then policy -> scan -> coverage.
+
+Under a robot cell (the policy is a ``cell_planning.CellPolicy``) every view, the fixed
+initial one included, is taken as the cell reaches it, from the configuration of the view
+before, and the summary adds the cycle time.
+"""
 from __future__ import annotations
 
 import time
 from typing import Callable
 
+import numpy as np
+
+from .cell_planning import CellPolicy, Realised, cycle_time
 from .inspection import InspectionEpisode
 from .policies import PlanningRequest, Policy
-from .poses import CameraPose
 from .scanner import Scanner
 from .summary import InspectionSummary, ViewRecord
 
 
-def planning_request(episode: InspectionEpisode) -> PlanningRequest:
-    """What the planner node would receive from the tracker, built from the episode."""
+def planning_request(episode: InspectionEpisode, joints: np.ndarray | None = None
+                     ) -> PlanningRequest:
+    """What the planner node would receive from the tracker, built from the episode
+    (``joints``: the robot's configuration, in a cell)."""
     return PlanningRequest(
         state=episode.v2_state() if episode.config.state == "v2" else episode.observation(),
         uncovered=episode.uncovered_required(),
@@ -24,6 +33,7 @@ def planning_request(episode: InspectionEpisode) -> PlanningRequest:
         rois=[episode.ground_truth.points[r] for r in episode.rois],
         start_position=next((p.position for p in reversed(episode.poses) if p is not None),
                             None),
+        joints=joints,
     )
 
 
@@ -41,22 +51,38 @@ def run_inspection(
         config.reward.max_views,
     )
     policy.reset()
+    cell = policy if isinstance(policy, CellPolicy) else None
+    joints = None if cell is None else np.array(cell.cell.home, dtype=np.float64)
+    configs: list[np.ndarray] = []
     initial = episode.initial_pose()
-    pending: list[CameraPose] = [initial] if initial is not None else []
+    pending: list[Realised] = []
+    if initial is not None:
+        pending = [cell.realise(initial, planning_request(episode, joints)) if cell
+                   else Realised(initial, initial, np.zeros(0))]
     while not episode.done:
         start = time.perf_counter()
         if not pending:
-            pending = list(policy.plan(planning_request(episode)))
+            request = planning_request(episode, joints)
+            pending = (cell.plan_realised(request) if cell else
+                       [Realised(p, p, np.zeros(0)) for p in policy.plan(request)])
             if not pending:
                 break
-        pose = pending.pop(0)
-        scan = scanner.scan(pose, images=False)
-        step = episode.record(pose, scan.points)
+        view = pending.pop(0)
+        scan = scanner.scan(view.camera, images=False)
+        step = episode.record(view.camera, scan.points)
+        if cell is not None:
+            joints = view.config
+            configs.append(view.config)
         record = ViewRecord.make(
-            episode.views, pose, step.update.coverage, step.update.gain, scan.num_points,
-            time.perf_counter() - start,
+            episode.views, view.camera, step.update.coverage, step.update.gain, scan.num_points,
+            time.perf_counter() - start, joints=None if cell is None else view.config,
+            replaced=view.replaced,
         )
         summary.views.append(record)
         if on_view is not None:
             on_view(record)
+    if cell is not None:
+        summary.cell = {"name": cell.cell.name, "path": str(cell.cell.path or ""),
+                        "replaced_views": sum(v.replaced for v in summary.views),
+                        **cycle_time(cell.cell, configs).to_dict()}
     return summary

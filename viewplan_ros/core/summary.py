@@ -21,15 +21,19 @@ class ViewRecord:
     gain: float
     points: int
     seconds: float
+    joints: list[float] | None = None   # in a robot cell: the joint configuration it took
+    replaced: bool = False              # in a robot cell: the proposal was not feasible
 
     @classmethod
     def make(cls, index: int, pose: CameraPose, coverage: float, gain: float, points: int,
-             seconds: float) -> "ViewRecord":
+             seconds: float, joints=None, replaced: bool = False) -> "ViewRecord":
         phi, theta, r = pose_to_five_parameters(pose)[:3]
         return cls(index, [round(float(v), 6) for v in pose.position],
                    [round(float(v), 6) for v in pose.quaternion_xyzw()],
                    [round(float(phi), 5), round(float(theta), 5), round(float(r), 5)],
-                   round(coverage, 3), round(gain, 3), points, round(seconds, 4))
+                   round(coverage, 3), round(gain, 3), points, round(seconds, 4),
+                   None if joints is None else [round(float(q), 6) for q in joints],
+                   bool(replaced))
 
 
 @dataclass
@@ -43,6 +47,9 @@ class InspectionSummary:
     max_views: int
     views: list[ViewRecord] = field(default_factory=list)
     error: str | None = None
+    #: In a robot cell: its name, cycle time (core.cell_planning.CycleTime.to_dict), views
+    #: replaced by their nearest feasible one, reachable coverage; None in free space.
+    cell: dict | None = None
 
     @property
     def coverages(self) -> list[float]:

@@ -186,16 +186,34 @@ class VisibilityCache:
         """How many of the ``wanted`` points (bool mask) each candidate would see."""
         return np.bitwise_count(self.bits & self.pack(wanted)).sum(axis=1, dtype=np.int64)
 
-    def union(self) -> np.ndarray:
-        """Points that some candidate sees: nothing else is reachable from this set."""
-        return np.unpackbits(np.bitwise_or.reduce(self.bits, axis=0),
+    def union(self, candidates: np.ndarray | None = None) -> np.ndarray:
+        """Points that some candidate (of the bool mask ``candidates``, default all) sees:
+        nothing else is reachable from this set."""
+        bits = self.bits if candidates is None else self.bits[self._check_mask(candidates)]
+        return np.unpackbits(np.bitwise_or.reduce(bits, axis=0),
                              count=self.num_points).astype(bool)
 
-    def reachable_coverage(self, required: np.ndarray | None = None) -> float:
-        """Best coverage [%] of the required points (default all) any candidates reach."""
+    def reachable_coverage(self, required: np.ndarray | None = None,
+                           candidates: np.ndarray | None = None) -> float:
+        """Best coverage [%] of the required points (default all) any candidates (of the
+        mask ``candidates``, e.g. a robot cell's feasible ones; default all) reach."""
         required = np.ones(self.num_points, bool) if required is None else required
-        return 100.0 * float(np.count_nonzero(self.union() & required)) / max(
+        return 100.0 * float(np.count_nonzero(self.union(candidates) & required)) / max(
             1, int(np.count_nonzero(required)))
+
+    def subset(self, candidates: np.ndarray) -> "VisibilityCache":
+        """The cache of the candidates in the bool mask only (same ground truth); its key
+        names the subset, so results memoised by key never mix it up with the whole set."""
+        mask = self._check_mask(candidates)
+        digest = hashlib.sha256(np.packbits(mask).tobytes()).hexdigest()[:16]
+        return VisibilityCache(f"{self.key}:{digest}", self.views[mask], self.bits[mask],
+                               self.gt_points, self.seen_threshold, self.build_seconds)
+
+    def _check_mask(self, candidates: np.ndarray) -> np.ndarray:
+        mask = np.asarray(candidates, dtype=bool)
+        if mask.shape != (len(self),):
+            raise ValueError(f"candidate mask of shape {mask.shape} for {len(self)} candidates")
+        return mask
 
     def indices_of(self, points: np.ndarray, tolerance: float = 1e-6) -> np.ndarray | None:
         """Ground-truth indices of ``points`` (e.g. the tracker's uncovered cloud), or None

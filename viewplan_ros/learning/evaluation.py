@@ -3,6 +3,11 @@
 Every policy runs through the same :class:`InspectionEnv` on the same objects and seeds, so
 learned and baseline policies are compared on identical episodes; each plans camera poses
 through the policy registry, exactly as it would in the planner node.
+
+Under a robot cell (``cell=``) every policy is wrapped as the planner node wraps it
+(``core.cell_planning.CellPolicy``), the optimum and greedy are restricted to the feasible
+candidates, and each episode also reports its cycle time (motion + capture), joint path
+length, replaced views and how far its coverage stays below what the cell can reach.
 """
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..core.cell_planning import CellObjects, CellPolicy, FeasibleCandidates, cycle_time
 from ..core.coverage import chamfer, seen_mask
 from ..core.inspection import TaskConfig
 from ..core.policies import PolicyOptions, make_policy, policy_entry
@@ -30,14 +36,26 @@ class Limits:
 
     :param time_limit: seconds per optimum; beyond it the best plan and the proven bound
         are reported with their gap.
+    :param cell: a robot cell (``core.cell.Cell``): the optimum among its feasible
+        candidates only, and the coverage they reach (the env must run under the same cell).
     """
 
     def __init__(self, config: TaskConfig, cache_dir: str | None = None,
-                 time_limit: float = 30.0, progress=None) -> None:
+                 time_limit: float = 30.0, progress=None, cell=None) -> None:
         self.config, self.cache_dir, self.time_limit = config, cache_dir, time_limit
         self.progress = progress
+        self.cell = cell
         self._caches: dict = {}
         self._solved: dict = {}
+        self._feasible: dict[str, FeasibleCandidates] = {}
+
+    def candidates(self, env: InspectionEnv) -> FeasibleCandidates:
+        """The feasible candidates of the env's current object in its cell (built once)."""
+        name = env.object.name
+        if name not in self._feasible:
+            self._feasible[name] = FeasibleCandidates(env.object_cell, env.scanner.mesh,
+                                                      self.cache_dir)
+        return self._feasible[name]
 
     @property
     def cached_objects(self) -> list[str]:
@@ -69,27 +87,38 @@ class Limits:
         required = episode.tracker.required
         target = episode.config.reward.target_coverage
         given = [episode.tracker.seen.copy()] if episode.views else []
-        key = (cache.key, target, required.tobytes(), given[0].tobytes() if given else b"")
+        mask = None
+        if self.cell is not None:
+            if env.object_cell is None:
+                raise ValueError("limits under a cell need the episodes run under that cell")
+            mask = self.candidates(env).mask(cache)
+        key = (cache.key, target, required.tobytes(), given[0].tobytes() if given else b"",
+               b"" if mask is None else np.packbits(mask).tobytes())
         if key not in self._solved:
             best = minimum_views(cache, target, required=required, given=given,
-                                 time_limit=self.time_limit)
+                                 time_limit=self.time_limit, candidates=mask)
             free = best if not given else minimum_views(cache, target, required=required,
-                                                        time_limit=self.time_limit)
+                                                        time_limit=self.time_limit,
+                                                        candidates=mask)
             self._solved[key] = {"optimum": best.to_dict(), "free": free.to_dict()}
         solved = self._solved[key]
         best, budget = solved["optimum"], episode.config.reward.max_views
         reachable = best["reachable"] and best["lower_bound"] <= budget
-        return {"optimum_views": best["best_views"], "optimum_lower_bound": best["lower_bound"],
-                "optimum_proven": best["proven"], "free_optimum_views": solved["free"][
-                    "best_views"], "reachable_coverage": best["reachable_coverage"],
-                "target_reachable": bool(reachable), "candidates": len(cache),
-                "cache_build_s": cache.build_seconds}
+        out = {"optimum_views": best["best_views"], "optimum_lower_bound": best["lower_bound"],
+               "optimum_proven": best["proven"], "free_optimum_views": solved["free"][
+                   "best_views"], "reachable_coverage": best["reachable_coverage"],
+               "target_reachable": bool(reachable), "candidates": len(cache),
+               "cache_build_s": cache.build_seconds}
+        if mask is not None:
+            out.update(feasible_candidates=int(mask.sum()),
+                       free_space_reachable_coverage=round(cache.reachable_coverage(required), 3))
+        return out
 
 
 def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, episodes: int,
                     seed: int = 0, checkpoint: str | None = None, progress=None,
                     action_mode: str | None = None, limits: Limits | None = None,
-                    cache_dir: str | None = None) -> dict:
+                    cache_dir: str | None = None, cell=None, audit_cell=None) -> dict:
     """Run ``episodes`` episodes (objects in turn) and summarise them.
 
     Every policy comes from the registry and plans poses from the same planning request
@@ -98,6 +127,9 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     (``rl-critic``). With ``limits`` every episode also gets its optimum, and the summary
     the views over optimum and the episodes whose target no plan reaches (reported apart,
     not hidden in the success rate). ``cache_dir``: where greedy finds visibility caches.
+    ``cell``: run under this robot cell (module docstring; ``limits`` must be of the same
+    cell). ``audit_cell``: run in free space, but count the views this cell could take as
+    proposed (``executable_share``).
     """
     if episodes < 1:
         raise ValueError(f"need at least one episode, got {episodes}")
@@ -105,8 +137,12 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     if config.task not in entry.tasks:
         raise ValueError(f"policy {name!r} plans only the {' / '.join(entry.tasks)} task, "
                          f"not {config.task!r}")
-    env = InspectionEnv(objects, config)
+    if limits is not None and limits.cell is not cell:
+        raise ValueError("limits and the evaluation must be of the same cell (or both free)")
+    env = InspectionEnv(objects, config, cell=cell)
     env.reset(seed=seed)
+    feasible: dict[str, FeasibleCandidates] = {}
+    audit = CellObjects(audit_cell) if audit_cell is not None else None
     options = PolicyOptions(task=config.task, seed=seed, checkpoint=checkpoint,
                             cache_dir=limits.cache_dir if limits else cache_dir,
                             action_mode=action_mode,
@@ -120,18 +156,35 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
         if policy is None or (entry.needs_scanner and built_for is not env.scanner):
             policy = make_policy(name, replace(options, scanner=env.scanner))
             built_for = env.scanner
-        policy.reset()
+        planner = policy
+        if cell is not None:  # as the planner node serves it: feasible views of this object
+            if limits is not None:
+                candidates = limits.candidates(env)
+            else:
+                if env.object.name not in feasible:
+                    feasible[env.object.name] = FeasibleCandidates(
+                        env.object_cell, env.scanner.mesh, options.cache_dir)
+                candidates = feasible[env.object.name]
+            planner = CellPolicy(policy, env.object_cell, candidates)
+        planner.reset()
         limit = limits.of_episode(env) if limits is not None else {}
-        coverages, views = [info["coverage"]], []
+        coverages, views, replaced, executable = [info["coverage"]], [], 0, []
         pending: list = []
         done = False
         while not done:
             if not pending:
-                pending = list(policy.plan(planning_request(env.episode)))
+                request = planning_request(env.episode, env.joints)
+                pending = (planner.plan_realised(request) if cell is not None
+                           else list(planner.plan(request)))
                 if not pending:
                     break
-            pose = pending.pop(0)
-            obs, _, terminated, truncated, info = env.step_pose(pose)
+            item = pending.pop(0)
+            pose, joints = (item.camera, item.config) if cell is not None else (item, None)
+            replaced += bool(cell is not None and item.replaced)
+            if audit is not None:
+                body = audit.for_mesh(env.object.name, env.scanner.mesh)
+                executable.append(body.feasible(pose).ok)
+            obs, _, terminated, truncated, info = env.step_pose(pose, joints)
             coverages.append(info["coverage"])
             views.append([round(float(v), 4)
                           for v in pose_to_five_parameters(pose, env.episode.centre)[:3]])
@@ -144,6 +197,14 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                      "final_coverage": round(coverages[-1], 3), "actions": views,
                      "path_length_m": round(length, 4), "rois": len(env.episode.rois),
                      **first_view, **limit})
+        if cell is not None:
+            reach = min(config.reward.target_coverage, limit.get("reachable_coverage", 100.0))
+            rows[-1].update(cycle=cycle_time(env.object_cell, env.configs).to_dict(),
+                            replaced_views=replaced,
+                            coverage_short_of_reachable=round(max(0.0, reach - coverages[-1]),
+                                                              3) if limit else None)
+        if audit is not None:
+            rows[-1]["executable_views"] = int(sum(executable))
         if limit and limit["optimum_views"] is not None and info["is_success"]:
             # over the optimum only where the target was reached: a failed episode's views
             # are the budget, and failures are counted apart (success_rate_reachable)
@@ -171,6 +232,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
         "mean_coverage_per_view": [round(float(v), 3) for v in curve.mean(axis=0)],
         **_first_view_summary(rows),
         **_limits_summary(rows),
+        **_cell_summary(rows, cell or audit_cell),
         "seconds": round(time.perf_counter() - start, 2),
         "rows": rows,
     }
@@ -213,6 +275,30 @@ def _limits_summary(rows: list[dict]) -> dict:
         "mean_reachable_coverage": round(float(np.mean([r["reachable_coverage"] for r in rows])),
                                          3),
     }
+
+
+def _cell_summary(rows: list[dict], cell) -> dict:
+    """Cycle time, joint path, replaced views and the coverage left below what the cell
+    reaches (under a cell); the share of views a cell could take (a free-space audit)."""
+    if not rows or cell is None:
+        return {}
+    out: dict = {"cell": cell.name}
+    if "executable_views" in rows[0]:
+        taken = sum(len(r["actions"]) for r in rows)
+        out["executable_share"] = round(sum(r["executable_views"] for r in rows) / max(taken, 1),
+                                        4)
+        return out
+    for key in ("motion_time_s", "capture_time_s", "cycle_time_s", "joint_path_length_rad"):
+        out[f"mean_{key}"] = round(float(np.mean([r["cycle"][key] for r in rows])), 3)
+    out["blocked_moves"] = sum(len(r["cycle"]["blocked_moves"]) for r in rows)
+    views = sum(r["cycle"]["views"] for r in rows)
+    out["replaced_share"] = round(sum(r["replaced_views"] for r in rows) / max(views, 1), 4)
+    short = [r["coverage_short_of_reachable"] for r in rows
+             if r.get("coverage_short_of_reachable") is not None]
+    if short:
+        out["mean_coverage_short_of_reachable"] = round(float(np.mean(short)), 3)
+        out["max_coverage_short_of_reachable"] = round(float(np.max(short)), 3)
+    return out
 
 
 def _first_view_summary(rows: list[dict]) -> dict:

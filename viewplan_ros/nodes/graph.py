@@ -1,4 +1,6 @@
-"""Start the four nodes as separate processes, wait until ready, inspect, stop cleanly.
+"""Start the nodes as separate processes, wait until ready, inspect, stop cleanly.
+
+The four nodes of the inspection, plus robot_node with a robot cell (``GraphConfig.cell``).
 
 ``launch`` is not installable from the package index, so this is the orchestration that
 ``launch_scripts/inspection_graph.py`` and ``viewplan inspect`` use; on a full ROS install
@@ -27,15 +29,19 @@ from std_srvs.srv import Trigger
 
 from . import interfaces as ifc
 from .common import call_service
-from .graph_params import FASTDDS_PROFILE, ROUTES, graph_parameters
+from .graph_params import FASTDDS_PROFILE, ROUTES, graph_nodes, graph_parameters
 
-START_WAVES = (("scanner_node", "tracker_node"), ("planner_node", "inspector_node"))
-#: A node is ready once this service of it has a server matched by the launcher's client.
+#: The physical side first (camera, tracker, robot), then planner and executive.
+START_WAVES = (("scanner_node", "tracker_node", "robot_node"), ("planner_node", "inspector_node"))
+#: A node is ready once this service of it has a server matched by the launcher's client
+#: (robot_node offers topics only: its parameter service, answered once it spins, after the
+#: cell has loaded).
 READY_SERVICE = {
     "scanner_node": (Trigger, ifc.SCANNER_CAPTURE),
     "tracker_node": (Trigger, ifc.TRACKER_REPORT),
     "planner_node": (GetPlan, ifc.PLANNER_NEXT_VIEW),
     "inspector_node": (Trigger, ifc.INSPECTOR_INSPECT),
+    "robot_node": (GetParameters, "/robot_node/get_parameters"),
 }
 
 
@@ -62,6 +68,9 @@ class GraphConfig:
     roi_points: int | None = None
     object_name: str | None = None
     cache_dir: str | None = None
+    cell: str | None = None  # a cell YAML or "default": robot_node moves the camera
+    speedup: float | None = None  # robot_node's real-time factor
+    robot: str | None = None  # with a cell: "sim" (robot_node, default) or "external"
     params_file: str | None = None
     extra: dict[str, dict] = field(default_factory=dict)
 
@@ -69,7 +78,8 @@ class GraphConfig:
         choices = {name: getattr(self, name) for name in ROUTES}
         params = graph_parameters(self.task, self.params_file, **choices)
         for node, values in self.extra.items():
-            params.setdefault(node, {}).update(values)
+            if node in params:  # extra for robot_node without a cell: no robot, nothing to set
+                params[node].update(values)
         return params
 
 
@@ -97,7 +107,7 @@ def graph_environment(base: dict | None = None) -> dict:
 
 
 class NodeGraph:
-    """The four nodes as child processes plus a small client node in its own context."""
+    """The nodes as child processes plus a small client node in its own context."""
 
     def __init__(self, config: GraphConfig, log_dir: str | Path | None = None,
                  env: dict | None = None) -> None:
@@ -138,9 +148,10 @@ class NodeGraph:
         """
         self._open_client()
         deadline = time.monotonic() + timeout
+        nodes = graph_nodes(self.config.parameters())
         for wave in START_WAVES:
             started = {}
-            for name in wave:
+            for name in (n for n in wave if n in nodes):
                 started[name] = time.perf_counter()
                 self.start_node(name)
             self.wait_ready(started, max(1.0, deadline - time.monotonic()))

@@ -4,6 +4,12 @@
 ``launch_scripts/inspection_graph.py`` and ``launch_scripts/inspection.launch.py`` all call
 :func:`graph_parameters`, so every way of starting the graph gives every node the same
 parameters. ROS-free (YAML and the core only): the launch file and tests import it anywhere.
+
+A robot cell (choice ``cell``: a cell YAML, or ``default`` for the shipped UR5 + turntable)
+adds robot_node to the graph and switches the others over to it: the inspector moves the
+robot before each capture (``use_robot``), the scanner takes the robot's camera pose
+(``pose_source: robot``), the planner plans under the same cell, and robot_node collides
+with the very object the scanner scans (the scanner's mesh/motor_seed/target_size).
 """
 from __future__ import annotations
 
@@ -16,6 +22,17 @@ from ..core.inspection import TASKS
 from ..core.reward import roi_view_budget
 
 NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node")
+#: The simulated arm: in the graph only with a robot cell (inspector ``use_robot``).
+ROBOT_NODE = "robot_node"
+#: Every node a parameter file may configure, in start order.
+GRAPH_NODES = NODES + (ROBOT_NODE,)
+#: ``cell: default`` names the shipped cell.
+DEFAULT_CELL_CHOICE = "default"
+#: Choice ``robot``: robot_node simulates the arm, or a real arm (its bridge) answers the
+#: robot topics and robot_node is not started.
+ROBOT_CHOICES = ("sim", "external")
+#: What robot_node takes from the scanner: the object it must not hit is the one scanned.
+_ROBOT_OBJECT = ("mesh", "motor_seed", "target_size")
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 PARAMS_DIR = CONFIG_DIR / "graph"
 #: Large 2 MB clouds need a shared-memory segment: found inside the package, so a colcon
@@ -29,11 +46,13 @@ _OBJECT_NODES = ("scanner_node", "tracker_node", "planner_node")
 FLOAT_PARAMETERS = frozenset({
     "target_size", "fov_x_deg", "fov_y_deg", "near", "far", "depth_noise_std",
     "max_pose_distance", "roi_radius", "target_coverage", "max_radius", "tracker_timeout",
-    "step_timeout", "resend_interval"})
+    "step_timeout", "resend_interval", "robot_timeout", "robot_state_timeout", "max_pose_age",
+    "speedup", "state_rate"})
 #: Parameters that are text whatever they look like (a mesh called 1234.stl, an object 7).
 STRING_PARAMETERS = frozenset({
     "mesh", "policy", "checkpoint", "action_mode", "task", "state", "object_name",
-    "cache_dir", "world_frame", "camera_frame", "cloud_frame", "sensor_qos"})
+    "cache_dir", "world_frame", "camera_frame", "cloud_frame", "sensor_qos", "cell",
+    "pose_source", "cell_frame"})
 #: Which nodes take each user choice (a choice a node does not declare never reaches it).
 ROUTES: dict[str, tuple[str, ...]] = {
     "mesh": _OBJECT_NODES,
@@ -50,6 +69,9 @@ ROUTES: dict[str, tuple[str, ...]] = {
     "roi_points": ("tracker_node",),
     "object_name": ("inspector_node",),
     "cache_dir": ("planner_node",),
+    "cell": ("planner_node", ROBOT_NODE),
+    "speedup": (ROBOT_NODE,),
+    "robot": (),  # not a node parameter: whether robot_node runs (ROBOT_CHOICES)
 }
 #: Launch arguments (ros2 launch ... name:=value): default '' = as the parameter file says.
 LAUNCH_ARGUMENTS: dict[str, str] = {
@@ -68,6 +90,9 @@ LAUNCH_ARGUMENTS: dict[str, str] = {
     "seed": "seed of ground truth, RoIs and policies",
     "object_name": "object name for the summary",
     "cache_dir": "greedy: visibility cache folder (default: ~/.cache/viewplan/visibility)",
+    "cell": "robot cell YAML ('default': the shipped UR5 + turntable); starts robot_node",
+    "speedup": "robot_node: real-time factor of the simulated motion (default 1)",
+    "robot": "with a cell: sim (robot_node, default) or external (a real arm answers)",
 }
 
 
@@ -91,8 +116,9 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
         raise ValueError(f"parameter file {file}: expected 'node_name: ros__parameters: ...'")
     out = {}
     for node, section in data.items():
-        if node not in NODES:
-            raise ValueError(f"parameter file {file}: unknown node {node!r}; nodes are {NODES}")
+        if node not in GRAPH_NODES:
+            raise ValueError(f"parameter file {file}: unknown node {node!r}; nodes are "
+                             f"{GRAPH_NODES}")
         if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
             raise ValueError(f"parameter file {file}: {node} needs a 'ros__parameters:' mapping")
         out[node] = dict(section["ros__parameters"])
@@ -102,11 +128,12 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
 def graph_parameters(task: str = "coverage", params_path: str | Path | None = None,
                      **choices: Any) -> dict[str, dict[str, Any]]:
     """Every node's parameters: the task's file, then the user's ``choices`` (None: not
-    chosen). Without a chosen budget the RoI task takes 4 + 2(n - 1) for ``n_rois``."""
+    chosen). Without a chosen budget the RoI task takes 4 + 2(n - 1) for ``n_rois``.
+    robot_node is in the result only with a robot cell (see :func:`graph_nodes`)."""
     unknown = set(choices) - set(ROUTES)
     if unknown:
         raise ValueError(f"unknown graph choice(s) {sorted(unknown)}; known: {sorted(ROUTES)}")
-    params = {node: {} for node in NODES}
+    params = {node: {} for node in GRAPH_NODES}
     for node, values in load_params_file(params_path or params_file(task)).items():
         params[node].update(values)
     file_task = params["tracker_node"].get("task", task)
@@ -115,10 +142,19 @@ def graph_parameters(task: str = "coverage", params_path: str | Path | None = No
     chosen = {k: v for k, v in choices.items() if v is not None}
     if task == "roi" and "max_views" not in chosen and "n_rois" in chosen:
         chosen["max_views"] = roi_view_budget(int(chosen["n_rois"]))
+    if chosen.get("cell") in ("", None):
+        chosen.pop("cell", None)
+    if "cell" in chosen:
+        chosen["cell"] = resolve_cell(chosen["cell"])
+        params["inspector_node"]["use_robot"] = True
+    robot = chosen.pop("robot", "sim")
+    if robot not in ROBOT_CHOICES:
+        raise ValueError(f"robot {robot!r} is not one of {ROBOT_CHOICES}")
     for name, value in chosen.items():
         for node in ROUTES[name]:
             params[node][name] = value
     _fill_task(params, task)
+    _fill_robot(params, simulated=robot == "sim")
     return {node: {name: coerce(name, value) for name, value in values.items()}
             for node, values in params.items()}
 
@@ -136,6 +172,40 @@ def _fill_task(params: dict[str, dict[str, Any]], task: str) -> None:
         params[node].setdefault("far", core.sensor.far)
     params["planner_node"].setdefault("max_radius", core.max_radius)
     params["inspector_node"].setdefault("initial_acquisition", core.initial_view is not None)
+
+
+def resolve_cell(cell: str) -> str:
+    """The cell file a choice names: ``default`` is the shipped cell (an absolute path, so
+    every node and process reads the same file)."""
+    if cell == DEFAULT_CELL_CHOICE:
+        from ..core.cell import DEFAULT_CELL
+
+        return str(DEFAULT_CELL)
+    return str(Path(cell).expanduser().resolve())
+
+
+def _fill_robot(params: dict[str, dict[str, Any]], simulated: bool = True) -> None:
+    """With the robot (inspector ``use_robot``): robot_node, the scanner on the robot's pose,
+    one cell for robot and planner, the scanned object as the robot's obstacle. Without it,
+    or with a real arm (``simulated`` false): no robot_node."""
+    if not params["inspector_node"].get("use_robot"):
+        params.pop(ROBOT_NODE, None)
+        return
+    robot = params[ROBOT_NODE]
+    params["scanner_node"].setdefault("pose_source", "robot")
+    cell = robot.get("cell") or params["planner_node"].get("cell") or DEFAULT_CELL_CHOICE
+    robot["cell"] = resolve_cell(cell) if cell == DEFAULT_CELL_CHOICE else cell
+    params["planner_node"].setdefault("cell", robot["cell"])
+    for name in _ROBOT_OBJECT:
+        if name in params["scanner_node"]:
+            robot.setdefault(name, params["scanner_node"][name])
+    if not simulated:
+        params.pop(ROBOT_NODE)
+
+
+def graph_nodes(params: dict[str, dict[str, Any]]) -> tuple[str, ...]:
+    """The nodes to start for these parameters, in start order."""
+    return tuple(node for node in GRAPH_NODES if node in params)
 
 
 def coerce(name: str, value: Any) -> Any:

@@ -4,12 +4,22 @@ Loop: reset the tracker, take the fixed initial acquisition, then ask the planne
 next view(s), send each to the scanner and wait for the tracker's state of that capture,
 until the planner answers with an empty path (target reached or budget spent). Every wait
 has a timeout, so a dead node ends the inspection with a clear failure, not a hang.
+
+With ``use_robot:=true`` every view (the initial one too) is first a camera goal for
+robot_node: the executive waits for its arrival and captures at the pose the robot reached
+(that pose, with the roll the IK chose, is the view recorded). A goal the robot refuses
+(unreachable, colliding, no path) is skipped: a progress line with ``skipped`` and the
+reason, then the next pending view or a new plan; ``max_failed_goals`` refusals in a row end
+the inspection, as does a robot that does not arrive within ``robot_timeout`` or goes quiet
+(no joint_states for ``robot_state_timeout``). The summary's ``cell`` holds motion,
+capture and cycle time, the joint path length and the skipped views; each view its joints.
 """
 from __future__ import annotations
 
 import json
 import threading
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -19,7 +29,7 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, PointCloud2
+from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
@@ -35,6 +45,41 @@ from .conversions import msg_to_pose, pose_stamped, stamp_key
 
 class InspectionFailed(RuntimeError):
     """An inspection that could not finish; the text says which step and node."""
+
+
+@dataclass
+class RobotCycle:
+    """What the robot adds to a summary (``summary["cell"]``, the keys of
+    core.cell_planning.CycleTime.to_dict, so reports read graph and core runs alike).
+
+    Motion times are the executed trajectories' durations in real time (not divided by a
+    simulation speed-up); the capture time is the cell's seconds per capture times the
+    captures, as the evaluation counts it. Measured wall time per view stays in each view's
+    ``seconds``. A goal the robot refused is a blocked move and a skipped view.
+    """
+
+    name: str = ""
+    moves: list[float] = field(default_factory=list)
+    capture_time: float = 0.0
+    joint_path_length: float = 0.0
+    skipped_views: list[dict] = field(default_factory=list)
+
+    def add(self, status: dict) -> None:
+        """Book the arrival ``status`` of robot_node (one view reached)."""
+        self.name = str(status.get("cell", self.name))
+        self.moves.append(float(status.get("motion_time", 0.0)))
+        self.capture_time += float(status.get("capture_time", 0.0))
+        self.joint_path_length += float(status.get("path_length", 0.0))
+
+    def to_dict(self) -> dict:
+        motion = sum(self.moves)
+        return {"name": self.name, "source": "robot_node", "views": len(self.moves),
+                "motion_time_s": round(motion, 3), "capture_time_s": round(self.capture_time, 3),
+                "cycle_time_s": round(motion + self.capture_time, 3),
+                "joint_path_length_rad": round(self.joint_path_length, 4),
+                "move_times_s": [round(t, 3) for t in self.moves],
+                "blocked_moves": [v["reason"] for v in self.skipped_views],
+                "skipped_views": list(self.skipped_views)}
 
 
 class InspectorNode(Node):
@@ -58,11 +103,24 @@ class InspectorNode(Node):
         rules.declare("world_frame", ifc.WORLD_FRAME, "frame of camera poses")
         rules.declare("object_name", "object", "name of the inspected object, for the summary")
         rules.declare("policy", "planner", "name of the planner's policy, for the summary")
+        rules.declare("use_robot", False, "move the camera with robot_node (goal, arrival, "
+                      "capture at the pose reached); false: the scanner is an ideal robot")
+        rules.declare("robot_timeout", 60.0, "longest wait for the robot to arrive at one "
+                      "view [s]", range=(0.01, 3600.0))
+        rules.declare("robot_state_timeout", 2.0, "robot_node counts as gone after this long "
+                      "without joint_states [s]", range=(0.01, 600.0))
+        rules.declare("max_failed_goals", 3, "goals the robot refuses in a row before the "
+                      "inspection ends", range=(1, 1000))
         self.add_on_set_parameters_callback(
             lambda params: self.rules.refusal(params) or SetParametersResult(successful=True))
         self.waiter = StampWaiter()
         self._busy = threading.Lock()
         self._camera_info: CameraInfo | None = None
+        self.cycle = RobotCycle()  # of the last inspection with the robot
+        self._robot = threading.Condition()
+        self._goal_status: dict[tuple[int, int], dict] = {}
+        self._arrived: dict[tuple[int, int], PoseStamped] = {}
+        self._last_joint_state = float("-inf")  # time.monotonic() of the latest joint_states
         io = ReentrantCallbackGroup()
         self.capture_pub = self.create_publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE,
                                                  ifc.COMMANDS)
@@ -73,6 +131,15 @@ class InspectorNode(Node):
                                  callback_group=io)
         self.create_subscription(CameraInfo, ifc.SCANNER_CAMERA_INFO, self._on_camera_info,
                                  ifc.sensor_qos("best_effort"), callback_group=io)
+        self.create_subscription(String, ifc.SCANNER_ERRORS, self._on_scanner_error,
+                                 ifc.PROGRESS, callback_group=io)
+        self.goal_pub = self.create_publisher(PoseStamped, ifc.ROBOT_CAMERA_GOAL, ifc.COMMANDS)
+        self.create_subscription(String, ifc.ROBOT_STATUS, self._on_robot_status, ifc.PROGRESS,
+                                 callback_group=io)
+        self.create_subscription(PoseStamped, ifc.ROBOT_ARRIVED, self._on_arrived,
+                                 ifc.COMMANDS, callback_group=io)
+        self.create_subscription(JointState, ifc.ROBOT_JOINT_STATES, self._on_joint_state,
+                                 ifc.ROBOT_STATE, callback_group=io)
         self.reset_client = self.create_client(Trigger, ifc.TRACKER_RESET, callback_group=io)
         self.report_client = self.create_client(Trigger, ifc.TRACKER_REPORT, callback_group=io)
         self.plan_client = self.create_client(GetPlan, ifc.PLANNER_NEXT_VIEW, callback_group=io)
@@ -81,6 +148,28 @@ class InspectorNode(Node):
 
     def _on_state(self, msg: PointCloud2) -> None:
         self.waiter.put("state", stamp_key(msg.header.stamp), True)
+
+    @guarded("scanner error")
+    def _on_scanner_error(self, msg: String) -> None:
+        error = json.loads(msg.data)
+        self.waiter.put("scanner_error", tuple(error["stamp"]), str(error["error"]))
+
+    @guarded("robot status")
+    def _on_robot_status(self, msg: String) -> None:
+        status = json.loads(msg.data)
+        if status.get("kind") != "goal":
+            return
+        with self._robot:
+            self._goal_status[tuple(status["goal"])] = status
+            self._robot.notify_all()
+
+    def _on_arrived(self, msg: PoseStamped) -> None:
+        with self._robot:
+            self._arrived[stamp_key(msg.header.stamp)] = msg
+            self._robot.notify_all()
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        self._last_joint_state = time.monotonic()
 
     @guarded("camera_info")
     def _on_camera_info(self, msg: CameraInfo) -> None:
@@ -113,6 +202,9 @@ class InspectorNode(Node):
             float(self.get_parameter("target_coverage").value),
             int(self.get_parameter("max_views").value))
         path = Path(header=Header(frame_id=self.get_parameter("world_frame").value))
+        self.cycle = RobotCycle()
+        robot = bool(self.get_parameter("use_robot").value)
+        failed_goals = 0
         try:
             report = self._call(self.reset_client, Trigger.Request(), "tracker reset",
                                 idempotent=True)
@@ -127,11 +219,25 @@ class InspectorNode(Node):
                     if not pending:
                         break
                 pose = pending.pop(0)
+                if robot:
+                    reached, status = self._move(pose, len(summary.views) + 1)
+                    if reached is None:
+                        failed_goals += 1
+                        self._skip(summary, pose, status, time.perf_counter() - start)
+                        if failed_goals >= int(self.get_parameter("max_failed_goals").value):
+                            raise InspectionFailed(
+                                f"robot: {failed_goals} goals in a row failed (last, view "
+                                f"{len(summary.views) + 1}: {status['reason']})")
+                        continue
+                    failed_goals = 0
+                    self.cycle.add(status)
+                    pose = reached
                 tracker = self._capture(pose, len(summary.views) + 1)
                 summary.task = tracker.get("task", summary.task)
                 record = ViewRecord.make(len(summary.views) + 1, pose, tracker["coverage"],
                                          tracker["gain"], tracker.get("points", 0),
-                                         time.perf_counter() - start)
+                                         time.perf_counter() - start,
+                                         joints=status.get("joints") if robot else None)
                 summary.views.append(record)
                 path.poses.append(pose_stamped(pose, path.header))
                 self._publish_progress(record, path)
@@ -143,6 +249,8 @@ class InspectorNode(Node):
         except Exception as exc:  # noqa: BLE001 - bad replies end the inspection, not the node
             summary.error = f"{type(exc).__name__}: {exc}"
             self.get_logger().error(f"inspection failed: {summary.error}")
+        if robot:
+            summary.cell = self.cycle.to_dict()
         return summary
 
     # -- steps ----------------------------------------------------------------------------
@@ -176,6 +284,10 @@ class InspectorNode(Node):
             wait = min(resend, deadline - time.monotonic())
             if wait > 0 and self.waiter.wait_for("state", stamp, wait) is not None:
                 break
+            refused = self.waiter.latest("scanner_error")
+            if refused is not None and refused[0] == stamp:
+                raise InspectionFailed(f"view {index}: the scanner refused the capture: "
+                                       f"{refused[1]}")
             if time.monotonic() >= deadline:
                 raise InspectionFailed(
                     f"view {index}: no tracker state for the capture within {timeout} s "
@@ -185,6 +297,63 @@ class InspectorNode(Node):
         if tuple(report.get("stamp", ())) < stamp:
             raise InspectionFailed(f"view {index}: tracker report is older than the capture")
         return report
+
+    def _move(self, pose: CameraPose, index: int) -> tuple[CameraPose | None, dict]:
+        """Send ``pose`` to robot_node as a camera goal and wait for the end of it.
+
+        Returns (pose reached, status) on arrival, (None, status) when the robot refused or
+        dropped the goal (the status says why). A robot that is missing, does not arrive
+        within ``robot_timeout`` or stops publishing joint_states ends the inspection. The
+        goal is re-sent with its stamp until the robot answers (discovery may lose the first
+        one; the robot answers a twin with its status, it never plans it twice).
+        """
+        header = Header(stamp=self.get_clock().now().to_msg(),
+                        frame_id=self.get_parameter("world_frame").value)
+        stamp = stamp_key(header.stamp)
+        timeout = float(self.get_parameter("robot_timeout").value)
+        quiet = float(self.get_parameter("robot_state_timeout").value)
+        resend = float(self.get_parameter("resend_interval").value)
+        begin = time.monotonic()
+        deadline = begin + timeout
+        while self.goal_pub.get_subscription_count() == 0:
+            if time.monotonic() > min(deadline, begin + quiet):
+                raise InspectionFailed(f"robot: nobody subscribes to {ifc.ROBOT_CAMERA_GOAL} "
+                                       f"for view {index} (is robot_node running?)")
+            time.sleep(0.01)
+        message = pose_stamped(pose, header)
+        sent = float("-inf")
+        with self._robot:
+            while True:
+                status = self._goal_status.get(stamp)
+                state = status.get("state") if status else None
+                if state in ("failed", "preempted"):
+                    return None, status
+                if state == "arrived" and stamp in self._arrived:
+                    return msg_to_pose(self._arrived.pop(stamp).pose), status
+                now = time.monotonic()
+                if now > deadline:
+                    raise InspectionFailed(
+                        f"robot: no arrival at view {index} within {timeout} s (last state: "
+                        f"{state or 'no answer'}; is robot_node running?)")
+                if now - max(self._last_joint_state, begin) > quiet:
+                    raise InspectionFailed(
+                        f"robot: no {ifc.ROBOT_JOINT_STATES} for {quiet} s while moving to "
+                        f"view {index} (robot_node not running?)")
+                if status is None and now - sent >= resend:
+                    self.goal_pub.publish(message)
+                    sent = now
+                self._robot.wait(0.05)
+
+    def _skip(self, summary: InspectionSummary, pose: CameraPose, status: dict,
+              seconds: float) -> None:
+        """A view the robot could not reach: reported in progress and the summary."""
+        index = len(summary.views) + 1
+        record = ViewRecord.make(index, pose, summary.final_coverage, 0.0, 0, seconds)
+        line = {**record.__dict__, "skipped": status.get("reason") or status.get("state")}
+        self.cycle.skipped_views.append({"index": index, "position": record.position,
+                                         "reason": line["skipped"]})
+        self.progress_pub.publish(String(data=json.dumps(line)))
+        self.get_logger().warning(f"view {index} skipped: {line['skipped']}")
 
     def _wait_for_scanner(self, timeout: float, index: int) -> None:
         """A volatile message sent before discovery matched a reader is lost: wait for one."""

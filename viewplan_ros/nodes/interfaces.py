@@ -10,6 +10,12 @@ QoS choices (the README's interface table repeats them):
 - Executive outputs: reliable, transient local (views/frusta latched); progress keep last 50.
 - Camera inputs of the tracker (cloud, capture pose) follow the ``sensor_qos`` parameter:
   many real drivers publish best effort, which a reliable reader never matches.
+- Robot state (joint states, camera and flange poses): reliable, keep last 100, volatile.
+  The executed path is the sequence of joint states (a re-check needs every one of them),
+  so a short burst at a waypoint must not overwrite states a reader has not taken yet.
+  Reliable writers match best-effort readers too (robot_state_publisher, RViz).
+- robot_description and the cell's markers: latched, as robot_state_publisher publishes
+  robot_description and as controller_manager and RViz expect it.
 """
 from __future__ import annotations
 
@@ -25,6 +31,10 @@ LATCHED = QoSProfile(
 )
 COMMANDS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=10,
+    durability=DurabilityPolicy.VOLATILE,
+)
+ROBOT_STATE = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=100,
     durability=DurabilityPolicy.VOLATILE,
 )
 PROGRESS = QoSProfile(
@@ -46,8 +56,12 @@ def sensor_qos(reliability: str, depth: int = SENSOR_DATA.depth) -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
+#: The OBJECT frame: mesh, tracker points and every planned view (turntable angle 0 = the
+#: object frame fixed to the turntable).
 WORLD_FRAME = "world"
 CAMERA_FRAME = "camera_optical_frame"
+#: The fixed frame of the robot cell (table top z = 0); robot markers and the flange live here.
+CELL_FRAME = "cell"
 
 # scanner_node (topic names follow the Zivid ROS 2 driver where it has one)
 SCANNER_CAPTURE_POSE = "scanner/capture_pose"  # geometry_msgs/PoseStamped in
@@ -57,6 +71,7 @@ SCANNER_DEPTH = "scanner/depth/image"  # sensor_msgs/Image 32FC1, metres
 SCANNER_COLOR = "scanner/color/image_color"  # sensor_msgs/Image mono8 shading
 SCANNER_CAMERA_INFO = "scanner/color/camera_info"  # sensor_msgs/CameraInfo
 SCANNER_POSE = "scanner/pose"  # geometry_msgs/PoseStamped: where each capture was taken
+SCANNER_ERRORS = "scanner/errors"  # std_msgs/String JSON {"stamp", "error"}: refused captures
 
 # tracker_node
 TRACKER_COVERAGE = "tracker/coverage"  # std_msgs/Float32, percent of required points
@@ -77,6 +92,17 @@ INSPECTOR_INSPECT = "inspector/inspect"  # std_srvs/Trigger, JSON summary in the
 INSPECTOR_PROGRESS = "inspector/progress"  # std_msgs/String, one JSON line per view
 INSPECTOR_VIEWS = "inspector/views"  # nav_msgs/Path
 INSPECTOR_FRUSTA = "inspector/frusta"  # visualization_msgs/MarkerArray
+
+# robot_node (simulated UR5 + turntable; the names a ros2_control arm is remapped onto)
+ROBOT_JOINT_STATES = "joint_states"  # sensor_msgs/JointState out (joint_state_broadcaster)
+ROBOT_TRAJECTORY = "robot/joint_trajectory"  # trajectory_msgs/JointTrajectory in (JTC)
+ROBOT_CAMERA_GOAL = "robot/camera_goal"  # geometry_msgs/PoseStamped in, world (object) frame
+ROBOT_ARRIVED = "robot/arrived"  # PoseStamped out: camera pose reached, goal stamp echoed
+ROBOT_STATUS = "robot/status"  # std_msgs/String JSON: goal/trajectory state and reason
+ROBOT_CAMERA_POSE = "robot/camera_pose"  # PoseStamped out at state_rate, world frame
+ROBOT_FLANGE_POSE = "robot/flange_pose"  # PoseStamped out at state_rate, cell frame (tool0)
+ROBOT_DESCRIPTION = "robot_description"  # std_msgs/String, latched: the combined URDF
+ROBOT_MARKERS = "robot/markers"  # visualization_msgs/MarkerArray, latched: the cell in RViz
 
 #: An empty next_view path whose frame_id starts with this is an error, not "done".
 PLAN_ERROR_PREFIX = "error:"

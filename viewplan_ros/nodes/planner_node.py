@@ -4,6 +4,13 @@ The response path holds the next camera pose(s) in the world frame. It is empty 
 target is reached or the view budget is spent (frame_id = world frame), and empty with a
 frame_id starting ``error:`` when no plan can be made (the reason is also logged and
 published on ``planner/errors``), so a client can tell "done" from "failed".
+
+With a robot cell (parameter ``cell``) every pose is one the cell reaches: the policy is
+wrapped (``core.cell_planning.CellPolicy``: greedy among the feasible candidates, any other
+proposal moved to the nearest feasible view, several ordered in joint space), and each
+answered pose is the camera pose the arm reaches (object frame, with the roll its IK chose),
+from the robot's latest ``joint_states`` when they arrive, else from the last planned view.
+A cell file that does not load is refused with the reason and the cell before stays.
 """
 from __future__ import annotations
 
@@ -16,11 +23,12 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import JointState, PointCloud2
 from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
+from ..core.cell_planning import CellPolicy
 from ..core.inspection import COVERAGE_MAX_RADIUS, TASKS
 from ..core.policies import (
     POLICIES, RL_ACTION_MODES, PlanningRequest, Policy, PolicyOptions,
@@ -51,7 +59,8 @@ class PlannerNode(Node):
 
     #: Parameters that (re)build the policy when they change.
     _REBUILD = {"policy", "checkpoint", "task", "action_mode", "mesh", "motor_seed",
-                "target_size", "seed", "cache_dir", "target_coverage", *SENSOR_PARAMETERS}
+                "target_size", "seed", "cache_dir", "target_coverage", "cell",
+                *SENSOR_PARAMETERS}
 
     def __init__(self, **kwargs) -> None:
         super().__init__("planner_node", **kwargs)  # kwargs: context=..., for in-process tests
@@ -75,12 +84,18 @@ class PlannerNode(Node):
         rules.declare("seed", 0, "seed of stochastic policies", range=SEED_RANGE)
         rules.declare("cache_dir", "", "greedy: folder of visibility caches (empty: "
                       "$VIEWPLAN_CACHE or ~/.cache/viewplan/visibility)")
+        self._cell_loaded: tuple[str, object] | None = None  # (choice, Cell): last one loaded
+        rules.declare("cell", "", "robot cell YAML ('default': the shipped UR5 + turntable; "
+                      "empty: free space): every planned pose is one the cell reaches "
+                      "(with the object of mesh/motor_seed/target_size as obstacle)",
+                      check=self._check_cell)
         rules.declare("world_frame", ifc.WORLD_FRAME, "frame of the planned poses")
         rules.declare("tracker_timeout", 2.0, "how long to wait for the tracker's report [s]",
                       range=(0.01, 600.0))
         declare_sensor_parameters(rules)
-        declare_object_parameters(rules)  # greedy only: the simulation reference knows the mesh
+        declare_object_parameters(rules)  # greedy (knows the mesh) and a cell (its obstacle)
         self.waiter = StampWaiter()
+        self._joints: JointState | None = None  # the robot's latest joint state (a cell)
         self.policy: Policy | None = None
         self.policy_error = ""
         self._inspection: list | None = None  # the tracker's inspection the policy plans for
@@ -101,35 +116,64 @@ class PlannerNode(Node):
         self.create_subscription(PointCloud2, ifc.TRACKER_ROIS,
                                  lambda m: self._store("rois", m), ifc.LATCHED,
                                  callback_group=inputs)
+        self.create_subscription(JointState, ifc.ROBOT_JOINT_STATES, self._on_joints,
+                                 ifc.ROBOT_STATE, callback_group=inputs)
         self.report_client = self.create_client(Trigger, ifc.TRACKER_REPORT,
                                                 callback_group=inputs)
         self.errors_pub = self.create_publisher(String, ifc.PLANNER_ERRORS, ifc.PROGRESS)
         self.create_service(GetPlan, ifc.PLANNER_NEXT_VIEW, self._on_next_view,
                             callback_group=MutuallyExclusiveCallbackGroup())
 
+    def _load_cell(self, choice: str):
+        """The cell of a parameter value (loaded once per value); raises CellError."""
+        if self._cell_loaded is None or self._cell_loaded[0] != choice:
+            from ..core.cell_planning import load_cell  # pinocchio only with a cell
+
+            self._cell_loaded = (choice, load_cell(choice))
+        return self._cell_loaded[1]
+
+    def _check_cell(self, value) -> str | None:
+        """A cell value that does not load is refused with the reason (the old one stays)."""
+        if not isinstance(value, str):
+            return f"needs a file path, got {value!r}"
+        if not value:
+            return None
+        try:
+            self._load_cell(value)
+        except ValueError as exc:  # CellError, with the file and field
+            return str(exc)
+        return None
+
     def _setup_policy(self, overrides: dict | None) -> None:
         """Build the configured policy through the registry; raises with the reason."""
         get = getter(self, overrides)
         name = get("policy")
         entry = policy_entry(name)
-        scanner = None
+        scanner = mesh = cell = feasible = None
+        if entry.needs_scanner or get("cell"):
+            mesh, _ = object_from_parameters(self, overrides)
         if entry.needs_scanner:
             from ..core.scanner import Scanner  # open3d only for the simulation reference
 
-            mesh, _ = object_from_parameters(self, overrides)
             scanner = Scanner(mesh, sensor_from_parameters(self, overrides))
+        if get("cell"):
+            from ..core.cell_planning import FeasibleCandidates
+
+            cell = self._load_cell(get("cell")).with_object(mesh)
+            feasible = FeasibleCandidates(cell, mesh, get("cache_dir") or None)
         mode = get("action_mode")
         options = PolicyOptions(
             task=get("task"), seed=int(get("seed")), scanner=scanner,
             cache_dir=get("cache_dir") or None,
             checkpoint=get("checkpoint") or None,
             action_mode=None if mode == "checkpoint" else mode,
-            target_coverage=float(get("target_coverage")))
+            target_coverage=float(get("target_coverage")), cell=cell, feasible=feasible)
         policy = make_policy(name, options)
         with self._policy_lock:
             self.policy, self.policy_error, self._inspection = policy, "", None
         where = f" ({options.checkpoint or 'shipped checkpoint'})" if entry.needs_checkpoint else ""
-        self.get_logger().info(f"policy {policy.label} ready{where}")
+        within = f" in cell {cell.name}" if cell is not None else ""
+        self.get_logger().info(f"policy {policy.label} ready{where}{within}")
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         refused = self.rules.refusal(params)
@@ -153,6 +197,23 @@ class PlannerNode(Node):
             self.get_logger().error(f"{key} cloud ignored: {exc}")
             return
         self.waiter.put(key, stamp_key(msg.header.stamp), fields)
+
+    def _on_joints(self, msg: JointState) -> None:
+        self._joints = msg
+
+    def _robot_joints(self, policy: Policy) -> np.ndarray | None:
+        """The robot's latest configuration in the cell's joint order, when every joint of
+        the cell is in it and finite; else None (the policy goes on from its last plan)."""
+        msg = self._joints
+        if not isinstance(policy, CellPolicy) or msg is None or len(msg.position) != len(
+                msg.name):
+            return None
+        cell = policy.cell
+        positions = dict(zip(msg.name, msg.position))
+        if not all(n in positions for n in cell.joint_names):
+            return None
+        joints = np.array([positions[n] for n in cell.joint_names], dtype=np.float64)
+        return joints if np.all(np.isfinite(joints)) else None
 
     # -- service --------------------------------------------------------------------------
     def _on_next_view(self, request: GetPlan.Request, response: GetPlan.Response
@@ -226,6 +287,7 @@ class PlannerNode(Node):
             box=spherical_box(float(self.get_parameter("max_radius").value)),
             rois=rois,
             start_position=start_position,
+            joints=self._robot_joints(policy),
         )
         return policy.plan(request)
 

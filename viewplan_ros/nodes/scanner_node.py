@@ -1,21 +1,29 @@
-"""Simulated RGBD camera on an ideal robot: move to a pose, capture, publish like a driver."""
+"""Simulated RGBD camera: capture at a pose, publish like a driver.
+
+Where the camera is: ``pose_source:=request`` (default) puts it at each capture request's
+pose, an ideal robot; ``pose_source:=robot`` takes the pose from robot_node
+(``robot/camera_pose``, the pose the arm actually holds), as a camera on a real arm would be
+located through tf.
+"""
 from __future__ import annotations
 
+import json
 import threading
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
-from ..core.poses import INITIAL_VIEW, InvalidPoseError, spherical_pose
+from ..core.poses import INITIAL_VIEW, CameraPose, InvalidPoseError, spherical_pose
 from ..core.scanner import Scanner
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, declare_object_parameters,
+    SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, StampWaiter, declare_object_parameters,
     declare_sensor_parameters, guarded, object_from_parameters, sensor_from_parameters,
     spin_node, trigger_json,
 )
@@ -26,6 +34,12 @@ from .conversions import (
 
 #: Frames the scanner can publish its clouds in.
 CLOUD_FRAMES = ("world", "camera")
+#: Where the camera pose of a capture comes from.
+POSE_SOURCES = ("request", "robot")
+
+
+class CaptureRefused(RuntimeError):
+    """A capture that cannot be taken (no object, no fresh robot pose); the text says why."""
 
 
 class ScannerNode(Node):
@@ -38,6 +52,11 @@ class ScannerNode(Node):
     at a time on a worker thread; a request still waiting when a newer one (another stamp)
     arrives is dropped, with a warning naming both stamps, so a fast publisher never queues
     up stale views. A re-sent request (same stamp) replaces its twin silently.
+
+    With ``pose_source:=robot`` a request's own pose is not used: the capture waits up to
+    ``max_pose_age`` for a robot camera pose stamped at or after the request (the arm has
+    stopped by then when the executive waited for its arrival) and is refused if none comes.
+    Refused captures are published on ``scanner/errors`` with the request's stamp.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -52,6 +71,13 @@ class ScannerNode(Node):
         rules.declare("seed", 0, "seed of the depth noise", range=SEED_RANGE)
         rules.declare("max_pose_distance", 5.0, "capture poses farther than this from the "
                       "world origin are refused [m]", range=(0.01, 100.0))
+        rules.declare("pose_source", "request", "camera pose of a capture: the request's "
+                      "('request', an ideal robot) or robot_node's robot/camera_pose ('robot')",
+                      choices=POSE_SOURCES)
+        rules.declare("max_pose_age", 0.5, "pose_source robot: longest wait for a robot "
+                      "camera pose at or after the request; older poses are refused [s]",
+                      range=(0.001, 60.0))
+        self.robot_poses = StampWaiter()
         self.scanner: Scanner | None = None
         self.object_name = ""
         self.dropped_requests = 0
@@ -67,6 +93,9 @@ class ScannerNode(Node):
         self.color_pub = self.create_publisher(Image, ifc.SCANNER_COLOR, ifc.SENSOR_DATA)
         self.info_pub = self.create_publisher(CameraInfo, ifc.SCANNER_CAMERA_INFO, ifc.SENSOR_DATA)
         self.pose_pub = self.create_publisher(PoseStamped, ifc.SCANNER_POSE, ifc.COMMANDS)
+        self.errors_pub = self.create_publisher(String, ifc.SCANNER_ERRORS, ifc.PROGRESS)
+        self.create_subscription(PoseStamped, ifc.ROBOT_CAMERA_POSE, self._on_robot_pose,
+                                 ifc.ROBOT_STATE)
         self.create_subscription(PoseStamped, ifc.SCANNER_CAPTURE_POSE, self._on_capture_pose,
                                  ifc.COMMANDS)
         self.create_service(Trigger, ifc.SCANNER_CAPTURE, self._on_capture)
@@ -133,39 +162,87 @@ class ScannerNode(Node):
             self._request = msg
             self._request_cond.notify()
 
+    @guarded("robot camera pose")
+    def _on_robot_pose(self, msg: PoseStamped) -> None:
+        check_frame(msg.header, self.get_parameter("world_frame").value, "robot camera pose")
+        self.robot_poses.put("camera", stamp_key(msg.header.stamp), msg_to_pose(msg.pose))
+
+    def _robot_pose(self, stamp: tuple[int, int] | None) -> CameraPose:
+        """The robot's camera pose stamped at or after ``stamp`` (None: now, no wait)."""
+        age = float(self.get_parameter("max_pose_age").value)
+        now = self.get_clock().now()
+        if stamp is None:  # a Trigger call runs on the executor thread: no waiting there
+            latest = self.robot_poses.latest("camera")
+            oldest = now - Duration(nanoseconds=int(age * 1e9))
+            if latest is not None and latest[0] >= stamp_key(oldest.to_msg()):
+                return latest[1]
+            pose = None
+        else:
+            pose = self.robot_poses.wait_for("camera", stamp, age)
+        if pose is None:
+            latest = self.robot_poses.latest("camera")
+            what = ("none received yet" if latest is None else "the latest is "
+                    f"{(now.nanoseconds - latest[0][0] * 10**9 - latest[0][1]) * 1e-9:.2f} s old")
+            raise CaptureRefused(
+                f"no camera pose from robot_node on {ifc.ROBOT_CAMERA_POSE} within "
+                f"max_pose_age {age} s of the request ({what}; is robot_node running?)")
+        return pose
+
     def _capture_requests(self) -> None:
-        """Worker: take the latest request, move there and capture."""
+        """Worker: take the latest request, move there (or ask the robot where it is) and
+        capture; a refusal goes to scanner/errors with the request's stamp."""
         while True:
             with self._request_cond:
                 self._request_cond.wait_for(lambda: self._request is not None or self._stopping)
                 if self._stopping:
                     return
                 msg, self._request = self._request, None
+            stamp = msg.header.stamp
+            stamped = bool(stamp.sec or stamp.nanosec)
             try:
-                self._pose = msg_to_pose(msg.pose)
-                stamp = msg.header.stamp
-                self._capture(stamp if (stamp.sec or stamp.nanosec) else None)
+                if self.get_parameter("pose_source").value == "robot":
+                    pose = self._robot_pose(stamp_key(stamp) if stamped else None)
+                else:
+                    pose = msg_to_pose(msg.pose)
+                self._capture(pose, stamp if stamped else None)
+            except CaptureRefused as exc:
+                self._refuse(stamp, str(exc))
             except Exception as exc:  # noqa: BLE001 - the worker must outlive any capture
-                self.get_logger().error(f"capture failed: {type(exc).__name__}: {exc}")
+                self._refuse(stamp, f"capture failed: {type(exc).__name__}: {exc}")
+
+    def _refuse(self, stamp, reason: str) -> None:
+        self.get_logger().error(f"capture {stamp_key(stamp)} refused: {reason}")
+        self.errors_pub.publish(String(data=json.dumps(
+            {"stamp": list(stamp_key(stamp)), "error": reason})))
 
     @guarded("capture", service=True)
     def _on_capture(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = trigger_json(False, error="capture failed (log)")
-        ok, points = self._capture(None)
+        try:
+            pose = (self._robot_pose(None) if self.get_parameter("pose_source").value == "robot"
+                    else self._pose)
+            points = self._capture(pose, None)
+        except CaptureRefused as exc:
+            self.get_logger().error(f"capture refused: {exc}")
+            response.success, response.message = trigger_json(False, points=0,
+                                                               object=self.object_name,
+                                                               error=str(exc))
+            return response
         response.success, response.message = trigger_json(
-            ok, points=points, object=self.object_name,
-            error=None if ok else "no object loaded (see the node's log)")
+            True, points=points, object=self.object_name, error=None)
         return response
 
-    def _capture(self, stamp) -> tuple[bool, int]:
+    def _capture(self, pose: CameraPose, stamp) -> int:
+        """Scan at ``pose`` and publish; raises CaptureRefused without an object."""
         with self._scan_lock:
             if self.scanner is None:
-                self.get_logger().error("capture refused: no object loaded")
-                return False, 0
-            scan = self.scanner.scan(self._pose)
+                raise CaptureRefused("no object loaded (see the node's log)")
+            self._pose = pose
+            scan = self.scanner.scan(pose)
         header = Header(stamp=stamp or self.get_clock().now().to_msg(),
                         frame_id=self.get_parameter("world_frame").value)
-        camera_header = Header(stamp=header.stamp, frame_id=self.get_parameter("camera_frame").value)
+        camera_header = Header(stamp=header.stamp,
+                               frame_id=self.get_parameter("camera_frame").value)
         if self.get_parameter("cloud_frame").value == "camera":
             cloud = cloud_to_msg(scan.points_in_camera_frame(), camera_header)
         else:
@@ -178,7 +255,7 @@ class ScannerNode(Node):
         self.info_pub.publish(camera_info_msg(scan.sensor, camera_header))
         if scan.inside_object:
             self.get_logger().warning("camera pose lies inside the object: empty capture")
-        return True, scan.num_points
+        return scan.num_points
 
     def destroy_node(self) -> None:
         with self._request_cond:
