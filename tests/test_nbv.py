@@ -226,3 +226,24 @@ def test_viewplan_evaluate_serves_nbv() -> None:
     assert result["policy"] == "nbv" and result["episodes"] == 1
     assert 1 < result["rows"][0]["views"] <= 10
     assert math.isfinite(result["mean_final_coverage"])
+
+
+def test_under_a_cell_nbv_takes_its_best_reachable_slot(sphere) -> None:
+    """restrict(): slots the cell does not reach are skipped in score order, not moved."""
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
+    xyz = truth.points[np.random.default_rng(0).choice(len(truth), 512, replace=False)]
+    request = _request(xyz, xyz[:, 2] > 0.02)
+    free = make_policy("nbv", PolicyOptions()).plan(request)[0]
+
+    class NotBelow:  # a stand-in for FeasibleCandidates: nothing below z = 0 is reachable
+        asked = 0
+
+        def allows(self, pose) -> bool:
+            NotBelow.asked += 1
+            return bool(pose.position[2] >= 0.0)
+
+    policy = make_policy("nbv", PolicyOptions())
+    assert policy.restrict(NotBelow())
+    chosen = policy.plan(request)[0]
+    assert free.position[2] < 0.0 <= chosen.position[2]
+    assert 1 < NotBelow.asked < 512

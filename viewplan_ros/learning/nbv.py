@@ -419,6 +419,13 @@ class NBVPolicy(Policy):
         self.options = geometry_options(self.meta)
         self._tried: set[int] = set()
         self._geometry: tuple[bytes, SlotGeometry, torch.Tensor] | None = None
+        self.candidates = None  # a robot cell's FeasibleCandidates (restrict)
+
+    def restrict(self, candidates) -> bool:
+        """Under a robot cell: take the best-scored slot the cell reaches (checked in score
+        order, a few IK calls per plan) instead of having the best one moved afterwards."""
+        self.candidates = candidates
+        return True
 
     def reset(self) -> None:
         self._tried = set()
@@ -451,10 +458,16 @@ class NBVPolicy(Policy):
         with torch.no_grad():
             scores = self.net(torch.tensor(np.column_stack([xyz, state[:, 3]]),
                                            dtype=torch.float32)[None], visibility[None])[0]
-        best = choose_slot(scores.numpy(), self._tried)
-        self._tried.add(best)
-        return [five_parameter_pose(*(float(v) for v in geometry.views[best]),
-                                    centre=request.centre)]
+        scores = scores.numpy()
+        while len(self._tried) < len(scores):
+            best = choose_slot(scores, self._tried)
+            self._tried.add(best)
+            pose = five_parameter_pose(*(float(v) for v in geometry.views[best]),
+                                       centre=request.centre)
+            if self.candidates is None or self.candidates.allows(pose):
+                return [pose]
+        raise ValueError("nbv policy: every candidate slot has been taken or is out of the "
+                         "cell's reach")
 
 
 # ---------------------------------------------------------------- labels (training)
