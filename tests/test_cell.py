@@ -155,6 +155,88 @@ def test_feasible_mask_agrees_with_feasible(cell):
     assert mask.tolist() == [cell.feasible(v).ok for v in views] == [True, False, True, False]
 
 
+def test_feasible_mask_views_are_feasible_from_anywhere(cell):
+    """Every view the mask keeps (greedy, the optimum and the reachable coverage take it as
+    feasible) is feasible from home and from where another feasible view left the robot."""
+    from viewplan_ros.core.inspection import COVERAGE_MAX_RADIUS
+    from viewplan_ros.core.sensor import SensorModel
+    from viewplan_ros.core.visibility import CandidateSpec, view_pose
+
+    mesh, _ = load_object()
+    params = CandidateSpec.for_task("coverage", COVERAGE_MAX_RADIUS).views(mesh.vertices,
+                                                                          SensorModel())
+    views = [view_pose(p) for p in params]
+    mask = cell.feasible_mask(views)
+    kept = np.flatnonzero(mask)
+    assert 0.5 * len(views) < len(kept) < len(views)
+    # the mask does not depend on its other views: a reversed list gives the same answers
+    assert np.array_equal(cell.feasible_mask(views[::-1])[::-1], mask)
+    from_home = [cell.feasible(views[i]) for i in kept]
+    assert all(r.ok for r in from_home), [r.reason for r in from_home if not r.ok]
+    # from the configuration of the feasible view half the list away (other turntable
+    # angles, other arm poses)
+    for k, i in enumerate(kept):
+        start = from_home[(k + len(kept) // 2) % len(kept)].config
+        result = cell.feasible(views[i], start)
+        assert result.ok, (i, result.reason)
+        assert cell.within_limits(result.config) and not cell.in_collision(result.config)
+
+
+def test_camera_below_the_table_top_is_refused(cell):
+    """Beside the table, under its top: the view of the object would pass the table, which
+    the scanner does not occlude, so feasibility refuses it (see Cell.occluders)."""
+    to_object = np.linalg.inv(cell.object_pose_cell(0.0))
+    for cell_xyz in ((0.5, 0.68, -0.05), (0.2, -0.65, -0.02)):
+        position = (to_object @ np.array([*cell_xyz, 1.0]))[:3]
+        z = -position / np.linalg.norm(position)
+        x = np.cross([0.0, 0.0, 1.0], z)
+        x /= np.linalg.norm(x)
+        result = cell.feasible(CameraPose(position, np.stack([x, np.cross(z, x), z], axis=1)))
+        assert not result.ok and result.reason.startswith("camera below the table top"), \
+            result.reason
+    assert cell.table_top == pytest.approx(0.0)
+
+
+def test_occluders_are_the_turntable_in_the_object_frame(cell):
+    mesh, _ = load_object()
+    occluders = cell.occluders()
+    assert occluders.is_watertight
+    spec = yaml.safe_load(DEFAULT_CELL.read_text())["turntable"]
+    low, high = occluders.bounds
+    # the plate top is where the object rests, the foot the turntable's height below it
+    assert high[2] == pytest.approx(mesh.vertices[:, 2].min(), abs=1e-9)
+    assert high[2] - low[2] == pytest.approx(spec["height"], abs=1e-9)
+    radial = np.linalg.norm(occluders.vertices[:, :2], axis=1)
+    assert radial.max() == pytest.approx(spec["radius"], abs=1e-9)
+    # the same body in the object frame at every turntable angle (it turns with the plate)
+    for angle in (0.0, 1.0, -2.5):
+        in_cell = _transformed(cell.object_pose_cell(angle), occluders.vertices)
+        axis = cell.object_pose_cell(0.0)[:2, 3]
+        assert np.allclose(np.sort(np.linalg.norm(in_cell[:, :2] - axis, axis=1)),
+                           np.sort(radial), atol=1e-9)
+        assert in_cell[:, 2].min() == pytest.approx(cell.table_top, abs=1e-9)
+    # another object rests elsewhere: its occluders follow it
+    assert np.allclose(cell.occluders(mesh).vertices, occluders.vertices)
+    small = mesh.copy()
+    small.apply_scale(0.5)
+    assert cell.occluders(small).bounds[1, 2] == pytest.approx(small.vertices[:, 2].min())
+
+
+def _transformed(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
+    return points @ matrix[:3, :3].T + matrix[:3, 3]
+
+
+def test_fingerprint_is_the_same_wherever_the_file_lies(tmp_path, cell):
+    """The feasible masks on disk are keyed by what the cell is, not where it was loaded:
+    the same file copied elsewhere gives the same fingerprint, another file another."""
+    copy = tmp_path / "elsewhere" / "ur5_turntable.yaml"
+    copy.parent.mkdir()
+    copy.write_text(DEFAULT_CELL.read_text())
+    assert Cell.load(copy).fingerprint() == Cell.default().fingerprint() == cell.fingerprint()
+    changed = _write(tmp_path, lambda d: d.update(safety_margin=0.02))
+    assert Cell.load(changed).fingerprint() != cell.fingerprint()
+
+
 def _swing(cell: Cell) -> tuple[np.ndarray, np.ndarray]:
     """Two free configurations whose straight line passes through the turntable."""
     a = cell.home.copy()

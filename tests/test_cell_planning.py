@@ -15,23 +15,25 @@ from viewplan_ros.cli import main as viewplan
 from viewplan_ros.core import optimum as opt
 from viewplan_ros.core.cell import Cell
 from viewplan_ros.core.cell_planning import (
-    CellPlanner, CellPolicy, FeasibleCandidates, NoFeasibleView, ViewSearch, cycle_time,
-    load_cell, move_time_matrix, reachable_coverage,
+    CellPlanner, CellPolicy, FeasibleCandidates, NoFeasibleView, ViewSearch, cell_digest,
+    cell_scanner, cycle_time, load_cell, move_time_matrix, reachable_coverage,
 )
 from viewplan_ros.core.inspection import TaskConfig
 from viewplan_ros.core.objects import load_object
 from viewplan_ros.core.policies import GreedyPolicy, PlanningRequest, Policy
-from viewplan_ros.core.poses import INITIAL_VIEW, spherical_pose
+from viewplan_ros.core.poses import INITIAL_VIEW, CameraPose, spherical_pose
 from viewplan_ros.core.scanner import Scanner
 from viewplan_ros.core.trajectory import order_cost, order_views
-from viewplan_ros.core.visibility import build_cache
+from viewplan_ros.core.visibility import build_cache, cache_key, find_caches, object_key
 from viewplan_ros.learning.envs import InspectionEnv
 from viewplan_ros.learning.evaluation import Limits, evaluate_policy
 from viewplan_ros.learning.limits import cell_report
 from viewplan_ros.learning.objects import motor_split
 from viewplan_ros.nodes import interfaces as ifc
 from viewplan_ros.nodes.conversions import msg_to_pose
+from viewplan_ros.nodes.graph_params import graph_parameters
 from viewplan_ros.nodes.planner_node import PlannerNode
+from viewplan_ros.nodes.scanner_node import ScannerNode
 from viewplan_ros.nodes.tracker_node import TrackerNode
 from test_nodes_inprocess import FAST_TRACKER, _capture_into_tracker
 from test_visibility import COVERAGE, SENSOR, SPEC
@@ -77,6 +79,100 @@ def feasible(cell, motor, cache_dir) -> FeasibleCandidates:
     return FeasibleCandidates(cell, motor, cache_dir)
 
 
+def _look_at(position, target) -> CameraPose:
+    z = np.asarray(target, float) - position
+    z /= np.linalg.norm(z)
+    x = np.cross([0.0, 0.0, 1.0], z)
+    x /= np.linalg.norm(x)
+    return CameraPose(np.asarray(position, float), np.stack([x, np.cross(z, x), z], axis=1))
+
+
+def _crosses(body, origin: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Which segments origin -> point pass through the closed mesh ``body`` (sampled)."""
+    t = np.linspace(0.02, 0.98, 60)
+    samples = origin + t[None, :, None] * (points - origin)[:, None, :]
+    return body.contains(samples.reshape(-1, 3)).reshape(len(points), -1).any(axis=1)
+
+
+def test_the_turntable_hides_what_it_covers() -> None:
+    """Known answer: a camera below the plate top (above the table top) looking up at the
+    default motor's underside sees it in free space and sees none of it through the plate
+    under the cell; whatever it still sees is in plain sight, and exactly what free space
+    shows at those pixels. The ground truth is the object's alone in both."""
+    motor, _ = load_object()
+    cell = Cell.default().with_object(motor)
+    occluders = cell.occluders()
+    plate_top = occluders.bounds[1, 2]
+    assert plate_top == pytest.approx(motor.vertices[:, 2].min())
+    view = _look_at([0.38, 0.0, plate_top - 0.06], [0.0, 0.0, plate_top])
+    assert (cell.object_pose_cell() @ np.append(view.position, 1.0))[2] > cell.table_top
+    free = Scanner(motor).scan(view)
+    inside = cell_scanner(cell, motor).scan(view)
+    underside = free.points[:, 2] < plate_top + 0.005
+    assert underside.sum() > 100                               # free space: seen
+    assert not np.any(inside.points[:, 2] < plate_top + 0.005)  # cell: hidden by the plate
+    assert 0 < inside.num_points < free.num_points
+    # the points it keeps are the same pixels' free-space points, none behind the plate
+    shared = np.isin(free.pixel_index, inside.pixel_index)
+    assert np.array_equal(free.pixel_index[shared], inside.pixel_index)
+    np.testing.assert_array_equal(free.points[shared], inside.points)
+    assert not _crosses(occluders, view.position, inside.points[::50]).any()
+    assert _crosses(occluders, view.position, free.points[underside][::5]).all()
+    assert np.all(np.isnan(inside.depth.reshape(-1)[free.pixel_index[~shared]]))
+    # a camera inside the turntable sees nothing at all
+    assert cell_scanner(cell, motor).scan(_look_at([0.0, 0.05, plate_top - 0.06],
+                                                   [0.0, 0.0, 0.0])).num_points == 0
+
+
+def test_caches_under_the_cell_are_apart_from_free_space(motor, cell, cache, cache_dir,
+                                                         feasible) -> None:
+    """A cache among the cell's occluders has its own key and file (free-space keys are what
+    they always were), the same ground truth, and sees a subset of what free space sees;
+    both share one feasible mask (the same candidate views)."""
+    occluders = cell.occluders()
+    under = build_cache(motor, SENSOR, COVERAGE, SPEC, cache_dir=cache_dir,
+                        occluders=occluders)
+    assert under.key != cache.key and under.key == cache_key(motor, SENSOR, COVERAGE, 0, SPEC,
+                                                             occluders)
+    assert cache.key == cache_key(motor, SENSOR, COVERAGE, 0, SPEC)
+    assert object_key(motor, SENSOR) != object_key(motor, SENSOR, occluders)
+    assert [c.key for c in find_caches(motor, SENSOR, cache_dir)] == [cache.key]
+    assert [c.key for c in find_caches(motor, SENSOR, cache_dir, occluders)] == [under.key]
+    np.testing.assert_array_equal(under.gt_points, cache.gt_points)
+    np.testing.assert_array_equal(under.views, cache.views)
+    assert np.all(under.bits & ~cache.bits == 0)     # nothing seen that free space misses
+    assert under.union().sum() < cache.union().sum()  # the underside on the plate is gone
+    mask = feasible.mask(cache)
+    masks = set(cache_dir.glob("feasible_*.npy"))
+    assert len(masks) == 1
+    again = FeasibleCandidates(cell, motor, cache_dir).mask(under)
+    assert np.array_equal(again, mask)
+    assert set(cache_dir.glob("feasible_*.npy")) == masks   # read, not computed again
+    assert reachable_coverage(under, mask) < reachable_coverage(cache, mask)
+    # the mask's key: the cell's content and the object, not where the files lie
+    copy = cache_dir / "copy" / "cell.yaml"
+    copy.parent.mkdir(exist_ok=True)
+    copy.write_text(Cell.default().path.read_text())
+    assert cell_digest(Cell.load(copy), motor) == cell_digest(cell, motor)
+    assert "file://" not in cell.fingerprint() and cell_digest(cell) != cell_digest(cell, motor)
+
+
+def test_free_space_cache_keys_are_what_they_were() -> None:
+    """The occluders are only in the keys of caches under a cell: a free-space key is the
+    one computed before they existed (pinned), so every cache on disk stays valid."""
+    import trimesh
+
+    from viewplan_ros.core.coverage import CoverageConfig
+    from viewplan_ros.core.sensor import SensorModel
+    from viewplan_ros.core.visibility import CandidateSpec
+
+    box = trimesh.creation.box((0.1, 0.2, 0.3))
+    assert object_key(box, SensorModel()) == (
+        "91335b3a560ecdc718799c12c073a66bc6e489606b3940de7521e46f80e77c86")
+    assert cache_key(box, SensorModel(), CoverageConfig(), 0, CandidateSpec()) == (
+        "65082e1c80274bd870ea3f58281801f97058206f2bbfb80bed04f4ef9838bfbe")
+
+
 def test_infeasible_proposals_become_the_nearest_feasible_view(cell) -> None:
     assert not cell.feasible(BELOW).ok
     policy = CellPolicy(Fixed([BELOW]), cell)
@@ -115,9 +211,13 @@ def test_greedy_chooses_only_feasible_candidates(motor, cell, cache, feasible,
     request = PlanningRequest(state=np.zeros((0, 4)), uncovered=cache.gt_points,
                               seen_threshold=cache.seen_threshold)
     (pose,) = greedy.plan(request)
-    gains = np.where(mask, cache.gains(wanted), -1)
-    np.testing.assert_allclose(pose.position, cache.pose(int(np.argmax(gains))).position)
-    assert mask[int(np.argmax(gains))]
+    # which candidate it is, found by its pose: feasible, and no feasible one gains more
+    gains = cache.gains(wanted)
+    chosen = [i for i in range(len(cache))
+              if np.allclose(cache.pose(i).position, pose.position, atol=1e-9)
+              and np.allclose(cache.pose(i).rotation, pose.rotation, atol=1e-9)]
+    assert chosen and all(mask[i] for i in chosen)
+    assert gains[chosen[0]] == max(gains[i] for i in range(len(cache)) if mask[i])
 
 
 def test_optimum_under_the_cell_stays_within_reachable(cache, feasible) -> None:
@@ -151,6 +251,28 @@ def test_cycle_time_is_motion_plus_capture(cell) -> None:
     assert cycle.cycle_time == pytest.approx(cycle.motion_time + cycle.capture_time)
     assert cycle.motion_time == pytest.approx(sum(cycle.move_times))
     assert cycle.to_dict()["cycle_time_s"] == pytest.approx(cycle.cycle_time, abs=1e-3)
+
+
+def test_order_by_cost_beyond_the_exact_size_is_near_the_brute_force_optimum() -> None:
+    """Above EXACT_ORDER_MAX elements order_by_cost runs 2-opt: never worse than its seed,
+    and on these 8 elements within 5 % of the optimum by brute force."""
+    import itertools
+
+    from viewplan_ros.core.trajectory import EXACT_ORDER_MAX, order_by_cost
+
+    rng = np.random.default_rng(3)
+    n = EXACT_ORDER_MAX + 1
+    points = rng.uniform(-1.0, 1.0, (n, 3))
+    cost = np.linalg.norm(points[:, None] - points[None], axis=2) * (1.0 + rng.uniform(
+        0.0, 0.3, (n, n)))   # asymmetric, as move times are
+    start_cost = rng.uniform(0.5, 1.5, n)
+    seed = list(rng.permutation(n))
+    order, total = order_by_cost(cost, start_cost, seeds=(seed,))
+    assert sorted(order) == list(range(n))
+    assert total == pytest.approx(order_cost(cost, order, start_cost))
+    assert total <= order_cost(cost, seed, start_cost) + 1e-9
+    best = min(order_cost(cost, list(p), start_cost) for p in itertools.permutations(range(n)))
+    assert best <= total <= 1.05 * best
 
 
 def test_joint_space_order_is_no_slower_than_the_cartesian_one(cell) -> None:
@@ -200,6 +322,13 @@ def test_environment_under_a_cell_steps() -> None:
     env = InspectionEnv(objects, config, cell=Cell.default())
     obs, info = env.reset(seed=0)
     assert len(env.configs) == 1 and env.object_cell.feasible(env.episode.poses[0]).ok
+    # scanned among the cell's occluders; the ground truth is the free space one
+    assert env.scanner.occluders is not None
+    free = InspectionEnv(objects, config)
+    free.reset(seed=0)
+    assert free.scanner.occluders is None and free.scanner.mesh is env.scanner.mesh
+    np.testing.assert_array_equal(free.episode.ground_truth.points,
+                                  env.episode.ground_truth.points)
     below = config.action_box.to_unit(np.array([0.4, 2.9, 0.35]))
     obs, reward, _, _, info = env.step(below)
     assert env.episode.views == 2 and len(env.configs) == 2
@@ -274,3 +403,48 @@ def test_planner_with_a_bad_cell_does_not_start(ros_domain, tmp_path) -> None:
             graph.add(PlannerNode)
     finally:
         graph.close()
+
+
+def test_scanner_scans_in_the_cell_it_is_given(make_graph, sphere_path, tmp_path) -> None:
+    """The graph gives the scanner the cell as it gives planner and robot; a cell value
+    that does not load is refused with the reason and the old scanner stays."""
+    params = graph_parameters("coverage", cell="default")
+    assert params["scanner_node"]["cell"] == params["planner_node"]["cell"] == params[
+        "robot_node"]["cell"]
+    assert "cell" not in graph_parameters("coverage")["scanner_node"]
+    graph = make_graph({"mesh": str(sphere_path), "cell": "default"}, ScannerNode)
+    scanner = graph.nodes[0]
+    assert scanner.scanner is not None and scanner.scanner.occluders is not None
+    before = scanner.scanner
+    result = scanner.set_parameters([Parameter("cell", value=str(tmp_path / "no.yaml"))])[0]
+    assert not result.successful and "cell file not found" in result.reason
+    assert scanner.scanner is before and scanner.get_parameter("cell").value == "default"
+    assert scanner.set_parameters([Parameter("cell", value="")])[0].successful
+    assert scanner.scanner.occluders is None  # free space again
+
+
+
+def test_no_feasible_view_near_a_proposal_asks_the_policy_again(cell) -> None:
+    """A proposal with nothing feasible near it (inside the object: every neighbour is
+    too) is not an error while the policy has a next choice: it is asked again."""
+
+    class Sequence(Policy):
+        name = "sequence"
+
+        def __init__(self, poses) -> None:
+            self.poses, self.asked = list(poses), 0
+
+        def plan(self, request: PlanningRequest):
+            self.asked += 1
+            return [self.poses.pop(0)]
+
+    inside = CameraPose(np.zeros(3), np.eye(3))
+    good = spherical_pose(*INITIAL_VIEW)
+    inner = Sequence([inside, good])
+    policy = CellPolicy(inner, cell, search=ViewSearch(max_checks=20))
+    chosen = policy.plan(PlanningRequest(state=np.zeros((0, 4))))
+    assert inner.asked == 2 and len(chosen) == 1
+    assert np.linalg.norm(chosen[0].position) > 0.2
+    stubborn = CellPolicy(Fixed([inside]), cell, search=ViewSearch(max_checks=20))
+    with pytest.raises(NoFeasibleView):
+        stubborn.plan(PlanningRequest(state=np.zeros((0, 4))))

@@ -36,7 +36,9 @@ from viewplan_ros.nodes.graph_params import (
     FLOAT_PARAMETERS, ROUTES, STRING_PARAMETERS, graph_nodes, graph_parameters,
 )
 from viewplan_ros.core.motion import (
-    SegmentMotion, TrajectoryRefused, segment_profile, trajectory_from_points,
+    MAX_TRAJECTORY_DURATION, MAX_TRAJECTORY_POINTS, BrakeMotion, SegmentMotion,
+    TrajectoryRefused, check_motion, parse_trajectory, plan_path, segment_profile,
+    stop_motion, time_parameterize, trajectory_from_points,
 )
 from viewplan_ros.nodes.robot_node import RobotNode
 from viewplan_ros.nodes.scanner_node import ScannerNode
@@ -101,14 +103,25 @@ class RobotIO:
         return np.array([m.position for m in self.states.items])
 
 
-def recheck(cell: Cell, configs: np.ndarray) -> list[str]:
-    """The independent dense re-check of recorded joint states: limits and collisions on
-    every state and along the straight segments between consecutive states."""
-    from viewplan_ros.core.motion import check_states
+def stamps(states: list[JointState]) -> np.ndarray:
+    """Stamps [s] from the first one, in integer nanoseconds first (seconds since the epoch
+    as floats lose a few hundred ns: too much for accelerations over a millisecond)."""
+    ns = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in states],
+                  dtype=np.int64)
+    return (ns - ns[0]) * 1e-9
 
+
+def recheck(cell: Cell, states: list[JointState], speedup: float, rate: float = 50.0
+            ) -> list[str]:
+    """The independent dense re-check of recorded joint states: limits and collisions on
+    every state and along the straight segments between consecutive states, and their
+    timing (core.motion.check_motion): velocities and accelerations within the limits in
+    simulated time, no gap that lost states (a loaded machine may delay ticks: 0.5 s)."""
+    configs = np.array([m.position for m in states])
     assert len(configs) >= 2
     assert all(cell.within_limits(q) for q in configs)
-    return check_states(cell, configs, max_step=0.01)
+    return check_motion(cell, stamps(states), configs, speedup=speedup,
+                        max_gap=max(0.5, 3.0 / rate), max_step=0.01)
 
 
 # -- ROS-free motion helpers -----------------------------------------------------------------
@@ -127,6 +140,123 @@ def test_segment_profile_arrives_on_time_within_the_limits() -> None:
     assert profile.duration == 2.0
     with pytest.raises(ValueError, match="needs at least 1.500 s.*joint b"):
         segment_profile(np.array([0.1, 1.0]), 1.0, v_max, a_max, ["a", "b"])
+
+
+def _goal_plan(cell: Cell, view=REACHABLE[1]):
+    config = cell.feasible(spherical_pose(*view), cell.home).config
+    return time_parameterize(cell, plan_path(cell, cell.home, config))
+
+
+def test_check_motion_sees_timing_faults_the_states_alone_do_not(cell) -> None:
+    """A motion sampled on its own time law passes; the same states stamped 10x faster (an
+    executor running too fast), an instant stop, or lost states do not."""
+    plan = _goal_plan(cell)
+    times = np.arange(0.0, plan.duration, 0.02)
+    times = np.append(times, plan.duration)
+    configs = np.array([plan.sample(t)[0] for t in times])
+    assert check_motion(cell, times, configs, max_gap=0.05) == []
+    fast = check_motion(cell, times / 10.0, configs)
+    assert fast and any("rad/s, beyond its limit" in p for p in fast), fast
+    half = len(times) // 2   # cut mid-motion: at rest from there on
+    stopped = np.vstack([configs[:half], np.repeat(configs[half - 1:half], 10, axis=0)])
+    t_stop = np.concatenate([times[:half], times[half - 1] + 0.02 * np.arange(1, 11)])
+    assert any("accelerates" in p for p in check_motion(cell, t_stop, stopped))
+    lost = np.delete(np.arange(len(times)), range(10, 30))
+    assert any("gap of" in p for p in check_motion(cell, times[lost], configs[lost],
+                                                   max_gap=0.05))
+
+
+def test_a_preempted_motion_brakes_within_the_acceleration_limits(cell) -> None:
+    plan = _goal_plan(cell)
+    from viewplan_ros.core.motion import PlanMotion
+
+    motion = PlanMotion(plan)
+    elapsed = plan.duration / 2
+    brake = stop_motion(cell, motion, elapsed)
+    assert isinstance(brake, BrakeMotion) and brake.duration > 0
+    q0, dq0 = motion.sample(elapsed)
+    np.testing.assert_allclose(brake.sample(0.0)[0], q0)
+    np.testing.assert_allclose(brake.sample(0.0)[1], dq0)
+    np.testing.assert_allclose(brake.sample(brake.duration)[1], 0.0, atol=1e-12)
+    ts = np.linspace(0.0, plan.duration + brake.duration, 400)
+    q = np.array([motion.sample(t)[0] if t <= elapsed else brake.sample(t - elapsed)[0]
+                  for t in ts])
+    assert check_motion(cell, ts, q, tolerance=0.02) == []
+
+
+def _moveit_points(cell: Cell, joint: int = 0, speed: float = 0.5, accel: float = 1.0,
+                   distance: float = 1.0, step: float = 0.1):
+    """What a MoveIt-style client sends: a point every ``step`` s along a smooth profile of
+    one joint (trapezoid at ``speed``, ``accel``), positions and velocities."""
+    t_acc = speed / accel
+    duration = distance / speed + t_acc
+    times = np.append(np.arange(0.0, duration, step), duration)
+
+    def law(t: float) -> tuple[float, float]:
+        if t < t_acc:
+            return 0.5 * accel * t * t, accel * t
+        if t <= duration - t_acc:
+            return 0.5 * accel * t_acc ** 2 + speed * (t - t_acc), speed
+        left = duration - t
+        return distance - 0.5 * accel * left * left, accel * left
+
+    positions, velocities = [], []
+    for t in times:
+        s, ds = law(t)
+        q, v = cell.home.copy(), np.zeros(len(cell.home))
+        q[joint], v[joint] = cell.home[joint] + s, ds
+        positions.append(q)
+        velocities.append(v)
+    velocities[-1] = np.zeros(len(cell.home))
+    return times, positions, velocities
+
+
+def test_a_controller_trajectory_with_velocities_runs_as_cubic_hermite(cell) -> None:
+    """One joint at 0.5 rad/s, a point every 0.1 s: within 1 rad/s and 2 rad/s^2 and taken
+    (stop-to-stop segments of that length need longer); velocities and accelerations along
+    the curve within the limits, passing through every point with its velocity."""
+    times, positions, velocities = _moveit_points(cell)
+    motion = trajectory_from_points(cell, cell.home, cell.joint_names, times, positions,
+                                    velocities)
+    assert motion.duration == pytest.approx(times[-1])
+    for t, q, v in zip(times, positions, velocities):
+        sq, sv = motion.sample(float(t))
+        np.testing.assert_allclose(sq, q, atol=1e-9)
+        np.testing.assert_allclose(sv, v, atol=1e-9)
+    ts = np.linspace(0.0, motion.duration, 2001)
+    dq = np.array([motion.sample(t)[1] for t in ts])
+    assert np.all(np.abs(dq) <= cell.max_velocity + 1e-9)
+    assert np.all(np.abs(np.diff(dq, axis=0)) / (ts[1] - ts[0]) <= cell.max_acceleration + 1e-6)
+    assert len(motion.corner_times) > len(times)  # the curve's dense sampling is published
+    # without velocities: stop-to-stop, as before
+    with pytest.raises(TrajectoryRefused, match="needs at least .* has 0.100 s"):
+        trajectory_from_points(cell, cell.home, cell.joint_names, times, positions,
+                               [[]] * len(times))
+    # with velocities that break the acceleration limit along the curve: refused
+    jerky = [v * 0.0 for v in velocities]
+    jerky[5] = velocities[5] * 2.0   # 1 rad/s at one point, at rest around it
+    with pytest.raises(TrajectoryRefused, match="accelerates at .* along the curve"):
+        trajectory_from_points(cell, cell.home, cell.joint_names, times, positions, jerky)
+    with pytest.raises(TrajectoryRefused, match="some points but not all"):
+        trajectory_from_points(cell, cell.home, cell.joint_names, times, positions,
+                               [velocities[0]] + [[]] * (len(times) - 1))
+
+
+def test_trajectory_checks_that_need_no_start_state(cell) -> None:
+    """Size caps, and the arm's own state at a limit (+ rounding) is a valid point."""
+    names = cell.joint_names
+    at_limit = cell.home.copy()
+    at_limit[1] = cell.upper[1] + 1e-7   # the arm reports a state at the limit, rounded
+    parse_trajectory(cell, names, [2.0], [at_limit], [[]])
+    many = MAX_TRAJECTORY_POINTS + 1
+    with pytest.raises(TrajectoryRefused, match=f"{many} points, more than"):
+        parse_trajectory(cell, names, list(np.arange(1, many + 1) * 0.1), [cell.home] * many,
+                         [[]] * many)
+    with pytest.raises(TrajectoryRefused, match="longer than the 600 s"):
+        parse_trajectory(cell, names, [MAX_TRAJECTORY_DURATION + 1.0], [cell.home], [[]])
+    wobble = [cell.home + (0.0 if i % 2 else 3.0) * np.eye(len(names))[0] for i in range(50)]
+    with pytest.raises(TrajectoryRefused, match="joint path of .* rad, longer than"):
+        parse_trajectory(cell, names, list(np.arange(1, 51) * 10.0), wobble, [[]] * 50)
 
 
 # -- in process: one robot_node --------------------------------------------------------------
@@ -177,7 +307,53 @@ def test_goals_arrive_and_every_published_state_is_allowed(make_graph, cell) -> 
     io.goals.publish(pose_stamped(wanted, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
     wait_until(lambda: len(io.status.items) > before, TIMEOUT, "the re-sent goal's answer")
     assert json.loads(io.status.items[-1].data)["state"] == "arrived"
-    assert recheck(cell, io.positions()) == []
+    assert recheck(cell, io.states.items, FAST["speedup"]) == []
+
+
+def test_motion_runs_on_its_time_law_no_step_time_lost(make_graph, cell) -> None:
+    """The stamps of the states from the last one at home to the first at the goal span
+    the motion time (the executor's clock is the stamps' clock)."""
+    rate, speedup = 100.0, 1.0
+    graph = make_graph({"speedup": speedup, "state_rate": rate}, RobotNode)
+    io = RobotIO(graph)
+    status = io.goal(spherical_pose(*REACHABLE[1]))
+    assert status["state"] == "arrived"
+    time.sleep(0.1)
+    states = list(io.states.items)
+    q = np.array([m.position for m in states])
+    t = stamps(states)
+    final = np.array(status["joints"])
+    at_home = np.flatnonzero(np.max(np.abs(q - cell.home), axis=1) < 1e-12)
+    at_goal = np.flatnonzero(np.max(np.abs(q - final), axis=1) < 1e-5)  # joints: 6 digits
+    span = (t[at_goal[0]] - t[at_home[at_home < at_goal[0]][-1]]) * speedup
+    assert status["motion_time"] - 1e-3 <= span <= status["motion_time"] + 3.0 / rate + 0.03
+    assert recheck(cell, states, speedup, rate) == []
+
+
+def test_a_bad_goal_or_trajectory_does_not_stop_the_running_motion(make_graph, cell) -> None:
+    graph = make_graph({"speedup": 0.5}, RobotNode)
+    io = RobotIO(graph)
+    first = graph.now()
+    io.goals.publish(pose_stamped(spherical_pose(*REACHABLE[1]),
+                                  Header(stamp=first, frame_id=ifc.WORLD_FRAME)))
+    assert io.answer(first, ("moving",))["motion_time"] > 1.0
+    nan = cell.home.copy()
+    nan[0] = float("nan")
+    refused = io.trajectory(list(cell.joint_names), [(2.0, nan, [])])
+    assert refused["state"] == "refused" and "NaN" in refused["reason"]
+    far = io.goal(spherical_pose(*UNREACHABLE))
+    assert far["state"] == "failed" and "IK failed" in far["reason"]
+    assert io.answer(first, ("arrived", "preempted"), timeout=60.0)["state"] == "arrived"
+    assert recheck(cell, io.states.items, 0.5) == []
+
+
+def test_state_rate_below_what_the_scanner_needs_is_refused(make_graph) -> None:
+    from rclpy.parameter import Parameter
+
+    graph = make_graph(FAST, RobotNode)
+    result = graph.nodes[0].set_parameters([Parameter("state_rate", value=1.0)])[0]
+    assert not result.successful
+    assert graph.nodes[0].get_parameter("state_rate").value == 50.0
 
 
 def test_a_new_goal_while_moving_preempts_the_old_one(make_graph, cell) -> None:
@@ -193,7 +369,7 @@ def test_a_new_goal_while_moving_preempts_the_old_one(make_graph, cell) -> None:
     assert "while moving" in preempted["reason"]
     assert not [m for m in io.status.items if json.loads(m.data)["goal"] == list(
         stamp_key(first)) and json.loads(m.data)["state"] == "arrived"]
-    assert recheck(cell, io.positions()) == []
+    assert recheck(cell, io.states.items, 0.5) == []  # it braked within the limits
 
 
 def test_unreachable_colliding_and_bad_goals_fail_naming_why(make_graph, cell) -> None:
@@ -235,6 +411,9 @@ def test_bad_trajectories_are_refused_naming_why(make_graph, cell) -> None:
         "does not increase": (names, [(2.0, target, []), (1.0, home, [])]),
         "needs at least": (names, [(0.1, target, [])]),
         "4 positions for 7 joints": (names, [(2.0, target[:4], [])]),
+        f"{MAX_TRAJECTORY_POINTS + 1} points, more than": (
+            names, [(0.01 * (i + 1), home, []) for i in range(MAX_TRAJECTORY_POINTS + 1)]),
+        "longer than the 600 s": (names, [(MAX_TRAJECTORY_DURATION + 1.0, target, [])]),
     }
     for reason, (joint_names, points) in cases.items():
         status = io.trajectory(joint_names, points)
@@ -244,7 +423,14 @@ def test_bad_trajectories_are_refused_naming_why(make_graph, cell) -> None:
     status = io.trajectory(order, [(2.0, target[::-1], []), (4.0, home[::-1], [])])
     assert status["state"] == "arrived", status
     np.testing.assert_allclose(io.states.items[-1].position, home, atol=1e-9)
-    assert recheck(cell, io.positions()) == []
+    # a controller trajectory with velocities (MoveIt-style: a point every 0.1 s) runs
+    times, positions, velocities = _moveit_points(cell)
+    status = io.trajectory(names, [(float(t), q, v) for t, q, v in
+                                   zip(times, positions, velocities)])
+    assert status["state"] == "arrived", status
+    wait_until(lambda: np.allclose(io.states.items[-1].position, positions[-1], atol=1e-9),
+               TIMEOUT, "the state at the trajectory's last point")
+    assert recheck(cell, io.states.items, FAST["speedup"]) == []
 
 
 def test_trajectory_through_the_table_is_refused(cell) -> None:
@@ -281,7 +467,10 @@ def test_a_cell_that_does_not_load_is_refused_and_the_old_one_stays(make_graph, 
                               set_parameter_msg("cell", str(path)))
         result = response.results[0]
         assert not result.successful and words in result.reason, (path.name, result.reason)
-        assert robot.get_parameter("cell").value == ""
+        assert robot.get_parameter("cell").value == "default"
+    empty = graph.call(SetParameters, "/robot_node/set_parameters",
+                       set_parameter_msg("cell", "")).results[0]
+    assert not empty.successful and "needs a cell" in empty.reason
     time.sleep(0.3)  # nothing new on the latched topic
     assert [m.data for m in description.items] == [before]
     io = RobotIO(graph)
@@ -293,6 +482,26 @@ def test_a_cell_that_does_not_load_is_refused_and_the_old_one_stays(make_graph, 
     assert response.results[0].successful, response.results[0].reason
     description.wait(lambda m: m.data != before, what="the new robot_description")
     wait_until(lambda: len(io.states.items[-1].name) == 6, TIMEOUT, "six joint states")
+
+
+def test_a_new_cell_is_published_while_goals_are_held_off(make_graph, tmp_path) -> None:
+    """The markers of a new cell run forward kinematics on the planning copy that goal
+    callbacks use: they are published with the command lock held."""
+    graph = make_graph(FAST, RobotNode)
+    robot = graph.nodes[0]
+    held: list[bool] = []
+    publish = robot._publish_cell
+
+    def record(cell) -> None:
+        held.append(robot._command.locked())
+        publish(cell)
+
+    robot._publish_cell = record
+    fixed = _cell_file(tmp_path, "fixed.yaml", lambda d: d["turntable"].pop("joint"))
+    response = graph.call(SetParameters, "/robot_node/set_parameters",
+                          set_parameter_msg("cell", str(fixed)))
+    assert response.results[0].successful, response.results[0].reason
+    assert held == [True]
 
 
 def test_a_bad_cell_at_start_up_stops_the_node_with_the_reason(ros_domain, tmp_path) -> None:
@@ -349,6 +558,7 @@ def test_inspector_skips_a_view_the_robot_refuses_and_stops_after_max_failed_goa
     params = {**FAST, **FAST_TRACKER, "use_robot": True, "max_failed_goals": 1,
               "initial_view": list(UNREACHABLE), "robot_state_timeout": 5.0}
     graph = make_graph(params, TrackerNode, RobotNode, InspectorNode)
+    _stub_planner(graph)
     progress = graph.subscribe(String, ifc.INSPECTOR_PROGRESS, ifc.PROGRESS)
     ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=30.0)
     summary = json.loads(message)
@@ -358,8 +568,224 @@ def test_inspector_skips_a_view_the_robot_refuses_and_stops_after_max_failed_goa
     line = json.loads(progress.wait(what="the skipped view").data)
     assert line["index"] == 1 and "IK failed" in line["skipped"]
     assert [v["index"] for v in summary["cell"]["skipped_views"]] == [1]
-    assert "IK failed" in summary["cell"]["blocked_moves"][0]
+    assert summary["cell"]["blocked_moves"] == []  # IK refused it: no move was blocked
     assert summary["cell"]["motion_time_s"] == 0.0 and summary["cell"]["views"] == 0
+
+
+def _stub_planner(graph) -> list:
+    """A next_view service that answers a view to realise (a goal away from the object
+    centre) with the view itself, as a planner without a cell, and a plan with nothing."""
+    from nav_msgs.msg import Path as PathMsg
+    from nav_msgs.srv import GetPlan
+
+    requests: list = []
+
+    def answer(request, response):
+        requests.append(request)
+        header = Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME)
+        p = request.goal.pose.position
+        poses = [request.goal] if (p.x, p.y, p.z) != (0.0, 0.0, 0.0) else []
+        response.plan = PathMsg(header=header, poses=poses)
+        return response
+
+    graph.client.create_service(GetPlan, ifc.PLANNER_NEXT_VIEW, answer)
+    return requests
+
+
+def test_robot_cycle_is_core_s_cycle_time_and_blocked_means_no_path() -> None:
+    from viewplan_ros.core.cell_planning import CycleTime
+    from viewplan_ros.nodes.inspector_node import RobotCycle
+
+    cycle = RobotCycle()
+    cycle.add({"cell": "c", "motion_time": 2.0, "capture_time": 1.0, "path_length": 0.5})
+    cycle.skipped_views += [{"index": 2, "position": [0, 0, 1], "reason": "IK failed (x)"},
+                            {"index": 3, "position": [0, 1, 0],
+                             "reason": "no collision-free path: straight line blocked"}]
+    out = cycle.to_dict()
+    core = CycleTime(1, 2.0, 1.0, 0.5, (2.0,), ("no collision-free path: straight line "
+                                                "blocked",)).to_dict()
+    assert {k: out[k] for k in core} == core
+    assert out["blocked_moves"] == ["no collision-free path: straight line blocked"]
+    assert len(out["skipped_views"]) == 2 and out["name"] == "c"
+
+
+def test_the_view_search_skips_views_below_the_table_of_the_cell_file(tmp_path) -> None:
+    from viewplan_ros.core.cell_planning import CellPlanner
+
+    raised = _cell_file(tmp_path, "raised.yaml",
+                        lambda d: d["table"].update(xyz=[d["table"]["xyz"][0],
+                                                         d["table"]["xyz"][1],
+                                                         d["table"]["xyz"][2] + 0.3]))
+    cell = Cell.load(raised)
+    assert cell.table_top == pytest.approx(Cell.default().table_top + 0.3)
+    planner = CellPlanner(cell)
+    object_cell = cell.object_pose_cell(0.0)
+    between = np.linalg.inv(object_cell) @ np.array([0.5, 0.0, cell.table_top - 0.1, 1.0])
+    view = CameraPose(between[:3], np.eye(3))
+    assert planner._below_table(view)   # above z = 0, below this cell's table top
+
+
+def test_cycle_time_drops_a_blocked_view_and_its_time(cell, monkeypatch) -> None:
+    """As robot_node refuses a goal without a path: no motion, no capture for that view,
+    the next move from where the arm still is."""
+    from viewplan_ros.core import motion
+    from viewplan_ros.core.cell_planning import cycle_time
+
+    a = cell.feasible(spherical_pose(*REACHABLE[0])).config
+    b = cell.feasible(spherical_pose(*REACHABLE[1])).config
+    real = motion.plan_path
+
+    def blocked(c, start, goal, max_step=0.05):
+        if np.allclose(goal, b):
+            raise motion.PathError("straight line blocked by wrist_3_link/table")
+        return real(c, start, goal, max_step)
+
+    free = cycle_time(cell, [a])
+    monkeypatch.setattr(motion, "plan_path", blocked)
+    cycle = cycle_time(cell, [a, b])
+    assert cycle.views == 1 and len(cycle.blocked) == 1 and "table" in cycle.blocked[0]
+    assert cycle.capture_time == cell.capture_time and cycle.move_times == free.move_times
+
+
+def test_cell_planner_never_answers_a_refused_view_or_one_without_a_path(cell, monkeypatch
+                                                                         ) -> None:
+    """The planner side of a refused goal: an excluded view is replaced (and leaves the
+    feasible candidates), and a view with no collision-free path is not feasible."""
+    from viewplan_ros.core import motion
+    from viewplan_ros.core.cell_planning import CellPolicy, ExcludingCandidates, \
+        FeasibleCandidates
+    from viewplan_ros.core.policies import make_policy, PolicyOptions
+
+    mesh, _ = load_object()
+    candidates = FeasibleCandidates(cell, mesh, "")
+    policy = CellPolicy(make_policy("heuristic", PolicyOptions()), cell, candidates)
+    view = spherical_pose(*REACHABLE[0])
+    first = policy.realise(view)
+    assert not first.replaced
+    policy.reset()
+    policy.exclude(first.camera)
+    again = policy.realise(view)
+    assert again.replaced and np.linalg.norm(again.camera.position - view.position) > 0.01
+    excluding = ExcludingCandidates(candidates, policy.excluded)
+    assert candidates.allows(view) and not excluding.allows(view)
+    policy.reset()
+    assert policy.excluded == [] and excluding.allows(view)
+    # no path to the proposal's configuration: replaced like an infeasible view
+    real = motion.plan_path
+
+    def blocked(c, start, goal, max_step=0.05):
+        if np.allclose(goal, first.config):
+            raise motion.PathError("straight line blocked by wrist_3_link/table")
+        return real(c, start, goal, max_step)
+
+    monkeypatch.setattr(motion, "plan_path", blocked)
+    moved = policy.realise(view)
+    assert moved.replaced and "no collision-free path" in moved.reason
+
+
+def test_only_failures_the_turntable_does_not_change_rule_out_its_turns(cell, monkeypatch
+                                                                        ) -> None:
+    """A collision with the object alone (it is not symmetric) or a missing path does not rule
+    out the same view turned by the turntable; a table collision or no IK does."""
+    from viewplan_ros.core.cell import Feasibility
+    from viewplan_ros.core.cell_planning import CellPlanner
+
+    planner = CellPlanner(cell)
+    view = spherical_pose(*REACHABLE[0])
+    for pairs, symmetric in (((("camera_link", "object"),), False),
+                             ((("camera_link", "object"), ("camera_link", "turntable")), True),
+                             ((("wrist_3_link", "table"),), True), ((), True)):
+        answer = Feasibility(False, None, None, "test", pairs, 0.0)
+        monkeypatch.setattr(cell, "feasible", lambda v, current=None, a=answer: a)
+        assert planner._reach(view, cell.home)[1] is symmetric, pairs
+
+
+def test_planner_excludes_a_view_the_robot_refused_and_realises_the_initial_view(
+        make_graph, tmp_path) -> None:
+    """The planner listens to robot/camera_goal and robot/status: a failed goal's view is
+    excluded; a request with a view as goal is answered with the view the cell takes (in
+    ur5_fixed the initial view itself is not reachable: IK misses by 7 mm)."""
+    from nav_msgs.srv import GetPlan
+
+    from viewplan_ros.core.cell import CELLS_DIR
+    from viewplan_ros.core.poses import INITIAL_VIEW
+    from viewplan_ros.nodes.planner_node import PlannerNode
+    from viewplan_ros.nodes.tracker_node import TrackerNode
+
+    fixed = CELLS_DIR / "ur5_fixed.yaml"
+    graph = make_graph({**FAST_TRACKER, "cell": str(fixed), "policy": "heuristic"},
+                       TrackerNode, PlannerNode)
+    planner = graph.nodes[1]
+    assert graph.trigger(ifc.TRACKER_RESET)[0]
+    request = GetPlan.Request()
+    initial = spherical_pose(*INITIAL_VIEW)
+    request.goal = pose_stamped(initial, Header(frame_id=ifc.WORLD_FRAME))
+    plan = graph.call(GetPlan, ifc.PLANNER_NEXT_VIEW, request, timeout=60.0).plan
+    assert plan.header.frame_id == ifc.WORLD_FRAME and len(plan.poses) == 1, plan.header
+    realised = msg_to_pose(plan.poses[0].pose)
+    assert np.linalg.norm(realised.position - initial.position) > 1e-3
+    assert planner.policy.cell.feasible(realised).ok
+    # the robot refuses that view: the planner hears it and excludes it
+    goals = graph.publisher(PoseStamped, ifc.ROBOT_CAMERA_GOAL, ifc.COMMANDS)
+    status = graph.client.create_publisher(String, ifc.ROBOT_STATUS, ifc.PROGRESS)
+    wait_until(lambda: status.get_subscription_count() > 0, TIMEOUT, "planner on status")
+    stamp = graph.now()
+    goals.publish(pose_stamped(realised, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    status.publish(String(data=json.dumps({"kind": "goal", "goal": list(stamp_key(stamp)),
+                                           "state": "failed", "reason": "no collision-free "
+                                           "path: test"})))
+    wait_until(lambda: len(planner.policy.excluded) == 1, TIMEOUT, "the refused view excluded")
+    plan = graph.call(GetPlan, ifc.PLANNER_NEXT_VIEW, request, timeout=60.0).plan
+    other = msg_to_pose(plan.poses[0].pose)
+    assert np.linalg.norm(other.position - realised.position) > 0.01
+
+
+def test_the_graph_takes_the_initial_view_as_the_core_backend_does(make_graph) -> None:
+    """In ur5_fixed the raw initial view is out of reach by 7 mm; the inspector asks the
+    planner for it realised (the nearest feasible view, as core.runner), so the robot
+    reaches it and the inspection's first view is taken, not skipped."""
+    from viewplan_ros.core.cell import CELLS_DIR
+    from viewplan_ros.nodes.inspector_node import InspectorNode
+    from viewplan_ros.nodes.planner_node import PlannerNode
+    from viewplan_ros.nodes.tracker_node import TrackerNode
+
+    params = {**FAST, **FAST_TRACKER, "use_robot": True, "cell": str(CELLS_DIR / "ur5_fixed.yaml"),
+              "pose_source": "robot", "policy": "heuristic", "max_views": 1,
+              "robot_state_timeout": 5.0, "step_timeout": 60.0}
+    graph = make_graph(params, TrackerNode, ScannerNode, RobotNode, PlannerNode, InspectorNode)
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
+    summary = json.loads(message)
+    assert ok, summary.get("error")
+    assert summary["num_views"] == 1 and summary["cell"]["skipped_views"] == []
+
+
+def test_planner_reloads_a_cell_file_set_again_under_the_same_name(make_graph, tmp_path
+                                                                   ) -> None:
+    from viewplan_ros.nodes.planner_node import PlannerNode
+
+    path = _cell_file(tmp_path, "cell.yaml", lambda d: d.update(capture_time=1.0))
+    graph = make_graph({"cell": str(path), "policy": "heuristic"}, PlannerNode)
+    planner = graph.nodes[0]
+    assert planner.policy.cell.capture_time == 1.0
+    _cell_file(tmp_path, "cell.yaml", lambda d: d.update(capture_time=2.5))
+    response = graph.call(SetParameters, "/planner_node/set_parameters",
+                          set_parameter_msg("cell", str(path)), timeout=60.0)
+    assert response.results[0].successful, response.results[0].reason
+    assert planner.policy.cell.capture_time == 2.5
+
+
+def test_robot_node_takes_the_default_cell_choice(ros_domain) -> None:
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain, args=["--ros-args", "-p", "cell:=default"])
+    try:
+        node = RobotNode(context=context)
+        assert node.cell.path == DEFAULT_CELL
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 # -- graph parameters ------------------------------------------------------------------------
@@ -468,7 +894,8 @@ def test_whole_inspection_with_the_robot_is_collision_free_and_within_limits(
     configs = np.array([s.position for s in states])
     assert list(states[0].name) == list(checker.joint_names)
     assert np.ptp(configs, axis=0).max() > 0.1  # it moved
-    assert recheck(checker, configs) == []
+    speedup = ROBOT_GRAPH["robot_node"]["speedup"]
+    assert recheck(checker, states, speedup) == []  # in space and in time
 
 
 def test_killing_robot_node_mid_motion_ends_the_inspection_naming_the_step(tmp_path) -> None:

@@ -94,8 +94,8 @@ def show_cell(cell: dict) -> None:
         return
     reach = cell.get("reachable_coverage")
     print(f"cell {cell['name']}: reachable coverage "
-          + (f"{reach:.2f} %" if reach is not None else "unknown (no visibility cache; "
-             "viewplan cache build)")
+          + (f"{reach:.2f} %" if reach is not None else "unknown (no visibility cache "
+             "among the cell's occluders; viewplan evaluate --optimum --cell builds it)")
           + f", motion {cell['motion_time_s']:.2f} s + capture {cell['capture_time_s']:.2f} s "
           f"= cycle {cell['cycle_time_s']:.2f} s, joint path {cell['joint_path_length_rad']:.2f} "
           f"rad"
@@ -203,18 +203,20 @@ def _inspect_core(args: argparse.Namespace) -> int:
     config = TaskConfig.from_flat(args.task, n_rois=args.n_rois or 1,
                                   roi_points=args.roi_points or 150, max_views=args.budget,
                                   target_coverage=args.target)
-    scanner = Scanner(mesh, config.sensor)
     episode = InspectionEpisode.from_mesh(mesh, config, seed=args.seed)
     episode.reset(seed=args.seed)
     entry = policy_entry(args.policy)
     if config.task not in entry.tasks:
         raise ValueError(f"policy {args.policy!r} plans only the {'/'.join(entry.tasks)} task")
     cell = feasible = None
-    if args.cell:
-        from ..core.cell_planning import FeasibleCandidates, load_cell
+    if args.cell:  # the object on the cell's turntable: scanned among its occluders
+        from ..core.cell_planning import FeasibleCandidates, cell_scanner, load_cell
 
         cell = load_cell(args.cell).with_object(mesh)
         feasible = FeasibleCandidates(cell, mesh, args.cache_dir)
+        scanner = cell_scanner(cell, mesh, config.sensor)
+    else:
+        scanner = Scanner(mesh, config.sensor)
     policy = make_policy(args.policy, PolicyOptions(
         task=config.task, seed=args.seed, scanner=scanner, checkpoint=args.checkpoint,
         action_mode=args.action_mode, target_coverage=args.target, cache_dir=args.cache_dir,

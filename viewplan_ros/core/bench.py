@@ -152,13 +152,14 @@ def bench_cell(mesh: trimesh.Trimesh, cell_path: str | None = None, views: int =
     and motion time between consecutive feasible views, and the share of the coverage
     cache candidates that are reachable (``Cell.feasible_mask``)."""
     from .cell import Cell
+    from .cell_planning import load_cell
     from .inspection import COVERAGE_MAX_RADIUS
     from .motion import PathError, plan_path, time_parameterize
     from .poses import position_error
     from .visibility import CandidateSpec, view_pose
 
     start = time.perf_counter()
-    base = Cell.load(cell_path) if cell_path else Cell.default()
+    base = load_cell(cell_path) if cell_path else Cell.default()
     cell = base.with_object(mesh)
     load_s = time.perf_counter() - start
     start = time.perf_counter()

@@ -23,15 +23,23 @@ feasible ones wins; its free roll is then turned towards the current arm.
 Seeds: the current arm (or the neighbouring angle's solution), the nearest entries of a
 seed library (random collision-free configurations looking towards the object, built once
 per cell with a fixed seed, which also skips angles with nothing near), and as a fallback
-home and the file's ``ik.seeds``. The search is deterministic for a given call sequence.
+home and the file's ``ik.seeds``. A search is deterministic for a view and a start. Where
+the search from the current configuration finds nothing, the search from home decides:
+that one alone makes ``feasible_mask``, so a view in a mask is feasible from wherever the
+robot is, and a mask does not depend on the order of its views.
+
+A camera below the table top is refused (its view of the object would pass the table, which
+the scanner does not occlude); the turntable, fixed in the object frame, is the scanner's
+occluder (``occluders``).
 """
 from __future__ import annotations
 
+import hashlib
 import importlib.metadata
 import math
 import time
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -85,6 +93,8 @@ MAX_IK_CALLS = 24
 FALLBACK_ANGLES = 2
 #: Rounding (rad) a joint may exceed its limit by, as a controller's reported state does.
 LIMIT_TOLERANCE = 1e-6
+#: Facets of the turntable cylinder that occludes the object in the scanner's scene.
+OCCLUDER_SECTIONS = 64
 
 
 class CellError(ValueError):
@@ -477,6 +487,15 @@ def _combined_urdf(spec: _Spec, object_xyz: np.ndarray) -> str:
     return '<?xml version="1.0"?>\n' + ET.tostring(out, encoding="unicode") + "\n"
 
 
+def _object_offset(spec: _Spec, mesh: Any = None) -> np.ndarray:
+    """The object frame's origin above the plate centre: with ``object.rest`` and a mesh,
+    the height that puts the mesh's lowest vertex on the plate."""
+    object_xyz = spec.object_xyz.copy()
+    if mesh is not None and spec.object_rest:
+        object_xyz[2] = -float(np.min(np.asarray(mesh.vertices)[:, 2]))
+    return object_xyz
+
+
 # --------------------------------------------------------------------------- the cell
 
 
@@ -499,9 +518,7 @@ class Cell:
         self.capture_time = spec.capture_time
         self.safety_margin = spec.margin
         self._mesh = mesh
-        object_xyz = spec.object_xyz.copy()
-        if mesh is not None and spec.object_rest:
-            object_xyz[2] = -float(np.min(np.asarray(mesh.vertices)[:, 2]))
+        object_xyz = _object_offset(spec, mesh)
         self._object_xyz = object_xyz
         self._urdf = _combined_urdf(spec, object_xyz)
         try:
@@ -582,6 +599,54 @@ class Cell:
     def urdf(self) -> str:
         """The combined URDF the model is built from (published on robot_description)."""
         return self._urdf
+
+    def fingerprint(self) -> str:
+        """Content hash of what the cell is (not where its files lie): the cell file's text
+        and the contents of the robot URDF and SRDF it names. The combined URDF holds
+        absolute file:// paths, so it would differ from machine to machine; this does not.
+        The object mesh is not part of it (``with_object`` copies share it)."""
+        digest = hashlib.sha256()
+        if self.path is not None and Path(self.path).is_file():
+            digest.update(Path(self.path).read_bytes())
+        else:   # a cell built from a spec in memory: its URDF, paths made relative
+            digest.update(self._urdf.replace(str(_robots_share()), "<share>").encode())
+        for path in (self._spec.urdf, self._spec.srdf):
+            digest.update(b"\0" if path is None else Path(path).read_bytes())
+        return digest.hexdigest()
+
+    @property
+    def table_top(self) -> float:
+        """Height of the table top in the cell frame (0 for the shipped cells)."""
+        return float(self._spec.table_xyz[2] + self._spec.table_size[2] / 2)
+
+    def occluders(self, mesh: Any = None, sections: int = OCCLUDER_SECTIONS) -> Any:
+        """The fixed bodies that can hide the object from the camera, as one trimesh in the
+        OBJECT frame (the planners' world), for the scanner's scene.
+
+        That is the turntable (foot to plate top, the fixture without a turntable joint):
+        its cylinder is symmetric about the axis the plate turns the object about, so it is
+        the same body in the object frame at every turntable angle, and a scene (and the
+        visibility caches built in it) holds for the whole inspection. The table needs no
+        occluder: it lies below its top (z <= ``table_top``), the object rests above it,
+        and feasibility refuses any camera below it (``feasible``), so the segment from the
+        camera to any object point stays above the table's plane (a half-space is convex).
+        The arm is not an occluder either: the camera looks away from the flange.
+
+        :param mesh: the object, for where it rests on the plate (default: this cell's
+            object, or the file's ``object.xyz`` without one).
+        :param sections: facets of the cylinder (64: within 0.2 mm of the 0.15 m plate).
+        """
+        import trimesh
+
+        spec = self._spec
+        offset = self._object_xyz if mesh is None else _object_offset(spec, mesh)
+        object_cell = self._cell_plate @ transform(offset)
+        h = spec.turntable_height
+        body = trimesh.creation.cylinder(radius=spec.turntable_radius, height=h,
+                                         sections=int(sections))
+        body.apply_transform(np.linalg.inv(object_cell) @ spec.turntable_base
+                             @ transform((0.0, 0.0, h / 2)))
+        return body
 
     # ----------------------------------------------------------------- model parts
 
@@ -862,16 +927,22 @@ class Cell:
 
     # ----------------------------------------------------------------- feasibility
 
-    def _angles(self, current_angle: float) -> np.ndarray:
-        """Turntable angles to try, nearest to the current one first."""
+    def _angles(self, current_angle: float) -> tuple[np.ndarray, np.ndarray]:
+        """Turntable angles to try, nearest to the current one first, and which of them are
+        the grid's: the grid is the same from every start (a current angle within 1e-6 of a
+        grid angle is taken as that one), so what is refused on it holds from every start."""
         if not self.has_turntable:
-            return np.zeros(1)
+            return np.zeros(1), np.ones(1, dtype=bool)
         lo, hi = self.lower[6], self.upper[6]
         step = self._spec.turntable_step
         grid = np.arange(math.ceil(lo / step - 1e-6), math.floor(hi / step + 1e-6) + 1) * step
         grid = np.clip(grid, lo, hi)
-        grid = np.concatenate([[current_angle], grid[np.abs(grid - current_angle) > 1e-6]])
-        return grid[np.argsort(np.abs(grid - current_angle), kind="stable")]
+        on_grid = np.ones(len(grid), dtype=bool)
+        if np.min(np.abs(grid - current_angle)) > 1e-6:
+            grid = np.concatenate([[current_angle], grid])
+            on_grid = np.concatenate([[False], on_grid])
+        order = np.argsort(np.abs(grid - current_angle), kind="stable")
+        return grid[order], on_grid[order]
 
     def _cost(self, config: np.ndarray, current: np.ndarray) -> float:
         return float(np.sum(self.motion_weights * np.abs(config - current)))
@@ -886,20 +957,27 @@ class Cell:
 
     def feasible(self, view: CameraPose, current: np.ndarray | None = None) -> Feasibility:
         """Reach ``view`` (OBJECT frame) from ``current`` (default home): a joint config and
-        turntable angle with the least joint motion among a few feasible ones, or why not."""
-        return self._search(view, self._current(current), (), best_of=self._spec.ik_candidates)
+        turntable angle with the least joint motion among a few feasible ones, or why not.
+
+        The search from ``current`` (its arm and turntable angle seed the IK, nearest angles
+        first) is numerical and may miss a view that a search from elsewhere finds; where
+        it finds nothing, the search ``feasible_mask`` runs (from home, independent of
+        ``current``) decides, so every view in a mask is feasible from any configuration.
+        """
+        current = self._current(current)
+        result, settled = self._search(view, current, best_of=self._spec.ik_candidates)
+        if result.ok or settled or np.array_equal(current, self.home):
+            return result
+        canonical, _ = self._search(view, self.home, best_of=1, polish_to=current)
+        seconds = result.seconds + canonical.seconds
+        return replace(canonical if canonical.ok else result, seconds=seconds)
 
     def feasible_mask(self, views: Sequence[CameraPose]) -> np.ndarray:
-        """Which of many views (cache candidates) are feasible; each solution seeds the next
-        view's IK, and the first feasible solution of a view is enough."""
-        mask = np.zeros(len(views), dtype=bool)
-        previous: tuple[np.ndarray, ...] = ()
-        for i, view in enumerate(views):
-            result = self._search(view, self.home, previous, best_of=1)
-            mask[i] = result.ok
-            if result.ok:
-                previous = (result.config,)
-        return mask
+        """Which of many views (cache candidates) are feasible: each by the search from home
+        alone, the one ``feasible`` falls back on, so the answer of a view depends neither
+        on the other views nor on where the robot is."""
+        return np.array([self._search(view, self.home, best_of=1)[0].ok for view in views],
+                        dtype=bool)
 
     def _camera_blocked(self, target: np.ndarray, angle: float) -> tuple[str, ...]:
         """The fixed bodies the camera body hits at a target pose (cell frame) whatever its
@@ -928,12 +1006,18 @@ class Cell:
                 return ()
         return tuple(sorted(hits, key=lambda n: -hits[n]))
 
-    def _search(self, view: CameraPose, current: np.ndarray, extra: tuple[np.ndarray, ...],
-                best_of: int) -> Feasibility:
+    def _search(self, view: CameraPose, current: np.ndarray, best_of: int,
+                polish_to: np.ndarray | None = None) -> tuple[Feasibility, bool]:
+        """The IK search from ``current`` (seeds, angle order, least motion), stopping after
+        ``best_of`` feasible angles; the winner's free roll is turned towards ``polish_to``
+        (default ``current``). Deterministic: the same view and start give the same answer.
+        Also whether a refusal is settled: found before any IK, on the grid angles alone
+        (out of reach, the camera body blocked, below the table top), it holds from every
+        start."""
         start = time.perf_counter()
         view_m = view.matrix()
         current_angle = self.turntable_angle(current)
-        angles = self._angles(current_angle)
+        angles, on_grid = self._angles(current_angle)
         targets = np.array([self.object_pose_cell(a) @ view_m for a in angles])
         positions, axes = targets[:, :3, 3], targets[:, :3, 2]
         lib_p, lib_z, lib_q = self._seed_library()
@@ -956,10 +1040,12 @@ class Cell:
         if not np.any(reach):
             where = " at every turntable angle" if self.has_turntable else ""
             return Feasibility(False, None, None, f"IK failed (out of reach{where})", (),
-                               time.perf_counter() - start)
+                               time.perf_counter() - start), True
         # A camera body in the table, the turntable or the object at any roll: no arm can
-        # take the view (checked at a few angles spread over the range; cheap when free).
-        reachable = np.flatnonzero(reach)
+        # take the view (checked at a few grid angles spread over the range, the same ones
+        # from every start; cheap when free).
+        reachable = np.flatnonzero(reach & on_grid)
+        reachable = reachable[np.argsort(angles[reachable], kind="stable")]
         picks = reachable[np.linspace(0, len(reachable) - 1,
                                       min(len(reachable), CAMERA_ANGLES)).round().astype(int)]
         blocked: tuple[str, ...] = ()
@@ -971,7 +1057,16 @@ class Cell:
             pairs = tuple(("camera_link", b) for b in blocked)
             reason = "collision: " + ", ".join(f"{a}/{b}" for a, b in pairs) + \
                 " (the camera body, at any roll)"
-            return Feasibility(False, None, None, reason, pairs, time.perf_counter() - start)
+            return Feasibility(False, None, None, reason, pairs,
+                               time.perf_counter() - start), True
+        # A camera below the table top would look at the object past the table, which the
+        # scanner does not occlude (see occluders): such views are not taken.
+        above = positions[:, 2] >= self.table_top
+        if not np.any(reach & above):
+            return Feasibility(False, None, None, f"camera below the table top "
+                               f"(z = {float(positions[:, 2].max()):.3f} m in the cell)", (),
+                               time.perf_counter() - start), True
+        reach &= above
         order = [i for i in range(len(angles)) if reach[i] and near[i] <= LIBRARY_GATE]
         if not order:   # nothing close in the library: still try the most promising angles
             order = [i for i in np.argsort(near) if reach[i]][:2]
@@ -1022,7 +1117,7 @@ class Cell:
                 break
             side = int(np.sign(angle - current_angle))
             if rank == 0:
-                seeds = [current[:6], *(e[:6] for e in extra)]
+                seeds = [current[:6]]
             else:
                 seeds = [warm.get(side, current[:6])]
             seeds += [lib_q[j] for j in nearest[i]]
@@ -1040,20 +1135,21 @@ class Cell:
                     break
         seconds = time.perf_counter() - start
         if best is not None:
-            config = self._polish(best[1], positions[best[2]], axes[best[2]], current)
+            towards = current if polish_to is None else polish_to
+            config = self._polish(best[1], positions[best[2]], axes[best[2]], towards)
             seconds = time.perf_counter() - start
-            return Feasibility(True, config, self.camera_pose(config), "", (), seconds)
+            return Feasibility(True, config, self.camera_pose(config), "", (), seconds), False
         if collided:
             pairs = max(collided, key=collided.get)
             reason = "collision: " + ", ".join(f"{a}/{b}" for a, b in pairs)
-            return Feasibility(False, None, None, reason, pairs, seconds)
+            return Feasibility(False, None, None, reason, pairs, seconds), False
         if limited:
             return Feasibility(False, None, None, "outside joint limits: " + "; ".join(
-                sorted(limited)), (), seconds)
+                sorted(limited)), (), seconds), False
         limits = f"; at the limit: {', '.join(at_limit)}" if at_limit else ""
         reason = (f"IK failed (best position error {best_err[0]:.3f} m, "
                   f"axis error {math.degrees(best_err[1]):.1f} deg{limits})")
-        return Feasibility(False, None, None, reason, (), seconds)
+        return Feasibility(False, None, None, reason, (), seconds), False
 
     # ----------------------------------------------------------------- display
 

@@ -13,6 +13,9 @@ taken, so:
 - :class:`FeasibleCandidates` is the feasible mask over a visibility cache's candidates,
   computed once per (cell, object, candidate set) and kept beside the cache on disk, so
   greedy, the set-cover optimum and :func:`reachable_coverage` see the same feasible views.
+- :func:`cell_scanner` is the scanner of an object in the cell: the cell's turntable in its
+  scene hides what it covers (``Cell.occluders``), and the visibility caches under the cell
+  are built among the same occluders (``visibility.build_cache(occluders=...)``).
 - :func:`cycle_time` is the cycle-time model: motion time of every move (``core.motion``:
   collision-checked path, trapezoidal timing) plus the cell's capture time per view, and the
   joint-space path length.
@@ -38,12 +41,21 @@ from .trajectory import order_by_cost, order_views
 if TYPE_CHECKING:
     import trimesh
 
-    from .cell import Cell
+    from .cell import Cell, Feasibility
+    from .scanner import Scanner
+    from .sensor import SensorModel
     from .visibility import VisibilityCache
 
 #: Bumped when what makes a view feasible changes (IK, collision rules): masks on disk that
-#: were computed before are then recomputed.
-MASK_FORMAT = 1
+#: were computed before are then recomputed. 2: the search from home alone, no camera below
+#: the table top; keyed by the cell's content and the candidate views.
+MASK_FORMAT = 2
+#: How often a policy is asked again when no feasible view lies near its proposal.
+REPLANS = 3
+
+
+#: The collision body name of the object in a cell (``Cell.with_object``).
+OBJECT_BODY = "object"
 
 
 class NoFeasibleView(RuntimeError):
@@ -95,7 +107,8 @@ class ViewSearch:
     infeasible ones the search gives up. Candidates below the table top (cell z < 0) are
     skipped unchecked, and with a turntable that turns fully so is the turn of an already
     failed candidate about the turntable axis (the turntable makes them the same view for
-    the arm, up to its angle grid).
+    the arm, up to its angle grid) when it failed for a reason the turn does not change
+    (reach, limits, table, turntable, the arm itself; not the object or a path).
     """
 
     step_deg: float = 10.0
@@ -186,9 +199,11 @@ class CellPlanner:
         self._object_cell = cell.object_pose_cell(0.0)
 
     def _below_table(self, view: CameraPose) -> bool:
-        """The camera below the table top (cell z = 0): never reachable. The turntable
-        turns about a vertical axis, so its angle does not change the height."""
-        return float((self._object_cell @ np.append(view.position, 1.0))[2]) < 0.0
+        """The camera below the table top (``Cell.table_top``, from the cell file): never
+        reachable. The turntable turns about a vertical axis, so its angle does not change
+        the height."""
+        height = float((self._object_cell @ np.append(view.position, 1.0))[2])
+        return height < self.cell.table_top
 
     def reset(self) -> None:
         """A new inspection: the robot starts at home."""
@@ -197,19 +212,22 @@ class CellPlanner:
     def realise(self, view: CameraPose, current: np.ndarray | None = None,
                 centre: np.ndarray | None = None,
                 radius_range: tuple[float, float] = (0.0, math.inf),
-                avoid: Sequence[CameraPose] = ()) -> Realised:
+                avoid: Sequence[CameraPose] = (),
+                excluded: Sequence[CameraPose] = ()) -> Realised:
         """``view`` if the cell reaches it from ``current`` (default: the last realised
-        configuration), else the nearest feasible view that is not one of the views in
-        ``avoid`` (those taken already: two infeasible proposals must not both become the
-        same view, which would gain nothing); raises NoFeasibleView naming why the proposal
-        is not feasible."""
+        configuration) by a collision-free path (``core.motion.plan_path``, as the robot
+        will move), else the nearest such view that is not one of the views in ``avoid``
+        (those taken already: two infeasible proposals must not both become the same view,
+        which would gain nothing); a view in ``excluded`` (the robot refused it) is never
+        answered, not even as proposed. Raises NoFeasibleView naming why the proposal is
+        not feasible."""
         current = self.current if current is None else np.asarray(current, dtype=np.float64)
         centre = np.zeros(3) if centre is None else np.asarray(centre, dtype=np.float64)
-        first = self.cell.feasible(view, current)
+        first, symmetric = self._reach(view, current, excluded)
         if first.ok:
             return Realised(view, first.camera, first.config)
         failed = set()
-        if self._axis is not None:
+        if self._axis is not None and symmetric:
             failed.add(_symmetry_key(view, self._axis))
         checks = 1
         for distance, candidate in self.search.neighbours(view, centre, radius_range):
@@ -217,12 +235,12 @@ class CellPlanner:
             if ((key is not None and key in failed) or self._below_table(candidate)
                     or any(_same_view(candidate, taken) for taken in avoid)):
                 continue
-            result = self.cell.feasible(candidate, current)
+            result, symmetric = self._reach(candidate, current, excluded)
             checks += 1
             if result.ok:
                 return Realised(view, result.camera, result.config, distance, checks,
                                 first.reason)
-            if key is not None:
+            if key is not None and symmetric:
                 failed.add(key)
             if checks > self.search.max_checks:
                 break
@@ -230,6 +248,28 @@ class CellPlanner:
             f"view at {np.round(view.position, 3).tolist()} is not feasible in cell "
             f"{self.cell.name} ({first.reason}) and none of the {checks - 1} views tried "
             f"within {self.search.max_deg:.0f} deg of it is")
+
+    def _reach(self, view: CameraPose, current: np.ndarray,
+               excluded: Sequence[CameraPose] = ()) -> tuple[Feasibility, bool]:
+        """(feasibility of ``view`` from ``current`` with a collision-free path to it, whether a
+        failure holds for the view turned about the turntable axis too). That holds for the
+        reach, the limits and collisions with the table, the turntable or the arm itself;
+        not for collisions with the object alone (it is not symmetric), a path, or a view
+        the robot refused (``excluded``, which fails as such)."""
+        from .cell import Feasibility
+        from .motion import PathError, plan_path
+
+        if any(_same_view(view, refused) for refused in excluded):
+            return Feasibility(False, None, None, "refused by the robot before", (), 0.0), False
+        result = self.cell.feasible(view, current)
+        if not result.ok:
+            pairs = result.collisions  # one pair without the object fails at every turn
+            return result, not pairs or any(OBJECT_BODY not in pair for pair in pairs)
+        try:
+            plan_path(self.cell, current, result.config)
+        except PathError as exc:
+            return replace(result, ok=False, reason=f"no collision-free path: {exc}"), False
+        return result, False
 
     def advance(self, realised: Realised) -> None:
         """The robot took ``realised``: later views are reached from its configuration."""
@@ -305,10 +345,14 @@ class FeasibleCandidates:
         return Path(cache_dir) if cache_dir else default_cache_dir()
 
     def mask(self, cache: VisibilityCache) -> np.ndarray:
-        """(N,) bool: which of ``cache``'s candidates are feasible."""
+        """(N,) bool: which of ``cache``'s candidates are feasible. Keyed by the candidate
+        views themselves, so the free-space cache and the cell's cache (among occluders) of
+        one candidate set share one mask."""
         if cache.key in self._masks:
             return self._masks[cache.key]
-        key = hashlib.sha256(f"{MASK_FORMAT}:{self._digest}:{cache.key}".encode()).hexdigest()
+        digest = hashlib.sha256(f"{MASK_FORMAT}:{self._digest}:".encode())
+        digest.update(np.ascontiguousarray(cache.views, dtype=np.float64).tobytes())
+        key = digest.hexdigest()
         path = self._folder / f"feasible_{key[:24]}.npy" if self._folder else None
         mask = _load_mask(path, len(cache))
         if mask is None:
@@ -332,12 +376,42 @@ class FeasibleCandidates:
         return self._views[key]
 
 
+class ExcludingCandidates:
+    """Feasible candidates less the views the robot refused (``CellPolicy.exclude``): what a
+    restricted policy (greedy) plans among, so a refused candidate is not its choice again.
+
+    :param candidates: the cell's feasible candidates.
+    :param excluded: the refused views (a list the policy keeps and empties per inspection).
+    """
+
+    def __init__(self, candidates: FeasibleCandidates, excluded: list[CameraPose]) -> None:
+        self.candidates = candidates
+        self.excluded = excluded
+
+    @property
+    def cell(self) -> Cell:
+        return self.candidates.cell
+
+    def mask(self, cache: VisibilityCache) -> np.ndarray:
+        """(N,) bool: feasible and not refused."""
+        mask = self.candidates.mask(cache)
+        if not self.excluded:
+            return mask
+        mask = mask.copy()
+        for i in np.flatnonzero(mask):
+            if any(_same_view(cache.pose(int(i)), v) for v in self.excluded):
+                mask[i] = False
+        return mask
+
+    def allows(self, view: CameraPose) -> bool:
+        return (not any(_same_view(view, v) for v in self.excluded)
+                and self.candidates.allows(view))
+
+
 def cell_digest(cell: Cell, mesh: trimesh.Trimesh | None = None) -> str:
-    """Content hash of what feasibility depends on: the cell file, the URDF built from it
-    and the object mesh."""
-    digest = hashlib.sha256(cell.urdf().encode())
-    if cell.path is not None and Path(cell.path).is_file():
-        digest.update(Path(cell.path).read_bytes())
+    """Content hash of what feasibility depends on: the cell (its file's text and the robot
+    files it names, ``Cell.fingerprint``: the same on every machine) and the object mesh."""
+    digest = hashlib.sha256(cell.fingerprint().encode())
     if mesh is not None:
         digest.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
         digest.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
@@ -383,7 +457,10 @@ class CellPolicy(Policy):
         self.inner = inner
         self.name = inner.name
         self.planner = CellPlanner(cell, search)
-        self.restricted = candidates is not None and inner.restrict(candidates)
+        self.excluded: list[CameraPose] = []  # views the robot refused in this inspection
+        self._candidates = None if candidates is None else ExcludingCandidates(candidates,
+                                                                               self.excluded)
+        self.restricted = candidates is not None and inner.restrict(self._candidates)
         self.taken: list[CameraPose] = []  # views planned in this inspection
 
     @property
@@ -398,14 +475,24 @@ class CellPolicy(Policy):
         self.inner.reset()
         self.planner.reset()
         self.taken = []
+        self.excluded.clear()  # the list ExcludingCandidates reads
+
+    def exclude(self, view: CameraPose) -> None:
+        """The robot refused ``view`` (no path from where it was, a goal that failed): it is
+        never planned again in this inspection, neither by greedy (its candidate leaves the
+        feasible mask) nor as any policy's realised view."""
+        if not any(_same_view(view, v) for v in self.excluded):
+            self.excluded.append(view)
 
     def realise(self, view: CameraPose, request: PlanningRequest | None = None) -> Realised:
         """One view made feasible from the request's joints (else the last realised); a
-        replacement is never a view planned already in this inspection."""
+        replacement is never a view planned already in this inspection, and no view is
+        one the robot refused."""
         request = request or PlanningRequest(state=np.zeros((0, 4)))
         low, high = request.box.low[2], request.box.high[2]
         realised = self.planner.realise(view, request.joints, request.centre, (low, high),
-                                        avoid=self.taken)
+                                        avoid=self.taken + self.excluded,
+                                        excluded=self.excluded)
         self.taken.append(realised.camera)
         return realised
 
@@ -413,11 +500,26 @@ class CellPolicy(Policy):
         """The inner policy's proposals, each feasible, in joint-space order; the last one's
         configuration is where the next plan starts unless the request says otherwise."""
         start = self.planner.current if request.joints is None else np.asarray(request.joints)
-        views = [self.realise(p, _with_joints(request, start)) for p in self.inner.plan(request)]
+        views = [self._realise_or_next(p, _with_joints(request, start))
+                 for p in self.inner.plan(request)]
         views = self.planner.order(views, start)
         if views:
             self.planner.advance(views[-1])
         return views
+
+    def _realise_or_next(self, proposal: CameraPose, request: PlanningRequest) -> Realised:
+        """``proposal`` made feasible; where no feasible view lies near it (a random view
+        inside the object, an rl action into a cavity), the policy's next choice instead
+        (it plans again: nbv takes its next slot, random draws again), REPLANS times."""
+        for attempt in range(REPLANS + 1):
+            try:
+                return self.realise(proposal, request)
+            except NoFeasibleView:
+                again = self.inner.plan(request) if attempt < REPLANS else []
+                if not again:
+                    raise
+                proposal = again[0]
+        raise AssertionError("unreachable")
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         return [v.camera for v in self.plan_realised(request)]
@@ -457,7 +559,9 @@ def cycle_time(cell: Cell, configs: Sequence[np.ndarray], start: np.ndarray | No
     """The cycle-time model: from ``start`` (default home) through every view's joint
     configuration, each move a collision-checked path timed within the cell's velocity and
     acceleration limits, plus ``cell.capture_time`` per view. A move without a path is
-    listed in ``blocked`` and counts no time."""
+    listed in ``blocked`` and its view dropped, as robot_node refuses that goal: no motion,
+    no capture, the next move from where the arm still is. (``CellPolicy`` checks the path
+    when it realises a view, so its plans have no blocked move.)"""
     from .motion import PathError, joint_path_length, plan_path, time_parameterize
 
     previous = np.array(cell.home if start is None else start, dtype=np.float64)
@@ -468,12 +572,11 @@ def cycle_time(cell: Cell, configs: Sequence[np.ndarray], start: np.ndarray | No
             waypoints = plan_path(cell, previous, config)
         except PathError as exc:
             blocked.append(str(exc))
-            moves.append(0.0)
-        else:
-            moves.append(float(time_parameterize(cell, waypoints).duration))
-            length += float(joint_path_length(waypoints))
+            continue
+        moves.append(float(time_parameterize(cell, waypoints).duration))
+        length += float(joint_path_length(waypoints))
         previous = config
-    return CycleTime(len(configs), float(sum(moves)), cell.capture_time * len(configs), length,
+    return CycleTime(len(moves), float(sum(moves)), cell.capture_time * len(moves), length,
                      tuple(moves), tuple(blocked))
 
 
@@ -494,15 +597,34 @@ def views_cycle_time(cell: Cell, views: Sequence[CameraPose],
     return cycle_time(cell, configs, start)
 
 
+def cell_scanner(cell: Cell, mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
+                 seed: int | None = 0) -> Scanner:
+    """The scanner of ``mesh`` on ``cell``'s turntable: ``core.scanner.Scanner`` with the
+    cell's occluders (``Cell.occluders``) in its scene, so a view that looks through the
+    plate sees nothing there. Every scanner under a cell is built here."""
+    from .scanner import Scanner
+
+    return Scanner(mesh, sensor, seed=seed, occluders=cell.occluders(mesh))
+
+
 class CellObjects:
-    """One cell and its copies with each object's collision body and feasible candidates,
-    built once per object (evaluation runs many episodes on a few objects)."""
+    """One cell and its copies with each object's collision body, feasible candidates and
+    scanner among the cell's occluders, built once per object (evaluation runs many
+    episodes on a few objects)."""
 
     def __init__(self, cell: Cell, cache_dir: str | None = None) -> None:
         self.cell = cell
         self.cache_dir = cache_dir
         self._cells: dict[str, Cell] = {}
         self._candidates: dict[str, FeasibleCandidates] = {}
+        self._scanners: dict[tuple[str, SensorModel], Scanner] = {}
+
+    def scanner(self, name: str, mesh: trimesh.Trimesh, sensor: SensorModel) -> Scanner:
+        """The scanner of object ``name`` in this cell (:func:`cell_scanner`)."""
+        key = (name, sensor)
+        if key not in self._scanners:
+            self._scanners[key] = cell_scanner(self.cell, mesh, sensor)
+        return self._scanners[key]
 
     def for_mesh(self, name: str, mesh: trimesh.Trimesh) -> Cell:
         """The cell with ``mesh`` (object ``name``) as its object body."""
@@ -522,12 +644,26 @@ class CellObjects:
 DEFAULT_CELL_CHOICE = "default"
 
 
+def cell_file(choice: str | Path) -> Path:
+    """The cell file a command line or parameter names: ``default`` is the shipped UR5 +
+    turntable, anything else a cell YAML (made absolute, so every process reads the same
+    file). Empty means free space where a cell is optional, so it names no file here."""
+    if not str(choice).strip():
+        raise ValueError("no cell named (empty): give a cell YAML or "
+                         f"'{DEFAULT_CELL_CHOICE}'")
+    if str(choice) == DEFAULT_CELL_CHOICE:
+        from .cell import DEFAULT_CELL
+
+        return Path(DEFAULT_CELL)
+    return Path(choice).expanduser().resolve()
+
+
 def load_cell(choice: str | Path) -> Cell:
-    """The cell a command line or parameter names: a cell YAML, or ``default`` for the
-    shipped UR5 + turntable; raises ``CellError`` naming why a file does not load."""
+    """The cell a command line or parameter names (:func:`cell_file`); raises ``CellError``
+    naming why a file does not load."""
     from .cell import Cell
 
-    return Cell.default() if str(choice) == DEFAULT_CELL_CHOICE else Cell.load(choice)
+    return Cell.load(cell_file(choice))
 
 
 def task_reachable_coverage(cell: Cell, mesh: trimesh.Trimesh, config,
@@ -535,8 +671,9 @@ def task_reachable_coverage(cell: Cell, mesh: trimesh.Trimesh, config,
                             points: np.ndarray | None = None,
                             cache_dir: str | Path | None = None) -> float | None:
     """Reachable coverage [%] under ``cell`` (with the object) of the task's visibility
-    cache of ``mesh``, when that cache was built (``viewplan cache build``); None if not, or
-    if ``points`` (the ground truth ``required`` indexes) is another sampling than its.
+    cache of ``mesh`` among the cell's occluders, when that cache was built (``viewplan
+    evaluate --cell`` builds it); None if not, or if ``points`` (the ground truth
+    ``required`` indexes) is another sampling than its.
 
     :param config: the ``TaskConfig`` (sensor, coverage, candidate set of the task).
     :param required: the points that count (default all; the RoIs in the RoI task).
@@ -544,10 +681,11 @@ def task_reachable_coverage(cell: Cell, mesh: trimesh.Trimesh, config,
     from .visibility import CandidateSpec, VisibilityCache, cache_key, cache_path, \
         default_cache_dir
 
+    occluders = cell.occluders(mesh)
     key = cache_key(mesh, config.sensor, config.coverage, 0,
-                    CandidateSpec.for_task(config.task, config.max_radius))
+                    CandidateSpec.for_task(config.task, config.max_radius), occluders)
     path = cache_path(Path(cache_dir) if cache_dir else default_cache_dir(), mesh,
-                      config.sensor, key)
+                      config.sensor, key, occluders)
     if not path.exists():
         return None
     try:

@@ -343,14 +343,86 @@ def motion_time(cell: Cell, start: np.ndarray, goal: np.ndarray) -> float:
     return time_parameterize(cell, plan_path(cell, start, goal)).duration
 
 
+# --------------------------------------------------------------------------- recorded motion
+
+
+def check_motion(cell: Cell, stamps: np.ndarray, configs: np.ndarray, speedup: float = 1.0,
+                 max_gap: float | None = None, tolerance: float = 0.01,
+                 min_interval: float = 1e-3, max_step: float = 0.01) -> list[str]:
+    """:func:`check_states` plus the timing of recorded joint states, so a fault in time (an
+    executor running too fast, a stop that breaks the acceleration limit, lost states) shows
+    up as well as one in space.
+
+    Velocities are |dq| / (dt * speedup) between states (simulated time), accelerations the
+    change of those mean velocities over the time between the intervals' midpoints: a motion
+    within the limits keeps both within them (mean values of a bounded, Lipschitz velocity).
+    States closer than ``min_interval`` s of stamp time to the last one used are skipped for
+    the timing checks (stamp rounding would dominate such short intervals).
+
+    :param stamps: (k,) stamp of each state [s], in the stamps' own (wall) time, best from
+        the first one (seconds since the epoch as floats lose ~0.2 us of precision).
+    :param speedup: simulated seconds per stamp second (robot_node ``speedup``).
+    :param max_gap: largest allowed time between consecutive stamps [s] (None: unchecked);
+        a larger gap means states were lost (or the executor stalled).
+    :param tolerance: relative slack on the velocity and acceleration limits.
+    """
+    if not speedup > 0:
+        raise ValueError(f"speedup must be > 0, got {speedup}")
+    states = _configs(cell, configs, "check_motion")
+    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
+    if len(t) != len(states):
+        raise ValueError(f"check_motion needs one stamp per state: {len(t)} stamps, "
+                         f"{len(states)} states")
+    problems = check_states(cell, states, max_step)
+    gaps = np.diff(t)
+    for i in np.flatnonzero(gaps < 0)[:3]:
+        problems.append(f"stamps {i}-{i + 1} go back in time by {-gaps[i]:.6f} s")
+    if max_gap is not None:
+        for i in np.flatnonzero(gaps > max_gap)[:3]:
+            problems.append(f"gap of {gaps[i]:.3f} s between states {i} and {i + 1} (more "
+                            f"than {max_gap:.3f} s: states lost or the executor stalled)")
+    keep = [0]
+    for i in range(1, len(t)):
+        if t[i] - t[keep[-1]] >= min_interval:
+            keep.append(i)
+    if len(keep) < 2:
+        return problems
+    q, dt = states[keep], np.diff(t[keep]) * speedup
+    velocity = np.diff(q, axis=0) / dt[:, None]
+    names = list(cell.joint_names)
+    fast = np.argwhere(np.abs(velocity) > cell.max_velocity * (1.0 + tolerance))
+    for k, j in fast[:3]:
+        problems.append(f"states {keep[k]}-{keep[k + 1]}: {names[j]} moves at "
+                        f"{abs(velocity[k, j]):.4f} rad/s, beyond its limit "
+                        f"{cell.max_velocity[j]:.4f} rad/s")
+    if len(velocity) >= 2:
+        acceleration = np.diff(velocity, axis=0) / ((dt[:-1] + dt[1:]) / 2.0)[:, None]
+        hard = np.argwhere(np.abs(acceleration) > cell.max_acceleration * (1.0 + tolerance))
+        for k, j in hard[:3]:
+            problems.append(f"state {keep[k + 1]}: {names[j]} accelerates at "
+                            f"{abs(acceleration[k, j]):.4f} rad/s^2, beyond its limit "
+                            f"{cell.max_acceleration[j]:.4f} rad/s^2")
+    return problems
+
+
 # --------------------------------------------------------------------------- execution
 # A trajectory given from outside (a JointTrajectory, as a joint_trajectory_controller takes
-# it) is checked against the cell and executed as straight segments, each on one time law.
+# it) is checked against the cell and executed as the controller interpolates it: positions
+# only, straight segments (here each one synchronised stop-to-stop trapezoid, so the path
+# stays the checked segment); positions and velocities, a cubic Hermite curve through them.
 
 #: A first trajectory point at 0 s may repeat the current state within this [rad].
 START_TOLERANCE = 1e-3
 #: Relative slack on the velocity/acceleration checks (rounding of time_from_start).
 LIMIT_SLACK = 1e-6
+#: Largest trajectory taken: points, duration [s], joint path length [rad]. The dense
+#: collision check of a larger one would hold the robot's command thread for seconds.
+MAX_TRAJECTORY_POINTS = 2000
+MAX_TRAJECTORY_DURATION = 600.0
+MAX_TRAJECTORY_PATH = 100.0
+#: Joint step [rad] of the dense sampling of a curved (Hermite) trajectory: where it is
+#: collision-checked, and the states the executor publishes along it.
+CURVE_STEP = 0.01
 
 
 class TrajectoryRefused(ValueError):
@@ -368,12 +440,18 @@ class Motion(Protocol):
 
 
 class PlanMotion:
-    """A :class:`~viewplan_ros.core.motion.JointTrajectoryPlan` as the executor samples it."""
+    """A :class:`~viewplan_ros.core.motion.JointTrajectoryPlan` as the executor samples it.
 
-    def __init__(self, plan) -> None:
+    :param corner_times: the states to publish besides the ticks (default the knots: exact
+        for the straight segments of :func:`time_parameterize`; a curve's dense sampling).
+    """
+
+    def __init__(self, plan: JointTrajectoryPlan, corner_times: np.ndarray | None = None
+                 ) -> None:
         self.plan = plan
         self.duration = float(plan.duration)
-        self.corner_times = np.asarray(plan.times, dtype=float)
+        self.corner_times = np.asarray(plan.times if corner_times is None else corner_times,
+                                       dtype=float)
         self.final = np.asarray(plan.positions[-1], dtype=float)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -407,6 +485,55 @@ class SegmentMotion:
         start, delta = self.positions[i], self.positions[i + 1] - self.positions[i]
         s, ds = self._profiles[i].at(t - self.times[i])
         return start + s * delta, ds * delta
+
+
+class BrakeMotion:
+    """From (q, dq) to rest along the current direction of motion, every joint decelerating
+    uniformly and the limiting one at its acceleration limit: how a preempted motion stops.
+    On a straight segment (every goal's path) that is the segment itself."""
+
+    def __init__(self, q: np.ndarray, dq: np.ndarray, max_acceleration: np.ndarray) -> None:
+        self.start = np.asarray(q, dtype=float).copy()
+        self.velocity = np.asarray(dq, dtype=float).copy()
+        self.duration = float(np.max(np.abs(self.velocity) / max_acceleration))
+        self.final = self.start + self.velocity * (self.duration / 2.0)
+        self.corner_times = np.array([0.0, self.duration])
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if self.duration <= 0.0:
+            return self.start.copy(), np.zeros_like(self.start)
+        t = min(max(t, 0.0), self.duration)
+        return (self.start + self.velocity * (t - t * t / (2.0 * self.duration)),
+                self.velocity * (1.0 - t / self.duration))
+
+
+class RemainderMotion:
+    """What is left of ``motion`` after ``elapsed`` s, from there on."""
+
+    def __init__(self, motion: Motion, elapsed: float) -> None:
+        self.motion, self.offset = motion, float(elapsed)
+        self.duration = max(float(motion.duration) - self.offset, 0.0)
+        corners = np.asarray(motion.corner_times, dtype=float) - self.offset
+        self.corner_times = corners[corners > 0.0]
+        self.final = np.asarray(motion.final, dtype=float)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.motion.sample(self.offset + min(max(t, 0.0), self.duration))
+
+
+def stop_motion(cell: Cell, motion: Motion, elapsed: float) -> Motion:
+    """How ``motion``, ``elapsed`` s in, comes to rest when preempted: a :class:`BrakeMotion`
+    within the acceleration limits when its straight braking line stays within the limits
+    and free of collisions (always on a goal's straight segments), else the rest of the
+    motion itself (checked already), never an instant stop."""
+    q, dq = motion.sample(elapsed)
+    brake = BrakeMotion(q, dq, cell.max_acceleration)
+    if brake.duration <= 0.0:
+        return brake
+    if cell.within_limits(brake.final) and not check_states(
+            cell, np.stack([brake.start, brake.final]), VERIFY_STEP):
+        return brake
+    return RemainderMotion(motion, elapsed)
 
 
 @dataclass(frozen=True)
@@ -459,16 +586,23 @@ def segment_profile(delta: np.ndarray, duration: float, max_velocity: np.ndarray
     return Trapezoid(duration, a_max, speed)
 
 
-def trajectory_from_points(cell: Cell, start: np.ndarray, names: Sequence[str],
-                           times: Sequence[float], positions: Sequence[Sequence[float]],
-                           velocities: Sequence[Sequence[float]]) -> SegmentMotion:
-    """Check a joint trajectory against the cell; the motion from ``start`` if it passes.
+@dataclass(frozen=True)
+class TrajectoryPoints:
+    """A JointTrajectory's points in the cell's joint order, checked as far as that needs no
+    start state (names, sizes, finite values, limits, timing order, size caps)."""
 
-    Refused (TrajectoryRefused, naming why): unknown, missing or repeated joint names, no
-    points, wrong lengths, NaN/inf, positions beyond the limits, velocities beyond the
-    limits, time_from_start not increasing from 0, a segment faster than the velocity or
-    acceleration limits allow, a path that collides. Points come in any joint order.
-    """
+    times: np.ndarray               # (k,) time_from_start [s]
+    positions: np.ndarray           # (k, n)
+    velocities: np.ndarray | None   # (k, n) when every point has them, else None
+
+
+def parse_trajectory(cell: Cell, names: Sequence[str], times: Sequence[float],
+                     positions: Sequence[Sequence[float]],
+                     velocities: Sequence[Sequence[float]]) -> TrajectoryPoints:
+    """The checks of a joint trajectory that do not depend on where the arm is, so a bad
+    trajectory is refused before it stops a running motion. Raises TrajectoryRefused."""
+    from .cell import LIMIT_TOLERANCE
+
     known = list(cell.joint_names)
     names = list(names)
     if not names:
@@ -485,8 +619,15 @@ def trajectory_from_points(cell: Cell, start: np.ndarray, names: Sequence[str],
                                 f"must be named")
     if not len(positions):
         raise TrajectoryRefused("no points")
+    if len(positions) > MAX_TRAJECTORY_POINTS:
+        raise TrajectoryRefused(f"{len(positions)} points, more than the "
+                                f"{MAX_TRAJECTORY_POINTS} this robot takes in one trajectory")
     order = [names.index(n) for n in known]
     n = len(known)
+    with_velocity = [len(v) > 0 for v in velocities]
+    if any(with_velocity) and not all(with_velocity):
+        raise TrajectoryRefused("velocities given for some points but not all (give them "
+                                "for every point, or for none)")
     rows, speeds = [], []
     for i, (point, velocity) in enumerate(zip(positions, velocities)):
         if len(point) != n:
@@ -500,24 +641,22 @@ def trajectory_from_points(cell: Cell, start: np.ndarray, names: Sequence[str],
                                     f"velocities {list(v)}")
         rows.append(q)
         speeds.append(v)
-    times = [float(t) for t in times]
-    if not all(math.isfinite(t) for t in times) or times[0] < 0:
-        raise TrajectoryRefused(f"time_from_start must be finite and >= 0, got {times[0]}")
-    if times[0] == 0.0:
-        if np.max(np.abs(rows[0] - start)) > START_TOLERANCE:
-            raise TrajectoryRefused("point 0 at time_from_start 0 is not the current state "
-                                    "(a trajectory starts where the arm is)")
-        rows, speeds, times = rows[1:], speeds[1:], times[1:]
-        if not rows:
-            raise TrajectoryRefused("only the current state, nothing to execute")
-    for i in range(1, len(times)):
-        if times[i] <= times[i - 1]:
+    stamps = [float(t) for t in times]
+    if not all(math.isfinite(t) for t in stamps) or stamps[0] < 0:
+        raise TrajectoryRefused(f"time_from_start must be finite and >= 0, got {stamps[0]}")
+    for i in range(1, len(stamps)):
+        if stamps[i] <= stamps[i - 1]:
             raise TrajectoryRefused(f"time_from_start does not increase at point {i} "
-                                    f"({times[i]:.6g} s after {times[i - 1]:.6g} s)")
+                                    f"({stamps[i]:.6g} s after {stamps[i - 1]:.6g} s)")
+    if stamps[-1] > MAX_TRAJECTORY_DURATION:
+        raise TrajectoryRefused(f"lasts {stamps[-1]:.1f} s, longer than the "
+                                f"{MAX_TRAJECTORY_DURATION:.0f} s this robot takes")
     for i, (q, v) in enumerate(zip(rows, speeds)):
-        low = np.flatnonzero((q < cell.lower) | (q > cell.upper))
-        if low.size:
-            j = int(low[0])
+        # the tolerance of Cell.within_limits: the arm's own state at a limit is allowed
+        beyond = np.flatnonzero((q < cell.lower - LIMIT_TOLERANCE)
+                                | (q > cell.upper + LIMIT_TOLERANCE))
+        if beyond.size:
+            j = int(beyond[0])
             raise TrajectoryRefused(
                 f"point {i}: {known[j]} = {q[j]:.4f} rad beyond its limits "
                 f"[{cell.lower[j]:.4f}, {cell.upper[j]:.4f}]")
@@ -526,16 +665,113 @@ def trajectory_from_points(cell: Cell, start: np.ndarray, names: Sequence[str],
             j = int(fast[0])
             raise TrajectoryRefused(f"point {i}: {known[j]} velocity {v[j]:.4f} rad/s beyond "
                                     f"its limit {cell.max_velocity[j]:.4f} rad/s")
-    path = np.vstack([start, *rows])
-    stamps = np.array([0.0, *times])
+    if any(with_velocity) and np.max(np.abs(speeds[-1])) > 1e-9:
+        raise TrajectoryRefused("the last point has non-zero velocities: the arm must come "
+                                "to rest at the end of a trajectory")
+    if joint_path_length(np.array(rows)) > MAX_TRAJECTORY_PATH:
+        raise TrajectoryRefused(f"joint path of {joint_path_length(np.array(rows)):.1f} rad, "
+                                f"longer than the {MAX_TRAJECTORY_PATH:.0f} rad this robot "
+                                f"checks in one trajectory")
+    return TrajectoryPoints(np.array(stamps), np.array(rows),
+                            np.array(speeds) if any(with_velocity) else None)
+
+
+def _hermite_limits(plan: JointTrajectoryPlan, names: Sequence[str], max_velocity: np.ndarray,
+                    max_acceleration: np.ndarray) -> None:
+    """Velocity and acceleration limits along a cubic Hermite curve, exactly: per segment
+    the acceleration is linear in time (its extremes at the knots) and the velocity
+    quadratic (its extreme at the knots or where the acceleration is zero)."""
+    for k in range(len(plan.times) - 1):
+        h = float(plan.times[k + 1] - plan.times[k])
+        p0, p1 = plan.positions[k], plan.positions[k + 1]
+        v0, v1 = plan.velocities[k], plan.velocities[k + 1]
+        a0 = (6.0 * (p1 - p0) - h * (4.0 * v0 + 2.0 * v1)) / (h * h)
+        a1 = (-6.0 * (p1 - p0) + h * (2.0 * v0 + 4.0 * v1)) / (h * h)
+        peak = np.maximum(np.abs(a0), np.abs(a1))
+        hard = np.flatnonzero(peak > max_acceleration * (1.0 + LIMIT_SLACK))
+        if hard.size:
+            j = int(hard[0])
+            raise TrajectoryRefused(
+                f"segment to point {k}: {names[j]} accelerates at {peak[j]:.4f} rad/s^2 "
+                f"along the curve, beyond its limit {max_acceleration[j]:.4f} rad/s^2")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(np.abs(a0 - a1) > 1e-12, a0 / (a0 - a1), 0.0)
+        s = np.clip(s, 0.0, 1.0)
+        middle = (v0 + a0 * s * h + 0.5 * (a1 - a0) * s * s * h)  # v(t) with a linear a(t)
+        peak = np.maximum(np.maximum(np.abs(v0), np.abs(v1)), np.abs(middle))
+        fast = np.flatnonzero(peak > max_velocity * (1.0 + LIMIT_SLACK))
+        if fast.size:
+            j = int(fast[0])
+            raise TrajectoryRefused(
+                f"segment to point {k}: {names[j]} moves at {peak[j]:.4f} rad/s along the "
+                f"curve, beyond its limit {max_velocity[j]:.4f} rad/s")
+
+
+def _dense_times(plan: JointTrajectoryPlan, step: float) -> np.ndarray:
+    """Times along a curved trajectory at which no joint moves more than about ``step``."""
+    out = [0.0]
+    for k in range(len(plan.times) - 1):
+        t0, t1 = float(plan.times[k]), float(plan.times[k + 1])
+        fine = np.linspace(t0, t1, 33)
+        q = np.array([plan.sample(t)[0] for t in fine])
+        length = float(np.max(np.sum(np.abs(np.diff(q, axis=0)), axis=0)))
+        count = max(1, int(math.ceil(length / step)))
+        out += list(np.linspace(t0, t1, count + 1)[1:])
+    return np.array(out)
+
+
+def trajectory_motion(cell: Cell, start: np.ndarray, points: TrajectoryPoints) -> Motion:
+    """The motion of checked points from ``start`` (the arm at rest there), or
+    TrajectoryRefused naming why: a first point at 0 s that is not the start, a segment
+    faster than the velocity or acceleration limits allow, a path that collides.
+
+    Without velocities each segment is a synchronised stop-to-stop trapezoid on the straight
+    line; with velocities a cubic Hermite curve, as joint_trajectory_controller interpolates,
+    limits checked along it and collisions on its dense sampling (CURVE_STEP)."""
+    known = list(cell.joint_names)
+    start = np.asarray(start, dtype=float)
+    rows, times = points.positions, points.times
+    speeds = points.velocities
+    if times[0] == 0.0:
+        if np.max(np.abs(rows[0] - start)) > START_TOLERANCE:
+            raise TrajectoryRefused("point 0 at time_from_start 0 is not the current state "
+                                    "(a trajectory starts where the arm is)")
+        rows, times = rows[1:], times[1:]
+        speeds = None if speeds is None else speeds[1:]
+        if not len(rows):
+            raise TrajectoryRefused("only the current state, nothing to execute")
+    path = np.vstack([start, rows])
+    stamps = np.concatenate([[0.0], times])
+    if speeds is not None:
+        velocities = np.vstack([np.zeros(len(start)), speeds])
+        plan = JointTrajectoryPlan(tuple(known), stamps, path, velocities)
+        _hermite_limits(plan, known, cell.max_velocity, cell.max_acceleration)
+        dense = _dense_times(plan, CURVE_STEP)
+        samples = np.array([plan.sample(t)[0] for t in dense])
+        _refuse_collisions(cell, samples)
+        return PlanMotion(plan, dense)
     for i in range(len(stamps) - 1):
         try:
             segment_profile(path[i + 1] - path[i], stamps[i + 1] - stamps[i],
                             cell.max_velocity, cell.max_acceleration, known)
         except ValueError as exc:
             raise TrajectoryRefused(f"segment to point {i}: {exc}") from exc
+    _refuse_collisions(cell, path)
+    return SegmentMotion(stamps, path, cell.max_velocity, cell.max_acceleration)
+
+
+def _refuse_collisions(cell: Cell, path: np.ndarray) -> None:
     problems = check_states(cell, path)
     if problems:
         more = f" (+{len(problems) - 3} more)" if len(problems) > 3 else ""
         raise TrajectoryRefused(f"path not allowed: {'; '.join(problems[:3])}{more}")
-    return SegmentMotion(stamps, path, cell.max_velocity, cell.max_acceleration)
+
+
+def trajectory_from_points(cell: Cell, start: np.ndarray, names: Sequence[str],
+                           times: Sequence[float], positions: Sequence[Sequence[float]],
+                           velocities: Sequence[Sequence[float]]) -> Motion:
+    """Check a joint trajectory against the cell; the motion from ``start`` if it passes:
+    :func:`parse_trajectory`, then :func:`trajectory_motion` (TrajectoryRefused naming why).
+    Points come in any joint order."""
+    return trajectory_motion(cell, start, parse_trajectory(cell, names, times, positions,
+                                                           velocities))

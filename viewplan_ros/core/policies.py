@@ -127,7 +127,8 @@ class GreedyPolicy(Policy):
         if self._caches is None:
             from .visibility import find_caches
 
-            self._caches = find_caches(self.scanner.mesh, self.scanner.sensor, self.cache_dir)
+            self._caches = find_caches(self.scanner.mesh, self.scanner.sensor, self.cache_dir,
+                                       occluders=self.scanner.occluders)
         for cache in ([self.cache] if self.cache is not None else []) + self._caches:
             if abs(cache.seen_threshold - request.seen_threshold) > 1e-9:
                 continue

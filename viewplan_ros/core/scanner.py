@@ -37,13 +37,16 @@ class ScanResult:
         return (self.points - self.pose.position) @ self.pose.rotation
 
 
-def raycasting_scene(mesh: trimesh.Trimesh) -> o3d.t.geometry.RaycastingScene:
-    """Open3D scene of the mesh (float32 vertices); its BVH is built on the first cast."""
+def raycasting_scene(mesh: trimesh.Trimesh, *others: trimesh.Trimesh
+                     ) -> o3d.t.geometry.RaycastingScene:
+    """Open3D scene of the mesh (float32 vertices; geometry id 0) and of ``others`` (ids
+    1, 2, ...); its BVH is built on the first cast."""
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
-        o3d.core.Tensor(np.ascontiguousarray(mesh.faces, dtype=np.uint32)),
-    )
+    for body in (mesh, *others):
+        scene.add_triangles(
+            o3d.core.Tensor(np.ascontiguousarray(body.vertices, dtype=np.float32)),
+            o3d.core.Tensor(np.ascontiguousarray(body.faces, dtype=np.uint32)),
+        )
     return scene
 
 
@@ -78,6 +81,11 @@ class Scanner:
     keep that cost (15-290 ms) out of the first real acquisition. ``seed`` seeds this
     scanner's own generator for the depth noise (``SensorModel.depth_noise_std``); see
     :meth:`seed`. One scanner reuses one ray buffer: do not scan from two threads at once.
+
+    ``occluders`` (a mesh in the same frame, e.g. a robot cell's turntable,
+    ``Cell.occluders``) are in the scene but are not the object: a ray whose first hit is
+    an occluder returns nothing, as one that misses, so the object is seen only where the
+    cell leaves it visible. The points are always object surface, whatever else is there.
     """
 
     #: Probe rays used to detect a camera placed inside a closed object.
@@ -86,13 +94,17 @@ class Scanner:
     _GRID_CACHE = 4
 
     def __init__(self, mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
-                 seed: int | None = 0) -> None:
+                 seed: int | None = 0, occluders: trimesh.Trimesh | None = None) -> None:
         if len(mesh.faces) == 0:
             raise ValueError("cannot scan a mesh without triangles")
+        if occluders is not None and (len(occluders.faces) == 0 or not np.all(
+                np.isfinite(occluders.vertices))):
+            raise ValueError("occluders need triangles with finite vertices")
         self.mesh = mesh
+        self.occluders = occluders
         self.sensor = sensor or SensorModel()
         self._rng = np.random.default_rng(seed)
-        self._scene = raycasting_scene(mesh)
+        self._scene = raycasting_scene(mesh, *(() if occluders is None else (occluders,)))
         self._probe_dirs = fibonacci_sphere(self._INSIDE_PROBES)
         self._grid = _RayGrid(self.sensor, self._probe_dirs)
         self._other_grids: dict[tuple, _RayGrid] = {}
@@ -103,7 +115,9 @@ class Scanner:
         self._rng = np.random.default_rng(seed)
 
     def cast_rays(self, origins: np.ndarray, directions: np.ndarray) -> dict[str, np.ndarray]:
-        """First hits of arbitrary unit rays: distance (inf on miss), normal, triangle id."""
+        """First hits of arbitrary unit rays in the scene (object and occluders): distance
+        (inf on miss), normal, triangle id, and whether the hit is on the object (the
+        triangle ids index the object's faces there)."""
         rays = np.empty((len(directions), 6), dtype=np.float32)
         rays[:, :3] = origins
         rays[:, 3:] = directions
@@ -112,10 +126,12 @@ class Scanner:
             "t_hit": hits["t_hit"].numpy(),
             "normals": hits["primitive_normals"].numpy(),
             "triangle": hits["primitive_ids"].numpy(),
+            "object": hits["geometry_ids"].numpy() == 0,
         }
 
     def is_inside(self, position: np.ndarray) -> bool:
-        """True when the point sees only back faces all around (inside a closed solid)."""
+        """True when the point sees only back faces all around (inside a closed solid: the
+        object or an occluder)."""
         origins = np.broadcast_to(np.asarray(position, dtype=np.float64), self._probe_dirs.shape)
         hits = self.cast_rays(origins, self._probe_dirs)
         return self._probes_inside(hits["t_hit"], hits["normals"])
@@ -142,7 +158,8 @@ class Scanner:
     def scan(
         self, pose: CameraPose, sensor: SensorModel | None = None, images: bool = True
     ) -> ScanResult:
-        """Acquire from ``pose``; a camera inside the object returns an empty scan.
+        """Acquire from ``pose``; a camera inside the object (or an occluder) returns an
+        empty scan, and pixels whose ray hits an occluder first return nothing.
 
         ``images=False`` skips the depth and shading images (``None`` in the result): the
         learning environments and planners need only the points. With
@@ -163,7 +180,10 @@ class Scanner:
         if self._probes_inside(t_hit[n:], hits["primitive_normals"].numpy()[n:]):
             return _empty_scan(pose, sensor, inside=True)
         distance = t_hit[:n]
-        pixel_index = np.flatnonzero((distance >= sensor.near) & (distance <= sensor.far))
+        returns = (distance >= sensor.near) & (distance <= sensor.far)
+        if self.occluders is not None:  # the occluders' surface is not the object's
+            returns &= hits["geometry_ids"].numpy()[:n] == 0
+        pixel_index = np.flatnonzero(returns)
         dist = distance[pixel_index].astype(np.float64)  # inf (miss) fails the test above
         if sensor.depth_noise_std > 0.0:
             dist += self._rng.normal(0.0, sensor.depth_noise_std, len(dist))

@@ -11,6 +11,11 @@ mesh, sensor, coverage settings, ground-truth seed and candidate set, so a cache
 object or sensor is never read; a truncated or corrupt file is rebuilt with a warning; a
 build that was interrupted resumes from its finished chunks. Greedy planning, the set-cover
 optimum and the reachable coverage of an object all read the same cache.
+
+Under a robot cell the object is scanned with the cell's occluders in the scene (its
+turntable, ``Cell.occluders``), which hide parts of it from some views: such a cache's
+object key (the first part of its file name) and key also hash the occluder mesh, so cell
+and free-space caches never mix, and without occluders every key is what it always was.
 """
 from __future__ import annotations
 
@@ -107,37 +112,54 @@ def view_pose(params: np.ndarray) -> CameraPose:
     return five_parameter_pose(*(float(v) for v in params))
 
 
-def object_key(mesh: trimesh.Trimesh, sensor: SensorModel) -> str:
-    """Hash of the mesh and the sensor: the first part of every cache file name, so the
-    caches of one object as one camera sees it can be found without knowing the rest."""
+def occluder_key(occluders: trimesh.Trimesh) -> str:
+    """Hash of an occluder mesh, its vertices rounded to 1 nm: the same cell gives the same
+    key on every machine (its transforms may differ in the last bit)."""
+    digest = hashlib.sha256(b"occluders")
+    digest.update(np.round(np.asarray(occluders.vertices, dtype=np.float64), 9).tobytes())
+    digest.update(np.ascontiguousarray(occluders.faces, dtype=np.int64).tobytes())
+    return digest.hexdigest()
+
+
+def object_key(mesh: trimesh.Trimesh, sensor: SensorModel,
+               occluders: trimesh.Trimesh | None = None) -> str:
+    """Hash of the mesh and the sensor (and the occluders the object is scanned among,
+    if any): the first part of every cache file name, so the caches of one object as one
+    camera sees it can be found without knowing the rest."""
     digest = hashlib.sha256()
     digest.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
     digest.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
     digest.update(json.dumps(sensor.to_dict(), sort_keys=True).encode())
+    if occluders is not None:
+        digest.update(occluder_key(occluders).encode())
     return digest.hexdigest()
 
 
 def cache_key(mesh: trimesh.Trimesh, sensor: SensorModel, coverage: CoverageConfig,
-              gt_seed: int, spec: CandidateSpec) -> str:
+              gt_seed: int, spec: CandidateSpec,
+              occluders: trimesh.Trimesh | None = None) -> str:
     """Content hash of everything a cache's bits depend on."""
     settings = {"format": FORMAT_VERSION, "coverage": asdict(coverage), "gt_seed": int(gt_seed),
                 "spec": asdict(spec)}
-    digest = hashlib.sha256(object_key(mesh, sensor).encode())
+    digest = hashlib.sha256(object_key(mesh, sensor, occluders).encode())
     digest.update(json.dumps(settings, sort_keys=True).encode())
     return digest.hexdigest()
 
 
-def cache_path(folder: Path, mesh: trimesh.Trimesh, sensor: SensorModel, key: str) -> Path:
-    return folder / f"{object_key(mesh, sensor)[:16]}_{key[:16]}.npz"
+def cache_path(folder: Path, mesh: trimesh.Trimesh, sensor: SensorModel, key: str,
+               occluders: trimesh.Trimesh | None = None) -> Path:
+    return folder / f"{object_key(mesh, sensor, occluders)[:16]}_{key[:16]}.npz"
 
 
 def find_caches(mesh: trimesh.Trimesh, sensor: SensorModel,
-                cache_dir: str | Path | None = None) -> list[VisibilityCache]:
-    """Every valid cache built for this mesh and sensor (any ground truth or candidate set);
-    damaged files are skipped with a warning."""
+                cache_dir: str | Path | None = None,
+                occluders: trimesh.Trimesh | None = None) -> list[VisibilityCache]:
+    """Every valid cache built for this mesh and sensor (any ground truth or candidate set)
+    among these occluders (None: free space only); damaged files are skipped with a
+    warning."""
     folder = Path(cache_dir) if cache_dir else default_cache_dir()
     found = []
-    for path in sorted(folder.glob(f"{object_key(mesh, sensor)[:16]}_*.npz")):
+    for path in sorted(folder.glob(f"{object_key(mesh, sensor, occluders)[:16]}_*.npz")):
         if path.name.endswith(".tmp.npz"):
             continue
         try:
@@ -270,12 +292,15 @@ class VisibilityCache:
 _WORKER: dict = {}
 
 
-def _init_worker(vertices, faces, sensor, points, threshold) -> None:
+def _init_worker(vertices, faces, sensor, points, threshold, occluders=None) -> None:
     import trimesh
 
     from .scanner import Scanner
 
-    _WORKER["scanner"] = Scanner(trimesh.Trimesh(vertices, faces, process=False), sensor)
+    if occluders is not None:
+        occluders = trimesh.Trimesh(*occluders, process=False)
+    _WORKER["scanner"] = Scanner(trimesh.Trimesh(vertices, faces, process=False), sensor,
+                                 occluders=occluders)
     _WORKER["truth"] = (points, threshold)
 
 
@@ -291,10 +316,13 @@ def build_cache(mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
                 coverage: CoverageConfig | None = None, spec: CandidateSpec | None = None,
                 gt_seed: int = 0, cache_dir: str | Path | None = None, workers: int = 1,
                 progress: Callable[[int, int], None] | None = None,
-                ray_address: str | None = None) -> VisibilityCache:
+                ray_address: str | None = None,
+                occluders: trimesh.Trimesh | None = None) -> VisibilityCache:
     """The visibility cache of ``mesh`` (centred, metres): read if a valid one exists,
     else built (resuming finished chunks) and written. ``progress(done, total)`` reports
-    candidates done; ``workers`` local processes, or Ray at ``ray_address`` when given."""
+    candidates done; ``workers`` local processes, or Ray at ``ray_address`` when given.
+    ``occluders``: scan among these bodies (a robot cell's, ``Cell.occluders``); the
+    ground truth stays the whole object's surface, so what they hide is unreachable."""
     import time
 
     sensor = sensor or SensorModel()
@@ -304,9 +332,9 @@ def build_cache(mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
                          "order chunks are scanned in)")
     coverage = coverage or CoverageConfig()
     spec = spec or CandidateSpec()
-    key = cache_key(mesh, sensor, coverage, gt_seed, spec)
+    key = cache_key(mesh, sensor, coverage, gt_seed, spec, occluders)
     folder = Path(cache_dir) if cache_dir else default_cache_dir()
-    path = cache_path(folder, mesh, sensor, key)
+    path = cache_path(folder, mesh, sensor, key, occluders)
     if path.exists():
         try:
             return VisibilityCache.load(path, key)
@@ -324,7 +352,7 @@ def build_cache(mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
     done = len(views) - sum(len(v) for _, v in todo)
     if progress:
         progress(done, len(views))
-    for k, rows in _run_chunks(mesh, sensor, truth, todo, workers, ray_address):
+    for k, rows in _run_chunks(mesh, sensor, truth, todo, workers, ray_address, occluders):
         _save_chunk(partial, k, rows)
         done += len(rows)
         if progress:
@@ -358,13 +386,15 @@ def _save_chunk(folder: Path, start: int, rows: np.ndarray) -> None:
     os.replace(tmp, _chunk_file(folder, start))
 
 
-def _run_chunks(mesh, sensor, truth, todo, workers: int, ray_address: str | None
-                ) -> Iterable[tuple[int, np.ndarray]]:
+def _run_chunks(mesh, sensor, truth, todo, workers: int, ray_address: str | None,
+                occluders=None) -> Iterable[tuple[int, np.ndarray]]:
     """(start, packed rows) per chunk, in any order: Ray, a process pool, or this process."""
     if not todo:
         return
     args = (np.asarray(mesh.vertices), np.asarray(mesh.faces), sensor, truth.points,
-            truth.seen_threshold)
+            truth.seen_threshold,
+            None if occluders is None else (np.asarray(occluders.vertices),
+                                            np.asarray(occluders.faces)))
     if ray_address:
         from .distributed import ray_map
 

@@ -6,8 +6,10 @@ episode draws an object from the set, takes the fixed initial acquisition (it co
 the budget) and ends at Ψ* (terminated) or when the budget is spent (truncated).
 
 Under a robot cell (``cell=``) the views are taken as the cell reaches them, from the joint
-configuration of the view before, the fixed initial one included. An action whose view the
-cell cannot reach is, by ``infeasible``:
+configuration of the view before, the fixed initial one included, and scanned among the
+cell's occluders (the turntable hides what it covers, ``cell_planning.cell_scanner``); the
+ground truth stays the whole object. An action whose view the cell cannot reach is, by
+``infeasible``:
 
 - ``nearest`` (default): replaced by the nearest feasible view (``core.cell_planning``),
   exactly what the planner does when it serves the policy, so the policy trains on the views
@@ -90,6 +92,9 @@ class InspectionEnv(gym.Env):
         self.object = self.objects[index]
         self.scanner, truth = object_assets(self.object, self.config.sensor,
                                             self.config.coverage)
+        if self.cells is not None:  # the same object, scanned among the cell's occluders
+            self.scanner = self.cells.scanner(self.object.name, self.scanner.mesh,
+                                              self.config.sensor)
         config = self.config
         if self.roi_counts:
             n = int(self.np_random.choice(self.roi_counts))

@@ -5,9 +5,10 @@ learned and baseline policies are compared on identical episodes; each plans cam
 through the policy registry, exactly as it would in the planner node.
 
 Under a robot cell (``cell=``) every policy is wrapped as the planner node wraps it
-(``core.cell_planning.CellPolicy``), the optimum and greedy are restricted to the feasible
-candidates, and each episode also reports its cycle time (motion + capture), joint path
-length, replaced views and how far its coverage stays below what the cell can reach.
+(``core.cell_planning.CellPolicy``), every view is scanned among the cell's occluders (its
+turntable), the optimum and greedy are restricted to the feasible candidates, and each
+episode also reports its cycle time (motion + capture), joint path length, replaced views
+and how far its coverage stays below what the cell can reach.
 """
 from __future__ import annotations
 
@@ -37,7 +38,8 @@ class Limits:
     :param time_limit: seconds per optimum; beyond it the best plan and the proven bound
         are reported with their gap.
     :param cell: a robot cell (``core.cell.Cell``): the optimum among its feasible
-        candidates only, and the coverage they reach (the env must run under the same cell).
+        candidates only, and the coverage they reach, from caches built among the cell's
+        occluders as the env scans (the env must run under the same cell).
     """
 
     def __init__(self, config: TaskConfig, cache_dir: str | None = None,
@@ -72,7 +74,8 @@ class Limits:
             cache = build_cache(env.scanner.mesh, config.sensor, config.coverage,
                                 CandidateSpec.for_task(config.task, config.max_radius),
                                 gt_seed=0, cache_dir=self.cache_dir,
-                                progress=self.progress and (lambda d, n: self.progress(name, d, n)))
+                                progress=self.progress and (lambda d, n: self.progress(name, d, n)),
+                                occluders=env.scanner.occluders)
             if not np.array_equal(cache.gt_points, env.episode.ground_truth.points):
                 raise RuntimeError(f"visibility cache of {name} has another ground truth")
             self._caches[name] = cache

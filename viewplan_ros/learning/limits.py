@@ -6,8 +6,9 @@ from the best possible plan for those objects, and which targets no plan reaches
 
 The cell report (:func:`cell_report`, ``viewplan limits --cell``) runs the same episodes in
 free space and under a robot cell: the cell's own optimum and reachable coverage (feasible
-candidates only), each policy's views, coverage and cycle time, and whether greedy stays
-within GREEDY_TOLERANCE points of what the cell reaches (reports/cell_<task>.*).
+candidates only, scanned among the cell's occluders), each policy's views, coverage and
+cycle time, and whether greedy stays within GREEDY_TOLERANCE points of what the cell
+reaches (reports/cell_<task>.*).
 """
 from __future__ import annotations
 
@@ -162,7 +163,9 @@ def cell_table(report: dict) -> str:
     """Markdown: per set and policy, free space next to the cell."""
     lines = [f"Cell `{report['cell']}`, {report['task']} task, target "
              f"{report['target_coverage']} %, budget {report['max_views']} views, capture "
-             f"{report['capture_time_s']} s per view. Reachable: the coverage all feasible "
+             f"{report['capture_time_s']} s per view; in the cell every view is scanned "
+             f"with the turntable in the scene, which hides what it covers (the object's "
+             f"underside on the plate). Reachable: the coverage all feasible "
              f"candidates reach together (free: all candidates); short: how far the final "
              f"coverage stays below min(target, reachable), mean / max over episodes. Free "
              f"space has no cycle time: the cell could take only the executable share of its "

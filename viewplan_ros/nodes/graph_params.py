@@ -8,8 +8,9 @@ parameters. ROS-free (YAML and the core only): the launch file and tests import 
 A robot cell (choice ``cell``: a cell YAML, or ``default`` for the shipped UR5 + turntable)
 adds robot_node to the graph and switches the others over to it: the inspector moves the
 robot before each capture (``use_robot``), the scanner takes the robot's camera pose
-(``pose_source: robot``), the planner plans under the same cell, and robot_node collides
-with the very object the scanner scans (the scanner's mesh/motor_seed/target_size).
+(``pose_source: robot``) and scans the object on the cell's turntable (which hides what it
+covers), the planner plans under the same cell, and robot_node collides with the very object
+the scanner scans (the scanner's mesh/motor_seed/target_size).
 """
 from __future__ import annotations
 
@@ -26,8 +27,6 @@ NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node")
 ROBOT_NODE = "robot_node"
 #: Every node a parameter file may configure, in start order.
 GRAPH_NODES = NODES + (ROBOT_NODE,)
-#: ``cell: default`` names the shipped cell.
-DEFAULT_CELL_CHOICE = "default"
 #: Choice ``robot``: robot_node simulates the arm, or a real arm (its bridge) answers the
 #: robot topics and robot_node is not started.
 ROBOT_CHOICES = ("sim", "external")
@@ -69,7 +68,7 @@ ROUTES: dict[str, tuple[str, ...]] = {
     "roi_points": ("tracker_node",),
     "object_name": ("inspector_node",),
     "cache_dir": ("planner_node",),
-    "cell": ("planner_node", ROBOT_NODE),
+    "cell": ("scanner_node", "planner_node", ROBOT_NODE),
     "speedup": (ROBOT_NODE,),
     "robot": (),  # not a node parameter: whether robot_node runs (ROBOT_CHOICES)
 }
@@ -175,27 +174,28 @@ def _fill_task(params: dict[str, dict[str, Any]], task: str) -> None:
 
 
 def resolve_cell(cell: str) -> str:
-    """The cell file a choice names: ``default`` is the shipped cell (an absolute path, so
-    every node and process reads the same file)."""
-    if cell == DEFAULT_CELL_CHOICE:
-        from ..core.cell import DEFAULT_CELL
+    """The cell file a choice names (``core.cell_planning.cell_file``: ``default`` is the
+    shipped cell), as an absolute path, so every node and process reads the same file."""
+    from ..core.cell_planning import cell_file
 
-        return str(DEFAULT_CELL)
-    return str(Path(cell).expanduser().resolve())
+    return str(cell_file(cell))
 
 
 def _fill_robot(params: dict[str, dict[str, Any]], simulated: bool = True) -> None:
     """With the robot (inspector ``use_robot``): robot_node, the scanner on the robot's pose,
-    one cell for robot and planner, the scanned object as the robot's obstacle. Without it,
-    or with a real arm (``simulated`` false): no robot_node."""
+    one cell for robot, planner and scanner, the scanned object as the robot's obstacle.
+    Without it, or with a real arm (``simulated`` false): no robot_node."""
     if not params["inspector_node"].get("use_robot"):
         params.pop(ROBOT_NODE, None)
         return
     robot = params[ROBOT_NODE]
     params["scanner_node"].setdefault("pose_source", "robot")
+    from ..core.cell_planning import DEFAULT_CELL_CHOICE
+
     cell = robot.get("cell") or params["planner_node"].get("cell") or DEFAULT_CELL_CHOICE
     robot["cell"] = resolve_cell(cell) if cell == DEFAULT_CELL_CHOICE else cell
     params["planner_node"].setdefault("cell", robot["cell"])
+    params["scanner_node"].setdefault("cell", robot["cell"])
     for name in _ROBOT_OBJECT:
         if name in params["scanner_node"]:
             robot.setdefault(name, params["scanner_node"][name])

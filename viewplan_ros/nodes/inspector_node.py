@@ -5,7 +5,9 @@ next view(s), send each to the scanner and wait for the tracker's state of that 
 until the planner answers with an empty path (target reached or budget spent). Every wait
 has a timeout, so a dead node ends the inspection with a clear failure, not a hang.
 
-With ``use_robot:=true`` every view (the initial one too) is first a camera goal for
+With ``use_robot:=true`` the fixed initial view is first realised by the planner (a
+``next_view`` request with the view as ``goal``: the nearest view the cell reaches, as the
+core backend and the RL environment take it), and every view is a camera goal for
 robot_node: the executive waits for its arrival and captures at the pose the robot reached
 (that pose, with the roll the IK chose, is the view recorded). A goal the robot refuses
 (unreachable, colliding, no path) is skipped: a progress line with ``skipped`` and the
@@ -43,19 +45,25 @@ from .common import (
 from .conversions import msg_to_pose, pose_stamped, stamp_key
 
 
+#: How robot_node's status starts the reason of a goal without a collision-free path.
+BLOCKED_PREFIX = "no collision-free path"
+
+
 class InspectionFailed(RuntimeError):
     """An inspection that could not finish; the text says which step and node."""
 
 
 @dataclass
 class RobotCycle:
-    """What the robot adds to a summary (``summary["cell"]``, the keys of
-    core.cell_planning.CycleTime.to_dict, so reports read graph and core runs alike).
+    """What the robot adds to a summary (``summary["cell"]``: core.cell_planning.CycleTime's
+    dictionary, so reports read graph and core runs alike, plus the cell's name, the source
+    and the skipped views).
 
     Motion times are the executed trajectories' durations in real time (not divided by a
     simulation speed-up); the capture time is the cell's seconds per capture times the
     captures, as the evaluation counts it. Measured wall time per view stays in each view's
-    ``seconds``. A goal the robot refused is a blocked move and a skipped view.
+    ``seconds``. A goal the robot refused is a skipped view; it is a blocked move (as the
+    core means it) when the robot found no collision-free path to it.
     """
 
     name: str = ""
@@ -72,13 +80,13 @@ class RobotCycle:
         self.joint_path_length += float(status.get("path_length", 0.0))
 
     def to_dict(self) -> dict:
-        motion = sum(self.moves)
-        return {"name": self.name, "source": "robot_node", "views": len(self.moves),
-                "motion_time_s": round(motion, 3), "capture_time_s": round(self.capture_time, 3),
-                "cycle_time_s": round(motion + self.capture_time, 3),
-                "joint_path_length_rad": round(self.joint_path_length, 4),
-                "move_times_s": [round(t, 3) for t in self.moves],
-                "blocked_moves": [v["reason"] for v in self.skipped_views],
+        from ..core.cell_planning import CycleTime
+
+        blocked = tuple(v["reason"] for v in self.skipped_views
+                        if str(v["reason"]).startswith(BLOCKED_PREFIX))
+        cycle = CycleTime(len(self.moves), float(sum(self.moves)), self.capture_time,
+                          self.joint_path_length, tuple(self.moves), blocked)
+        return {"name": self.name, "source": "robot_node", **cycle.to_dict(),
                 "skipped_views": list(self.skipped_views)}
 
 
@@ -212,6 +220,8 @@ class InspectorNode(Node):
                 raise InspectionFailed(f"tracker refused the reset: {report.message}")
             pending = ([spherical_pose(*self.get_parameter("initial_view").value)]
                        if self.get_parameter("initial_acquisition").value else [])
+            if robot and pending:
+                pending = self._realised(pending[0])
             while len(summary.views) < summary.max_views:
                 start = time.perf_counter()
                 if not pending:
@@ -363,6 +373,19 @@ class InspectorNode(Node):
                 raise InspectionFailed(f"view {index}: nobody subscribes to "
                                        f"{ifc.SCANNER_CAPTURE_POSE} (is scanner_node running?)")
             time.sleep(0.01)
+
+    def _realised(self, view: CameraPose) -> list[CameraPose]:
+        """``view`` as the planner's cell takes it (a ``next_view`` request with the view as
+        goal): the initial view is then the same in the graph as in the core backend."""
+        request = GetPlan.Request()
+        request.goal = pose_stamped(view, Header(frame_id=self.get_parameter("world_frame").value))
+        plan = self._call(self.plan_client, request, "next_view (initial view)").plan
+        if plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX):
+            raise InspectionFailed(f"planner could not realise the initial view: "
+                                   f"{plan.header.frame_id}")
+        if not plan.poses:
+            raise InspectionFailed("planner answered the initial view with no pose")
+        return [msg_to_pose(plan.poses[0].pose)]
 
     def _next_views(self, path: Path) -> list[CameraPose]:
         request = GetPlan.Request()

@@ -10,12 +10,27 @@ wrapped (``core.cell_planning.CellPolicy``: greedy among the feasible candidates
 proposal moved to the nearest feasible view, several ordered in joint space), and each
 answered pose is the camera pose the arm reaches (object frame, with the roll its IK chose),
 from the robot's latest ``joint_states`` when they arrive, else from the last planned view.
-A cell file that does not load is refused with the reason and the cell before stays.
+A cell file that does not load is refused with the reason and the cell before stays; setting
+the same file again reloads it (it may have been edited).
+
+Under a cell the planner also follows the robot: a camera goal (``robot/camera_goal``) that
+robot_node answers ``failed`` on ``robot/status`` (same stamp) is a refused view, excluded for
+the rest of the inspection (``CellPolicy.exclude``: out of greedy's feasible mask, never a
+realised view), so the next plan is not the same refused view again. Before planning, the
+planner waits (up to ``tracker_timeout``) for the final state of every goal it saw.
+
+A request whose ``goal`` holds a camera pose (world frame; any position but the object
+centre, where no camera can be: the default goal asks for a plan) asks for that view as the
+cell takes it, without planning: the answer is the realised view (the nearest feasible
+one with a collision-free path from the robot's joints, as ``core.runner`` and the RL
+environment realise the initial view), the view itself in free space. The inspector asks so
+for its fixed initial view.
 """
 from __future__ import annotations
 
 import json
 import threading
+import time
 
 import numpy as np
 from nav_msgs.msg import Path
@@ -34,7 +49,7 @@ from ..core.policies import (
     POLICIES, RL_ACTION_MODES, PlanningRequest, Policy, PolicyOptions,
     make_policy, policy_entry,
 )
-from ..core.poses import spherical_box
+from ..core.poses import CameraPose, InvalidPoseError, spherical_box
 from . import interfaces as ifc
 from .common import (
     SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, StampWaiter, call_service,
@@ -42,12 +57,18 @@ from .common import (
     object_from_parameters,
     sensor_from_parameters, spin_node,
 )
-from .conversions import CloudFormatError, msg_to_fields, pose_stamped, stamp_key
+from .conversions import (
+    CloudFormatError, check_frame, msg_to_fields, msg_to_pose, pose_stamped, stamp_key,
+)
 
 #: Serving modes of the rl policy: as its checkpoint says, or one of RL_ACTION_MODES.
 ACTION_MODES = ("checkpoint",) + RL_ACTION_MODES
 #: Largest tracker cloud (state, uncovered, RoIs) the planner reads.
 MAX_INPUT_POINTS = 2_000_000
+#: Robot goal states after which a goal is settled (robot_node's status ``state``).
+GOAL_FINAL = ("arrived", "failed", "preempted")
+#: Camera goals remembered (by stamp) to match robot_node's answers.
+MAX_GOALS = 200
 
 
 class PlanError(RuntimeError):
@@ -100,6 +121,9 @@ class PlannerNode(Node):
         self.policy_error = ""
         self._inspection: list | None = None  # the tracker's inspection the policy plans for
         self._policy_lock = threading.Lock()
+        self._goals = threading.Condition()  # camera goals seen, until the robot settles them
+        self._goal_views: dict[tuple[int, int], CameraPose] = {}
+        self._goal_states: dict[tuple[int, int], str] = {}
         try:
             self._setup_policy(None)
         except Exception as exc:  # noqa: BLE001 - keep serving: answer with the reason
@@ -118,15 +142,21 @@ class PlannerNode(Node):
                                  callback_group=inputs)
         self.create_subscription(JointState, ifc.ROBOT_JOINT_STATES, self._on_joints,
                                  ifc.ROBOT_STATE, callback_group=inputs)
+        self.create_subscription(PoseStamped, ifc.ROBOT_CAMERA_GOAL, self._on_camera_goal,
+                                 ifc.COMMANDS, callback_group=inputs)
+        self.create_subscription(String, ifc.ROBOT_STATUS, self._on_robot_status,
+                                 ifc.PROGRESS, callback_group=inputs)
         self.report_client = self.create_client(Trigger, ifc.TRACKER_REPORT,
                                                 callback_group=inputs)
         self.errors_pub = self.create_publisher(String, ifc.PLANNER_ERRORS, ifc.PROGRESS)
         self.create_service(GetPlan, ifc.PLANNER_NEXT_VIEW, self._on_next_view,
                             callback_group=MutuallyExclusiveCallbackGroup())
 
-    def _load_cell(self, choice: str):
-        """The cell of a parameter value (loaded once per value); raises CellError."""
-        if self._cell_loaded is None or self._cell_loaded[0] != choice:
+    def _load_cell(self, choice: str, reload: bool = False):
+        """The cell of a parameter value, loaded once per value and again with ``reload``
+        (a value being set: the file may have changed under the same name); raises
+        CellError."""
+        if reload or self._cell_loaded is None or self._cell_loaded[0] != choice:
             from ..core.cell_planning import load_cell  # pinocchio only with a cell
 
             self._cell_loaded = (choice, load_cell(choice))
@@ -139,7 +169,7 @@ class PlannerNode(Node):
         if not value:
             return None
         try:
-            self._load_cell(value)
+            self._load_cell(value, reload=True)
         except ValueError as exc:  # CellError, with the file and field
             return str(exc)
         return None
@@ -152,15 +182,21 @@ class PlannerNode(Node):
         scanner = mesh = cell = feasible = None
         if entry.needs_scanner or get("cell"):
             mesh, _ = object_from_parameters(self, overrides)
-        if entry.needs_scanner:
-            from ..core.scanner import Scanner  # open3d only for the simulation reference
-
-            scanner = Scanner(mesh, sensor_from_parameters(self, overrides))
         if get("cell"):
             from ..core.cell_planning import FeasibleCandidates
 
             cell = self._load_cell(get("cell")).with_object(mesh)
             feasible = FeasibleCandidates(cell, mesh, get("cache_dir") or None)
+        if entry.needs_scanner:  # open3d only for the simulation reference
+            sensor = sensor_from_parameters(self, overrides)
+            if cell is not None:  # the turntable hides what it covers, as in the scanner
+                from ..core.cell_planning import cell_scanner
+
+                scanner = cell_scanner(cell, mesh, sensor)
+            else:
+                from ..core.scanner import Scanner
+
+                scanner = Scanner(mesh, sensor)
         mode = get("action_mode")
         options = PolicyOptions(
             task=get("task"), seed=int(get("seed")), scanner=scanner,
@@ -201,6 +237,56 @@ class PlannerNode(Node):
     def _on_joints(self, msg: JointState) -> None:
         self._joints = msg
 
+    @guarded("robot camera goal")
+    def _on_camera_goal(self, msg: PoseStamped) -> None:
+        """Remember the goal, so a ``failed`` answer names the view to exclude."""
+        view = msg_to_pose(msg.pose)
+        key = stamp_key(msg.header.stamp)
+        with self._goals:
+            self._goal_views[key] = view
+            while len(self._goal_views) > MAX_GOALS:
+                self._goal_views.pop(next(iter(self._goal_views)))
+            self._settle(key)
+
+    @guarded("robot status")
+    def _on_robot_status(self, msg: String) -> None:
+        status = json.loads(msg.data)
+        if status.get("kind") != "goal" or status.get("state") not in GOAL_FINAL:
+            return
+        key = tuple(int(v) for v in status["goal"])
+        with self._goals:
+            self._goal_states[key] = str(status["state"])
+            while len(self._goal_states) > MAX_GOALS:
+                self._goal_states.pop(next(iter(self._goal_states)))
+            self._settle(key)
+
+    def _settle(self, key: tuple[int, int]) -> None:
+        """A goal whose view and final state are both known: a refused view is excluded
+        from planning; the goal is forgotten. Called with ``_goals`` held."""
+        if key not in self._goal_views or key not in self._goal_states:
+            return
+        view, state = self._goal_views.pop(key), self._goal_states.pop(key)
+        if state == "failed":
+            with self._policy_lock:
+                policy = self.policy
+            if isinstance(policy, CellPolicy):
+                policy.exclude(view)
+                self.get_logger().info(f"view at {np.round(view.position, 3).tolist()} "
+                                       f"refused by the robot: excluded from planning")
+        self._goals.notify_all()
+
+    def _wait_for_goals(self, timeout: float) -> None:
+        """Every goal seen settled (the robot's answer read), so a view it just refused is
+        excluded before the next plan; goals still open after ``timeout`` are dropped."""
+        deadline = time.monotonic() + timeout
+        with self._goals:
+            while self._goal_views:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self._goal_views.clear()
+                    return
+                self._goals.wait(left)
+
     def _robot_joints(self, policy: Policy) -> np.ndarray | None:
         """The robot's latest configuration in the cell's joint order, when every joint of
         the cell is in it and finite; else None (the policy goes on from its last plan)."""
@@ -221,7 +307,11 @@ class PlannerNode(Node):
         world = self.get_parameter("world_frame").value
         stamp = self.get_clock().now().to_msg()
         try:
-            poses = self._plan(request.start)
+            p = request.goal.pose.position
+            if (p.x, p.y, p.z) != (0.0, 0.0, 0.0):  # a view asked for, not a plan
+                poses = self._realise_goal(request.goal)
+            else:
+                poses = self._plan(request.start)
         except Exception as exc:  # noqa: BLE001 - every failure is an answer, never a crash
             message = f"{ifc.PLAN_ERROR_PREFIX} {exc}"
             self.get_logger().error(f"next_view failed: {exc}")
@@ -242,7 +332,9 @@ class PlannerNode(Node):
             raise PlanError(str(exc)) from exc
         return json.loads(reply.message)
 
-    def _plan(self, start: PoseStamped | None = None):
+    def _sync_inspection(self) -> tuple[Policy, dict]:
+        """The policy and the tracker's report; the policy reset when the tracker's
+        inspection is a new one."""
         with self._policy_lock:
             policy, error = self.policy, self.policy_error
         if policy is None:
@@ -252,6 +344,35 @@ class PlannerNode(Node):
             if report.get("inspection") != self._inspection:  # tracker reset: new inspection
                 policy.reset()
                 self._inspection = report.get("inspection")
+        return policy, report
+
+    def _realise_goal(self, goal: PoseStamped) -> list[CameraPose]:
+        """The view of ``goal`` as the cell takes it (itself in free space)."""
+        from ..core.cell_planning import NoFeasibleView
+
+        try:
+            check_frame(goal.header, self.get_parameter("world_frame").value, "view to realise")
+            view = msg_to_pose(goal.pose)
+        except InvalidPoseError as exc:
+            raise PlanError(f"view to realise: {exc}") from exc
+        policy, _ = self._sync_inspection()
+        if not isinstance(policy, CellPolicy):
+            return [view]
+        self._wait_for_goals(float(self.get_parameter("tracker_timeout").value))
+        request = PlanningRequest(
+            state=np.zeros((0, 4)), joints=self._robot_joints(policy),
+            box=spherical_box(float(self.get_parameter("max_radius").value)))
+        try:
+            realised = policy.realise(view, request)
+        except NoFeasibleView as exc:
+            raise PlanError(str(exc)) from exc
+        policy.planner.advance(realised)
+        return [realised.camera]
+
+    def _plan(self, start: PoseStamped | None = None):
+        policy, report = self._sync_inspection()
+        if isinstance(policy, CellPolicy):
+            self._wait_for_goals(float(self.get_parameter("tracker_timeout").value))
         if report.get("views", 0) < 1 and report.get("task") != "roi":
             raise PlanError("no tracker state yet: take the initial acquisition first")
         if report["coverage"] >= float(self.get_parameter("target_coverage").value) - 1e-9:

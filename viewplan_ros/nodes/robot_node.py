@@ -15,14 +15,24 @@ It speaks the interfaces a real arm has, so a ros2_control arm can take its plac
 - ``robot/camera_pose`` (object frame) and ``robot/flange_pose`` (cell frame) with every state;
 - ``robot_description`` (the combined URDF) and ``robot/markers`` (the cell), latched.
 
-Execution: one thread samples the active motion at ``state_rate`` in wall time scaled by
-``speedup``. Between two ticks it also publishes the state at every waypoint passed, so the
-published joint states trace the executed path exactly (straight joint-space segments
-between consecutive states): an independent re-check of the recorded states is a check of
-the motion itself. A new goal or trajectory while moving preempts the active one: the arm
-stops where it is (the old one gets state ``preempted``) and the new one starts from there.
-A goal or trajectory re-sent with the same non-zero stamp is answered with its status again,
-never planned twice.
+Execution: one thread samples the active motion at ``state_rate`` in ROS time scaled by
+``speedup`` (a state stamped t shows the motion at (t - start) * speedup). Between two ticks
+it also publishes the state at every waypoint passed (along a curved trajectory, its dense
+sampling), so the published joint states trace the executed path (straight joint-space
+segments between consecutive states) and their stamps its timing: an independent re-check
+of the recorded states (``core.motion.check_motion``) is a check of the motion itself.
+
+A new goal or trajectory is checked first (for a goal: the pose, feasibility and a path from
+where the arm is; for a trajectory: all that does not depend on the start state); one that
+fails is answered and the running motion goes on. One that passes preempts the running
+motion: the old one gets state ``preempted``, the arm brakes within its acceleration limits
+along its current direction (``core.motion.stop_motion``) and the new motion starts where it
+comes to rest. A trajectory sent while moving must therefore not start with a point at 0 s
+(the start is where the braking ends). A goal or trajectory re-sent with the same non-zero
+stamp is answered with its status again, never planned twice.
+
+``state_rate`` is at least 5 Hz, so the camera pose the scanner takes after an arrival is
+younger than its ``max_pose_age`` (0.5 s by default).
 """
 from __future__ import annotations
 
@@ -44,7 +54,10 @@ from std_msgs.msg import ColorRGBA, Header, String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ..core.motion import Motion, PlanMotion, TrajectoryRefused, trajectory_from_points
+from ..core.cell_planning import DEFAULT_CELL_CHOICE
+from ..core.motion import (
+    Motion, PlanMotion, TrajectoryRefused, parse_trajectory, stop_motion, trajectory_motion,
+)
 from ..core.poses import CameraPose, InvalidPoseError
 from . import interfaces as ifc
 from .common import (
@@ -113,6 +126,12 @@ class _Active:
     stamp: tuple[int, int]
     status: dict
     elapsed: float = 0.0  # motion time executed so far [s]
+    clock_ns: int | None = None  # ROS time [ns] up to which ``elapsed`` counts
+
+
+#: Least joint state rate [Hz]: the scanner's default max_pose_age (0.5 s) must find a
+#: camera pose younger than it after every arrival, on a loaded machine too.
+MIN_STATE_RATE = 5.0
 
 
 class RobotNode(Node):
@@ -121,13 +140,15 @@ class RobotNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("robot_node", **kwargs)  # kwargs: context=..., for in-process tests
         self.rules = rules = ParameterRules(self)
-        rules.declare("cell", "", "cell YAML (robot, table, turntable, camera); empty: the "
-                      "shipped default cell (config/cells/ur5_turntable.yaml)")
+        rules.declare("cell", DEFAULT_CELL_CHOICE, "cell YAML (robot, table, turntable, "
+                      f"camera), or '{DEFAULT_CELL_CHOICE}' for the shipped UR5 + turntable; "
+                      "never empty (the robot is always in a cell)", check=_check_cell_choice)
         declare_object_parameters(rules)  # the object the arm must not hit, as the scanner's
         rules.declare("speedup", 1.0, "real-time factor of the simulated motion (tests: 10-50)",
                       range=(0.01, 1000.0))
-        rules.declare("state_rate", 50.0, "joint_states and pose publishing rate [Hz]",
-                      range=(1.0, 1000.0))
+        rules.declare("state_rate", 50.0, "joint_states and pose publishing rate [Hz] (at "
+                      "least 5: the scanner's max_pose_age must see a fresh pose)",
+                      range=(MIN_STATE_RATE, 1000.0))
         rules.declare("world_frame", ifc.WORLD_FRAME, "the object frame of goals and "
                       "camera poses")
         rules.declare("cell_frame", ifc.CELL_FRAME, "the fixed frame of the cell (markers, "
@@ -136,6 +157,7 @@ class RobotNode(Node):
         self._command = threading.Lock()  # held while a goal or trajectory is planned
         self._stopping = threading.Event()
         self._active: _Active | None = None
+        self._queued: _Active | None = None  # starts when the braking of a preempted one ends
         self._answered: dict[tuple[str, tuple[int, int]], list] = {}  # re-sent goals
         self._object_marker: Marker | None = None
         # A bad cell stops the node here. Two copies: the model's kinematic data is not
@@ -158,7 +180,8 @@ class RobotNode(Node):
                                  ifc.COMMANDS, callback_group=commands)
         self.create_subscription(JointTrajectory, ifc.ROBOT_TRAJECTORY, self._on_trajectory,
                                  ifc.COMMANDS, callback_group=commands)
-        self._publish_cell(self.cell)
+        with self._command:
+            self._publish_cell(self.cell)
         self._thread = threading.Thread(target=self._execute, daemon=True)
         self._thread.start()
 
@@ -166,10 +189,9 @@ class RobotNode(Node):
     def _build_cell(self, overrides: dict | None):
         """(cell for planning, cell for the execution thread, object name), both with the
         object; raises CellError/ValueError/FileNotFoundError naming why."""
-        from ..core.cell import Cell  # pinocchio: only the robot pays for it
+        from ..core.cell_planning import load_cell  # pinocchio: only the robot pays for it
 
-        path = getter(self, overrides)("cell")
-        cell = Cell.load(path) if path else Cell.default()
+        cell = load_cell(getter(self, overrides)("cell"))
         mesh, name = object_from_parameters(self, overrides)
         planning, execution = cell.with_object(mesh), cell.with_object(mesh)
         self.get_logger().info(f"cell {cell.name} ({cell.path or 'default'}), joints "
@@ -191,7 +213,7 @@ class RobotNode(Node):
                                        "it has arrived")
         try:
             with self._lock:
-                moving = self._active is not None
+                moving = self._active is not None or self._queued is not None
             if moving:
                 return self._refuse_change("the robot is moving: change the cell when it has "
                                            "arrived")
@@ -204,9 +226,9 @@ class RobotNode(Node):
                 self._q = np.array(cell.home, dtype=float)
                 self._answered.clear()
                 self._object_marker = None
+            self._publish_cell(cell)  # before a goal may use this (planning) copy
         finally:
             self._command.release()
-        self._publish_cell(cell)
         return SetParametersResult(successful=True)
 
     def _refuse_change(self, reason: str) -> SetParametersResult:
@@ -214,7 +236,9 @@ class RobotNode(Node):
         return SetParametersResult(successful=False, reason=reason)
 
     def _publish_cell(self, cell) -> None:
-        """robot_description and markers of a cell just loaded (both latched)."""
+        """robot_description and markers of a cell just loaded (both latched). Called with
+        ``_command`` held: ``cell`` is the planning copy, whose kinematic data the goal
+        callbacks use."""
         self.description_pub.publish(String(data=cell.urdf()))
         self._publish_markers(cell, cell.home)
 
@@ -226,7 +250,8 @@ class RobotNode(Node):
                         frame_id=self.get_parameter("cell_frame").value)
         try:
             spec = cell.markers_spec(config)
-            cached = self._object_marker
+            with self._lock:  # the parameter thread resets it with a new cell
+                cached = self._object_marker
             shapes = [s for s in spec if not (cached is not None and s["type"] == "mesh")]
             markers = cell_markers(shapes, header)
             for item in spec:
@@ -235,8 +260,9 @@ class RobotNode(Node):
                     cached.pose = matrix_pose(np.asarray(item["pose"], dtype=float))
                     markers.markers.append(cached)
             if cached is None:
-                self._object_marker = next((m for m in markers.markers
-                                            if m.type == Marker.TRIANGLE_LIST), None)
+                with self._lock:
+                    self._object_marker = next((m for m in markers.markers
+                                                if m.type == Marker.TRIANGLE_LIST), None)
             self.markers_pub.publish(markers)
         except (KeyError, ValueError, TypeError) as exc:
             self.get_logger().warning(f"cell markers not published: {exc}")
@@ -288,7 +314,9 @@ class RobotNode(Node):
                 self._status("goal", stamp, "failed", f"{type(exc).__name__}: {exc}")
 
     def _plan_goal(self, msg: PoseStamped, stamp: tuple[int, int]) -> None:
-        """Feasibility, path, time law, execution; failures are answered with the reason."""
+        """Feasibility, path, time law, execution; failures are answered with the reason.
+        The running motion is preempted only once the goal has a feasible, collision-free
+        plan from where the arm is (a bad goal never stops a good one)."""
         from ..core.motion import PathError, joint_path_length, plan_path, time_parameterize
 
         start_time = time.perf_counter()
@@ -298,16 +326,18 @@ class RobotNode(Node):
         except InvalidPoseError as exc:
             self._status("goal", stamp, "failed", f"invalid goal: {exc}")
             return
-        start = self._preempt()
         with self._lock:
-            cell = self.cell
-        feasibility = cell.feasible(view, start)
+            cell, current = self.cell, self._q.copy()
+            moving = self._active is not None or self._queued is not None
+        feasibility = cell.feasible(view, current)
         if not feasibility.ok:
             self._status("goal", stamp, "failed", feasibility.reason,
                          collisions=[list(pair) for pair in feasibility.collisions])
             return
         try:
-            waypoints = plan_path(cell, start, feasibility.config)
+            waypoints = plan_path(cell, current, feasibility.config)
+            if moving:  # from where the braking of the running motion ends
+                waypoints = plan_path(cell, self._preempt(), feasibility.config)
         except PathError as exc:
             self._status("goal", stamp, "failed", f"no collision-free path: {exc}")
             return
@@ -335,41 +365,53 @@ class RobotNode(Node):
         """Check the trajectory against the cell, execute it or refuse it with the reason."""
         from ..core.motion import joint_path_length
 
-        start = self._preempt()
         with self._lock:
             cell = self.cell
-        try:
-            motion = trajectory_from_points(
-                cell, start, msg.joint_names,
+        try:  # what does not depend on the start first: a bad one leaves the motion running
+            points = parse_trajectory(
+                cell, msg.joint_names,
                 [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points],
                 [list(p.positions) for p in msg.points], [list(p.velocities) for p in msg.points])
+            motion = trajectory_motion(cell, self._preempt(), points)
         except TrajectoryRefused as exc:
             self._status("trajectory", stamp, "refused", str(exc))
             return
+        path = np.array([motion.sample(float(t))[0] for t in motion.corner_times])
         status = self._status("trajectory", stamp, "moving",
                               motion_time=round(motion.duration, 4),
-                              path_length=round(float(joint_path_length(motion.positions)), 5))
+                              path_length=round(float(joint_path_length(path)), 5))
         self._start(_Active(motion, "trajectory", stamp, status))
 
     # -- execution -----------------------------------------------------------------------------
     def _preempt(self) -> np.ndarray:
-        """Stop any active motion where it is; the configuration to start the next one from."""
+        """Brake any running motion within the acceleration limits (``stop_motion``, along
+        its current direction); the configuration where the arm comes to rest, where the
+        next motion starts. Runs in the command thread: the planning cell is its own."""
         with self._lock:
-            active, self._active = self._active, None
-            q = self._q.copy()
-        if active is not None:
-            self._status(active.kind, active.stamp, "preempted",
-                         "a new goal or trajectory arrived while moving")
-        return q
+            active, queued, self._queued = self._active, self._queued, None
+            rest = self._q.copy()
+            if active is not None:
+                brake = stop_motion(self.cell, active.motion, active.elapsed)
+                self._active = _Active(brake, "brake", (0, 0), {}, clock_ns=active.clock_ns)
+                rest = np.asarray(brake.final, dtype=float).copy()
+        for old in (active, queued):
+            if old is not None and old.kind != "brake":
+                self._status(old.kind, old.stamp, "preempted",
+                             "a new goal or trajectory arrived while moving")
+        return rest
 
     def _start(self, active: _Active) -> None:
+        """Run ``active`` now, or after the braking of a preempted motion."""
         with self._lock:
-            self._active = active
+            if self._active is not None and self._active.kind == "brake":
+                self._queued = active
+            else:
+                active.clock_ns = self.get_clock().now().nanoseconds
+                self._active = active
 
     def _execute(self) -> None:
         """Sample the active motion at state_rate and publish; announce arrivals."""
-        last = time.monotonic()
-        tick = last
+        tick = time.monotonic()
         while not self._stopping.is_set() and self.context.ok():
             rate = float(self.get_parameter("state_rate").value)
             tick += 1.0 / rate
@@ -379,14 +421,16 @@ class RobotNode(Node):
             if self._stopping.wait(max(tick - now, 0.0)):
                 return
             try:
-                self._step(time.monotonic() - last, float(self.get_parameter("speedup").value))
+                self._step(float(self.get_parameter("speedup").value))
             except Exception as exc:  # noqa: BLE001 - the state must keep coming
                 if not self.context.ok():  # shutting down (SIGINT): publishers are gone
                     return
                 self.get_logger().error(f"execution step failed: {type(exc).__name__}: {exc}")
-            last = time.monotonic()
 
-    def _step(self, wall: float, speedup: float) -> None:
+    def _step(self, speedup: float) -> None:
+        """One tick: the motion advanced to now (ROS time since the motion's last tick,
+        times ``speedup``: the stamps and the motion share one clock, so no step time is
+        lost), the states published, an arrival announced."""
         now = self.get_clock().now()
         velocity = None
         states: list[tuple[Time, np.ndarray, np.ndarray | None]] = []
@@ -394,6 +438,8 @@ class RobotNode(Node):
         with self._lock:
             cell, active = self._fk, self._active
             if active is not None:
+                wall = (now.nanoseconds - (active.clock_ns or now.nanoseconds)) * 1e-9
+                active.clock_ns = now.nanoseconds
                 before, active.elapsed = active.elapsed, active.elapsed + wall * speedup
                 motion = active.motion
                 reached = min(active.elapsed, motion.duration)
@@ -405,6 +451,10 @@ class RobotNode(Node):
                 if active.elapsed >= motion.duration:
                     self._q, velocity = motion.final.copy(), np.zeros(len(motion.final))
                     finished, self._active = active, None
+                    if active.kind == "brake":  # the preempting motion starts from rest
+                        finished, self._active, self._queued = None, self._queued, None
+                        if self._active is not None:
+                            self._active.clock_ns = now.nanoseconds
                 else:
                     self._q, velocity = motion.sample(active.elapsed)
             q = self._q.copy()
@@ -449,6 +499,15 @@ class RobotNode(Node):
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
         super().destroy_node()
+
+
+def _check_cell_choice(value) -> str | None:
+    """robot_node is always in a cell: empty is refused (the planner's empty is free
+    space); whether a file loads is checked when it is taken."""
+    if not isinstance(value, str) or not value.strip():
+        return (f"robot_node needs a cell: a cell YAML or '{DEFAULT_CELL_CHOICE}', "
+                f"got {value!r}")
+    return None
 
 
 def _before(now, seconds: float) -> Time:

@@ -4,6 +4,10 @@ Where the camera is: ``pose_source:=request`` (default) puts it at each capture 
 pose, an ideal robot; ``pose_source:=robot`` takes the pose from robot_node
 (``robot/camera_pose``, the pose the arm actually holds), as a camera on a real arm would be
 located through tf.
+
+What it sees: the object alone, or with ``cell:=<cell YAML>`` (as planner and robot_node get
+it) the object on the cell's turntable, which hides what it covers from the camera (rays
+that hit it first return nothing, ``core.cell_planning.cell_scanner``).
 """
 from __future__ import annotations
 
@@ -24,7 +28,7 @@ from ..core.scanner import Scanner
 from . import interfaces as ifc
 from .common import (
     SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, StampWaiter, declare_object_parameters,
-    declare_sensor_parameters, guarded, object_from_parameters, sensor_from_parameters,
+    declare_sensor_parameters, getter, guarded, object_from_parameters, sensor_from_parameters,
     spin_node, trigger_json,
 )
 from .conversions import (
@@ -77,6 +81,10 @@ class ScannerNode(Node):
         rules.declare("max_pose_age", 0.5, "pose_source robot: longest wait for a robot "
                       "camera pose at or after the request; older poses are refused [s]",
                       range=(0.001, 60.0))
+        self._cell_loaded: tuple[str, object] | None = None  # (choice, Cell): last one loaded
+        rules.declare("cell", "", "robot cell YAML ('default': the shipped UR5 + turntable; "
+                      "empty: free space): the object is scanned on its turntable, which "
+                      "hides what it covers", check=self._check_cell)
         self.robot_poses = StampWaiter()
         self.scanner: Scanner | None = None
         self.object_name = ""
@@ -102,30 +110,62 @@ class ScannerNode(Node):
         self._worker = threading.Thread(target=self._capture_requests, daemon=True)
         self._worker.start()
 
+    def _load_cell(self, choice: str):
+        """The cell of a parameter value (loaded once per value); raises CellError."""
+        if self._cell_loaded is None or self._cell_loaded[0] != choice:
+            from ..core.cell_planning import load_cell  # pinocchio only with a cell
+
+            self._cell_loaded = (choice, load_cell(choice))
+        return self._cell_loaded[1]
+
+    def _check_cell(self, value) -> str | None:
+        """A cell value that does not load is refused with the reason (the old one stays)."""
+        if not isinstance(value, str):
+            return f"needs a file path, got {value!r}"
+        if not value:
+            return None
+        try:
+            self._load_cell(value)
+        except ValueError as exc:  # CellError, with the file and field
+            return str(exc)
+        return None
+
+    def _make_scanner(self, changes: dict | None = None) -> tuple[Scanner, str]:
+        """The scanner of the parameters (with ``changes`` applied) and the object's name:
+        among the cell's occluders when a cell is set."""
+        get = getter(self, changes)
+        mesh, name = object_from_parameters(self, changes)
+        sensor = sensor_from_parameters(self, changes)
+        seed, cell = int(get("seed")), get("cell")
+        if not cell:
+            return Scanner(mesh, sensor, seed=seed), name
+        from ..core.cell_planning import cell_scanner
+
+        return cell_scanner(self._load_cell(cell), mesh, sensor, seed), name
+
     def _load_object(self) -> None:
         try:
-            mesh, self.object_name = object_from_parameters(self)
-            self.scanner = Scanner(mesh, sensor_from_parameters(self),
-                                   seed=int(self.get_parameter("seed").value))
-            self.get_logger().info(f"scanning {self.object_name} ({len(mesh.faces)} triangles)")
+            self.scanner, self.object_name = self._make_scanner()
+            cell = self.get_parameter("cell").value
+            within = f" in cell {cell}" if cell else ""
+            self.get_logger().info(f"scanning {self.object_name} "
+                                   f"({len(self.scanner.mesh.faces)} triangles){within}")
         except (ValueError, FileNotFoundError) as exc:
             self.scanner = None
             self.get_logger().error(f"no object loaded: {exc}")
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        """Reload the object when mesh/motor/sensor change; refuse values that do not load."""
+        """Reload the object when mesh/motor/sensor/cell change; refuse values that do not
+        load."""
         refused = self.rules.refusal(params)
         if refused is not None:
             return refused
-        watched = {"mesh", "motor_seed", "target_size", "seed", *SENSOR_PARAMETERS}
+        watched = {"mesh", "motor_seed", "target_size", "seed", "cell", *SENSOR_PARAMETERS}
         if not any(p.name in watched for p in params):
             return SetParametersResult(successful=True)
         changes = {p.name: p.value for p in params}
         try:
-            sensor = sensor_from_parameters(self, changes)
-            mesh, name = object_from_parameters(self, changes)
-            seed = int(changes.get("seed", self.get_parameter("seed").value))
-            scanner = Scanner(mesh, sensor, seed=seed)
+            scanner, name = self._make_scanner(changes)
         except (ValueError, FileNotFoundError) as exc:
             self.get_logger().error(f"parameter change refused: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
