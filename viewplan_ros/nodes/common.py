@@ -105,6 +105,36 @@ def finite_vector(length: int, positive_last: bool = False) -> Callable[[Any], s
     return check
 
 
+class CellChoice:
+    """A node's ``cell`` parameter (a cell YAML, ``default``, or empty: free space): the cell
+    of a value, loaded again whenever the value is set (the file may have changed under the
+    same name); a value that does not load is refused with the reason (CellError names file
+    and field) and the old cell stays. Pinocchio is imported only once a cell is asked for."""
+
+    def __init__(self) -> None:
+        self._loaded: tuple[str, object] | None = None  # (choice, Cell): the last one loaded
+
+    def load(self, choice: str, reload: bool = False):
+        """The cell of ``choice``, from memory unless ``reload``; raises CellError."""
+        if reload or self._loaded is None or self._loaded[0] != choice:
+            from ..core.cell_planning import load_cell
+
+            self._loaded = (choice, load_cell(choice))
+        return self._loaded[1]
+
+    def check(self, value) -> str | None:
+        """ParameterRules check: None if ``value`` is empty or loads, else the reason."""
+        if not isinstance(value, str):
+            return f"needs a file path, got {value!r}"
+        if not value:
+            return None
+        try:
+            self.load(value, reload=True)
+        except ValueError as exc:  # CellError, with the file and field
+            return str(exc)
+        return None
+
+
 def declare_object_parameters(rules: ParameterRules) -> None:
     rules.declare("mesh", "", "mesh file to inspect (STL/PLY/OBJ); empty: bundled default motor")
     rules.declare("motor_seed", -1, "generate a starter motor with this seed instead (-1: off)",

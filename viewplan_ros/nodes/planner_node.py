@@ -52,7 +52,7 @@ from ..core.policies import (
 from ..core.poses import CameraPose, InvalidPoseError, spherical_box
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, StampWaiter, call_service,
+    SEED_RANGE, SENSOR_PARAMETERS, CellChoice, ParameterRules, StampWaiter, call_service,
     declare_object_parameters, declare_sensor_parameters, getter, guarded,
     object_from_parameters,
     sensor_from_parameters, spin_node,
@@ -105,11 +105,11 @@ class PlannerNode(Node):
         rules.declare("seed", 0, "seed of stochastic policies", range=SEED_RANGE)
         rules.declare("cache_dir", "", "greedy: folder of visibility caches (empty: "
                       "$VIEWPLAN_CACHE or ~/.cache/viewplan/visibility)")
-        self._cell_loaded: tuple[str, object] | None = None  # (choice, Cell): last one loaded
+        self._cells = CellChoice()
         rules.declare("cell", "", "robot cell YAML ('default': the shipped UR5 + turntable; "
                       "empty: free space): every planned pose is one the cell reaches "
                       "(with the object of mesh/motor_seed/target_size as obstacle)",
-                      check=self._check_cell)
+                      check=self._cells.check)
         rules.declare("world_frame", ifc.WORLD_FRAME, "frame of the planned poses")
         rules.declare("tracker_timeout", 2.0, "how long to wait for the tracker's report [s]",
                       range=(0.01, 600.0))
@@ -152,28 +152,6 @@ class PlannerNode(Node):
         self.create_service(GetPlan, ifc.PLANNER_NEXT_VIEW, self._on_next_view,
                             callback_group=MutuallyExclusiveCallbackGroup())
 
-    def _load_cell(self, choice: str, reload: bool = False):
-        """The cell of a parameter value, loaded once per value and again with ``reload``
-        (a value being set: the file may have changed under the same name); raises
-        CellError."""
-        if reload or self._cell_loaded is None or self._cell_loaded[0] != choice:
-            from ..core.cell_planning import load_cell  # pinocchio only with a cell
-
-            self._cell_loaded = (choice, load_cell(choice))
-        return self._cell_loaded[1]
-
-    def _check_cell(self, value) -> str | None:
-        """A cell value that does not load is refused with the reason (the old one stays)."""
-        if not isinstance(value, str):
-            return f"needs a file path, got {value!r}"
-        if not value:
-            return None
-        try:
-            self._load_cell(value, reload=True)
-        except ValueError as exc:  # CellError, with the file and field
-            return str(exc)
-        return None
-
     def _setup_policy(self, overrides: dict | None) -> None:
         """Build the configured policy through the registry; raises with the reason."""
         get = getter(self, overrides)
@@ -185,7 +163,7 @@ class PlannerNode(Node):
         if get("cell"):
             from ..core.cell_planning import FeasibleCandidates
 
-            cell = self._load_cell(get("cell")).with_object(mesh)
+            cell = self._cells.load(get("cell")).with_object(mesh)
             feasible = FeasibleCandidates(cell, mesh, get("cache_dir") or None)
         if entry.needs_scanner:  # open3d only for the simulation reference
             sensor = sensor_from_parameters(self, overrides)

@@ -27,9 +27,9 @@ from ..core.poses import INITIAL_VIEW, CameraPose, InvalidPoseError, spherical_p
 from ..core.scanner import Scanner
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, StampWaiter, declare_object_parameters,
-    declare_sensor_parameters, getter, guarded, object_from_parameters, sensor_from_parameters,
-    spin_node, trigger_json,
+    SEED_RANGE, SENSOR_PARAMETERS, CellChoice, ParameterRules, StampWaiter,
+    declare_object_parameters, declare_sensor_parameters, getter, guarded,
+    object_from_parameters, sensor_from_parameters, spin_node, trigger_json,
 )
 from .conversions import (
     camera_info_msg, check_frame, cloud_to_msg, depth_image_msg, mono_image_msg, msg_to_pose,
@@ -81,10 +81,10 @@ class ScannerNode(Node):
         rules.declare("max_pose_age", 0.5, "pose_source robot: longest wait for a robot "
                       "camera pose at or after the request; older poses are refused [s]",
                       range=(0.001, 60.0))
-        self._cell_loaded: tuple[str, object] | None = None  # (choice, Cell): last one loaded
+        self._cells = CellChoice()
         rules.declare("cell", "", "robot cell YAML ('default': the shipped UR5 + turntable; "
                       "empty: free space): the object is scanned on its turntable, which "
-                      "hides what it covers", check=self._check_cell)
+                      "hides what it covers", check=self._cells.check)
         self.robot_poses = StampWaiter()
         self.scanner: Scanner | None = None
         self.object_name = ""
@@ -110,26 +110,6 @@ class ScannerNode(Node):
         self._worker = threading.Thread(target=self._capture_requests, daemon=True)
         self._worker.start()
 
-    def _load_cell(self, choice: str):
-        """The cell of a parameter value (loaded once per value); raises CellError."""
-        if self._cell_loaded is None or self._cell_loaded[0] != choice:
-            from ..core.cell_planning import load_cell  # pinocchio only with a cell
-
-            self._cell_loaded = (choice, load_cell(choice))
-        return self._cell_loaded[1]
-
-    def _check_cell(self, value) -> str | None:
-        """A cell value that does not load is refused with the reason (the old one stays)."""
-        if not isinstance(value, str):
-            return f"needs a file path, got {value!r}"
-        if not value:
-            return None
-        try:
-            self._load_cell(value)
-        except ValueError as exc:  # CellError, with the file and field
-            return str(exc)
-        return None
-
     def _make_scanner(self, changes: dict | None = None) -> tuple[Scanner, str]:
         """The scanner of the parameters (with ``changes`` applied) and the object's name:
         among the cell's occluders when a cell is set."""
@@ -141,7 +121,7 @@ class ScannerNode(Node):
             return Scanner(mesh, sensor, seed=seed), name
         from ..core.cell_planning import cell_scanner
 
-        return cell_scanner(self._load_cell(cell), mesh, sensor, seed), name
+        return cell_scanner(self._cells.load(cell), mesh, sensor, seed), name
 
     def _load_object(self) -> None:
         try:
