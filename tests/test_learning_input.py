@@ -111,13 +111,27 @@ def test_config_typo_in_a_base_names_the_base_file(tmp_path) -> None:
         load_config(tmp_path / "child.yaml")
 
 
+SHIPPED_CONFIGS = sorted((REPO / "viewplan_ros" / "checkpoints").glob("*/config.yaml"))
+
+
 @pytest.mark.parametrize("path", sorted(CONFIG_DIR.glob("sac_*.yaml"))
                          + sorted(CONFIG_DIR.glob("ppo_*.yaml"))
-                         + sorted((REPO / "viewplan_ros" / "checkpoints").glob("*/config.yaml")),
+                         + [p for p in SHIPPED_CONFIGS if not p.parent.name.startswith("nbv")],
                          ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_shipped_configs_pass(path) -> None:
     cfg = load_config(path)
     assert cfg["algo"] in ("sac", "ppo") and "base" not in cfg
+
+
+@pytest.mark.parametrize("path", [CONFIG_DIR / "nbv_coverage.yaml"]
+                         + [p for p in SHIPPED_CONFIGS if p.parent.name.startswith("nbv")],
+                         ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_shipped_nbv_configs_pass(path) -> None:
+    """The view-gain policy's configs have their own schema (learning.nbv)."""
+    from viewplan_ros.learning.nbv import load_nbv_config
+
+    cfg = load_nbv_config(path)
+    assert cfg["candidates"]["directions"] > 0
 
 
 def test_sl_config_keys_are_checked(tmp_path) -> None:

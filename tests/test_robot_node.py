@@ -535,17 +535,23 @@ def test_scanner_captures_at_the_robot_pose_or_refuses_naming_why(make_graph, ce
     request.publish(pose_stamped(asked, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
     taken = msg_to_pose(poses.wait_stamp(stamp, what="capture pose").pose)
     np.testing.assert_allclose(taken.position, reached.position, atol=1e-6)
-    # robot gone: the capture is refused on scanner/errors, naming robot_node
-    robot = graph.nodes[1]
-    graph.executor.remove_node(robot)
-    robot.destroy_node()
-    graph.nodes.remove(robot)
-    time.sleep(0.6)
+    assert not errors.items
+
+
+def test_scanner_without_robot_poses_refuses_naming_robot_node(make_graph) -> None:
+    """No camera pose from robot_node: the capture is refused on scanner/errors, naming
+    robot_node and max_pose_age (a robot that dies mid-inspection is the multi-process kill
+    test; removing a node from a spinning executor here raced under load)."""
+    graph = make_graph({"pose_source": "robot", "max_pose_age": 0.5}, ScannerNode)
+    errors = graph.subscribe(String, ifc.SCANNER_ERRORS, ifc.PROGRESS)
+    request = graph.publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE, ifc.COMMANDS)
     stamp = graph.now()
-    request.publish(pose_stamped(asked, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    request.publish(pose_stamped(spherical_pose(*REACHABLE[0]),
+                                 Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
     error = json.loads(errors.wait(lambda m: json.loads(m.data)["stamp"] == list(stamp_key(stamp)),
                                    what="refusal").data)
     assert "robot_node" in error["error"] and "max_pose_age" in error["error"]
+    assert "none received yet" in error["error"]
 
 
 def test_inspector_skips_a_view_the_robot_refuses_and_stops_after_max_failed_goals(
