@@ -303,3 +303,19 @@ def test_planner_reports_a_missing_checkpoint(make_graph, tmp_path) -> None:
     plan = graph.next_view()
     assert not plan.poses and plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX)
     assert "nope.pt" in plan.header.frame_id
+
+
+def test_training_under_a_robot_cell(tmp_path) -> None:
+    """``cell:`` in a training config: the env makes every view feasible in the cell (as the
+    planner serves them); a cell that does not load or an unknown mode is a ConfigError."""
+    cfg = _tiny_config(40)
+    cfg["sac"].update(learning_starts=20)
+    cfg["cell"] = "default"
+    train(cfg, tmp_path / "run", device="cpu", progress=False)
+    assert json.loads((tmp_path / "run" / "training.json").read_text())["timesteps"] == 40
+    from viewplan_ros.learning.training import ConfigError, validate_config
+
+    with pytest.raises(ConfigError, match="cell: .*not_a_cell.yaml"):
+        validate_config({**cfg, "cell": str(tmp_path / "not_a_cell.yaml")})
+    with pytest.raises(ConfigError, match="infeasible"):
+        validate_config({**cfg, "infeasible": "ignore"})

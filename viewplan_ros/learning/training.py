@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 from tqdm import tqdm
 
 from ..core.inspection import TaskConfig
-from .envs import InspectionEnv
+from .envs import INFEASIBLE_MODES, InspectionEnv
 from .extractors import PointCloudExtractor
 from .objects import FAMILIES, SPLITS, Augmentation, mesh_objects, object_split
 
@@ -59,7 +59,8 @@ class RunFolderError(ValueError):
 # and export_policy read. Anything else is a typo that would otherwise be ignored silently.
 TOP_LEVEL_KEYS = frozenset({
     "algo", "seed", "total_timesteps", "torch_threads", "n_envs", "meshes", "bf16",
-    "net_arch", "share_features_extractor", "checkpoint_every", "save_replay_buffer"})
+    "net_arch", "share_features_extractor", "checkpoint_every", "save_replay_buffer",
+    "cell", "infeasible"})
 #: task_config's own keys, plus the TaskConfig fields it passes through (not the nested
 #: configs, which it builds itself, nor num_rois, which it reads as n_rois).
 TASK_KEYS = frozenset({"task", "max_views", "gt_points", "n_rois", "roi_points", "roi_counts"}
@@ -123,8 +124,26 @@ def validate_config(cfg: dict, source: str | Path = "training config") -> None:
     algo = cfg.get("algo", "sac")
     if algo not in ALGOS:
         problems.append(f"unknown algo {algo!r}; choose one of {sorted(ALGOS)}")
+    problems += _cell_problems(cfg)
     if problems:
         raise ConfigError(f"training config {source}: " + "; ".join(problems))
+
+
+def _cell_problems(cfg: dict) -> list[str]:
+    """``cell:`` (a cell YAML or ``default``: train under a robot cell, the views made
+    feasible as the planner serves them) must load; ``infeasible:`` is the env's mode."""
+    problems = []
+    if cfg.get("infeasible", "nearest") not in INFEASIBLE_MODES:
+        problems.append(f"infeasible must be one of {INFEASIBLE_MODES}, got "
+                        f"{cfg.get('infeasible')!r}")
+    if cfg.get("cell"):
+        from ..core.cell_planning import load_cell  # pinocchio only with a cell
+
+        try:
+            load_cell(str(cfg["cell"]))
+        except ValueError as exc:  # CellError names the file and field
+            problems.append(f"cell: {exc}")
+    return problems
 
 
 def read_yaml(file: str | Path, what: str = "config") -> dict:
@@ -207,12 +226,25 @@ def object_list(cfg: dict, split: str) -> list:
     return objects
 
 
-def make_env_fn(objects: list, config: TaskConfig, seed: int, roi_counts=None):
+def make_env_fn(objects: list, config: TaskConfig, seed: int, roi_counts=None,
+                cell: str = "", infeasible: str = "nearest"):
+    """A factory of one training env; under ``cell`` (a choice, loaded in the env's own
+    process: a Pinocchio model does not pickle) the views are made feasible."""
     def _make() -> InspectionEnv:
-        env = InspectionEnv(objects, config, roi_counts)
+        env = make_env(objects, config, roi_counts, cell, infeasible)
         env.reset(seed=seed)
         return env
     return _make
+
+
+def make_env(objects: list, config: TaskConfig, roi_counts=None, cell: str = "",
+             infeasible: str = "nearest") -> InspectionEnv:
+    if not cell:
+        return InspectionEnv(objects, config, roi_counts)
+    from ..core.cell_planning import load_cell
+
+    return InspectionEnv(objects, config, roi_counts, cell=load_cell(cell),
+                         infeasible=infeasible)
 
 
 def policy_kwargs(cfg: dict) -> dict:
@@ -384,7 +416,9 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
         raise ValueError("the config names no training objects (motors.train or meshes)")
     n_envs = int(cfg.get("n_envs", 1))
     roi_counts = cfg.get("task", {}).get("roi_counts") if config.task == "roi" else None
-    fns = [make_env_fn(train_objects, config, seed + i, roi_counts) for i in range(n_envs)]
+    cell, infeasible = str(cfg.get("cell") or ""), str(cfg.get("infeasible", "nearest"))
+    fns = [make_env_fn(train_objects, config, seed + i, roi_counts, cell, infeasible)
+           for i in range(n_envs)]
     vec = SubprocVecEnv(fns, start_method="forkserver") if n_envs > 1 else DummyVecEnv(fns)
     vec = VecMonitor(vec, filename=str(run / "monitor"))
     vec.seed(seed)
@@ -405,7 +439,8 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
                                     str(checkpoints), name_prefix=algo)]
     if val_objects:
         callbacks.append(ValidationCallback(
-            InspectionEnv(val_objects, config, roi_counts), run, int(eval_cfg.get("every", 1000)),
+            make_env(val_objects, config, roi_counts, cell, infeasible), run,
+            int(eval_cfg.get("every", 1000)),
             int(eval_cfg.get("episodes", 10)), lambda m, d: export_policy(m, d, cfg)))
     if progress:
         callbacks.append(ProgressCallback(total))
