@@ -38,6 +38,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 from tqdm import tqdm
 
 from ..core.inspection import TaskConfig
+from .demonstrations import DEMO_KEYS, demonstration_problems, start_from_demonstrations
 from .envs import INFEASIBLE_MODES, InspectionEnv
 from .extractors import PointCloudExtractor
 from .objects import FAMILIES, SPLITS, Augmentation, mesh_objects, object_split
@@ -88,6 +89,7 @@ CONFIG_SCHEMA: dict[str, frozenset[str]] = {
     "augment": frozenset({"max_tilt_deg", "scale_range", "resting_poses", "copies"}),
     "encoder": frozenset({"name", "sizes", "unseen_summary"}),
     "eval": frozenset({"every", "episodes"}),
+    "demonstrations": DEMO_KEYS,   # learning/demonstrations.py: the oracle starts SAC
     **{name: _constructor_keys(cls) for name, cls in ALGOS.items()},
 }
 
@@ -125,6 +127,7 @@ def validate_config(cfg: dict, source: str | Path = "training config") -> None:
     if algo not in ALGOS:
         problems.append(f"unknown algo {algo!r}; choose one of {sorted(ALGOS)}")
     problems += _cell_problems(cfg)
+    problems += demonstration_problems(cfg)
     if problems:
         raise ConfigError(f"training config {source}: " + "; ".join(problems))
 
@@ -444,6 +447,10 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
             int(eval_cfg.get("episodes", 10)), lambda m, d: export_policy(m, d, cfg)))
     if progress:
         callbacks.append(ProgressCallback(total))
+    if algo == "sac":
+        callbacks += start_from_demonstrations(model, cfg, run, train_objects, config,
+                                               resumed=latest is not None,
+                                               val_objects=val_objects, progress=progress)
     start = time.time()
     try:
         model.learn(total_timesteps=max(0, total - model.num_timesteps),

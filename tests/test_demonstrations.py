@@ -1,0 +1,168 @@
+"""RL from demonstrations: the cache oracle's episodes, cloning, critic pre-training, the
+training hook and its config (tiny settings: one motor, 16 candidates, a small ground truth)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from stable_baselines3 import SAC
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from viewplan_ros.core.coverage import CoverageConfig
+from viewplan_ros.core.inspection import TaskConfig
+from viewplan_ros.core.poses import spherical_pose
+from viewplan_ros.learning import demonstrations as demo
+from viewplan_ros.learning.envs import InspectionEnv
+from viewplan_ros.learning.objects import motor_split
+from viewplan_ros.learning.training import (
+    ConfigError, load_config, policy_kwargs, train, validate_config,
+)
+
+TINY_TASK = TaskConfig(state_points=64, coverage=CoverageConfig(gt_points=600)).with_budget(4)
+TINY_SIZES = {"mlp1": [16], "mlp2": [32], "tnet_mlp": [16], "tnet_head": [16]}
+
+
+def _settings(cache: Path, **kwargs) -> demo.DemoSettings:
+    base = dict(episodes_per_object=3, epsilon=0.0, counterfactuals=4, directions=16,
+                range_fractions=(0.35,),
+                cache_dir=str(cache), bc_epochs=40, bc_batch_size=8, bc_learning_rate=3e-3)
+    return demo.DemoSettings(**{**base, **kwargs})
+
+
+@pytest.fixture(scope="module")
+def rollout(tmp_path_factory):
+    """Oracle episodes on one training motor, its caches in a temporary folder."""
+    folder = tmp_path_factory.mktemp("demo_cache")
+    objects = motor_split("train", 1)
+    settings = _settings(folder)
+    demos = demo.collect_demonstrations(objects, TINY_TASK, settings, seed=3)
+    oracle = demo.CacheOracle.for_object(objects[0], TINY_TASK,
+                                         settings.candidates(TINY_TASK.max_radius), folder)
+    return objects, settings, demos, oracle
+
+
+def test_oracle_actions_lie_in_the_box_and_take_the_oracles_view(rollout) -> None:
+    objects, _, demos, oracle = rollout
+    kinds = np.bincount(demos.kind, minlength=3)
+    assert kinds[demo.ORACLE] >= 3 and kinds[demo.RANDOM] == 0 and demos.meta["episodes"] == 3
+    assert kinds[demo.COUNTERFACTUAL] == 4 * kinds[demo.ORACLE]
+    assert np.all(np.abs(demos.actions) <= 1.0)
+    env = InspectionEnv(objects, TINY_TASK)
+    env.reset(seed=3 * 100_003, options={"object_index": 0})
+    for action, candidate in zip(demos.actions, demos.candidate):
+        pose = spherical_pose(*env.box.to_params(action), env.episode.centre)
+        want = oracle.cache.pose(int(candidate))
+        np.testing.assert_allclose(pose.position, want.position, atol=1e-5)
+        np.testing.assert_allclose(pose.rotation, want.rotation, atol=1e-5)
+    # replayed in the env, each action sees what the cache says its candidate sees, and a
+    # cache-labelled branch is the step the env takes
+    taken = demos.kind == demo.ORACLE
+    first = taken & (demos.episode == 0)
+    for action, candidate in zip(demos.actions[first], demos.candidate[first]):
+        tracker = env.episode.tracker
+        expected = tracker.seen | oracle.cache.seen(int(candidate))[oracle.index]
+        branch_obs, branch_reward, *branch_ends = oracle.branch(int(candidate), env)
+        obs, reward, *ends, _ = env.step(action)
+        assert np.mean(tracker.seen != expected) < 0.005
+        assert np.mean(obs != branch_obs) < 0.01 and ends == branch_ends
+        assert reward == pytest.approx(branch_reward, abs=0.02)
+    np.testing.assert_array_equal(obs, demos.next_obs[first][-1])
+    ends = np.flatnonzero(taken)[np.r_[np.diff(demos.episode[taken]) != 0, True]]
+    assert np.all(demos.dones[ends])  # every episode ends in its last taken step
+
+
+def test_behaviour_cloning_fits_the_oracles_actions(rollout) -> None:
+    objects, settings, demos, _ = rollout
+    env = DummyVecEnv([lambda: InspectionEnv(objects, TINY_TASK)])
+    cfg = {"encoder": {"name": "pointnet", "sizes": TINY_SIZES}, "net_arch": [32, 32],
+           "share_features_extractor": False}
+    model = SAC("MlpPolicy", env, policy_kwargs=policy_kwargs(cfg), seed=0, device="cpu",
+                buffer_size=500, batch_size=16)
+    log = demo.behaviour_clone(model, demos, settings, np.random.default_rng(0))
+    assert log["samples"] == int(demos.expert.sum())
+    assert log["mse_after"] < 0.5 * log["mse_before"] and log["nll_after"] < log["nll_before"]
+    mse, _ = demo.bc_losses(model, demos.obs[demos.expert], demos.actions[demos.expert])
+    assert mse == pytest.approx(log["mse_after"], abs=1e-4)
+    assert demo.fill_buffer(model, demos) == len(demos)
+    critic = demo.pretrain_critic(model, 30)
+    assert critic["steps"] == 30 and np.isfinite(critic["loss_last"])
+
+
+def _tiny_config(steps: int, cache: Path) -> dict:
+    cfg = load_config("sac_coverage_demo.yaml")
+    cfg.pop("augment")
+    cfg.update(n_envs=1, total_timesteps=steps, checkpoint_every=10**6, torch_threads=1,
+               bf16=False, save_replay_buffer=False, net_arch=[32, 32])
+    cfg["task"] = {"task": "coverage", "state": "v2", "state_points": 64, "gt_points": 600,
+                   "max_views": 4}
+    cfg["motors"] = {"set_seed": 0, "train": 1, "val": 0}
+    cfg["parts"] = {"set_seed": 0, "train": 0, "val": 0}
+    cfg["encoder"] = {"name": "pointnet", "sizes": TINY_SIZES}
+    cfg["sac"].update(buffer_size=2000, batch_size=16, learning_starts=1000)
+    cfg["demonstrations"].update(episodes_per_object=2, directions=16, range_fractions=[0.35],
+                                 cache_dir=str(cache), bc_epochs=5, bc_batch_size=8,
+                                 critic_steps=20, bc_online_steps=30)
+    return cfg
+
+
+def test_training_with_demonstrations_writes_its_outputs_and_resumes(tmp_path) -> None:
+    run, cache = tmp_path / "run", tmp_path / "cache"
+    train(_tiny_config(50, cache), run, device="cpu", progress=False)
+    for name in ("final/policy.pt", "final/policy.yaml", "training.json", "config.yaml",
+                 demo.DEMO_FILE, demo.DEMO_LOG):
+        assert (run / name).is_file(), name
+    log = json.loads((run / demo.DEMO_LOG).read_text())
+    moves = log["demonstrations"]["transitions"]
+    assert not log["demonstrations"]["read_back"] and moves >= 2
+    assert log["behaviour_cloning"]["mse_after"] < log["behaviour_cloning"]["mse_before"]
+    assert log["critic_pretraining"]["steps"] == 20 and log["buffer_after"] == moves
+    assert json.loads((run / "training.json").read_text())["timesteps"] == 50
+    # learning_starts came from the demonstrations section (0), not sac's 1000: SAC trained,
+    # and cloning went on beside it for the first 30 steps
+    header = (run / "progress.csv").read_text().splitlines()[0]
+    assert "train/critic_loss" in header and "demo/bc_mse" in header
+    assert log["online_cloning_until"] == 30
+    # resumed without a saved buffer: the demonstrations are read back, not rolled out again
+    stamp = (run / demo.DEMO_FILE).stat().st_mtime_ns
+    train(_tiny_config(60, cache), run, device="cpu", resume=True, progress=False)
+    again = json.loads((run / demo.DEMO_LOG_RESUMED).read_text())
+    assert again["demonstrations"]["read_back"] and again["resumed"]["buffer_refilled"] == moves
+    assert (run / demo.DEMO_FILE).stat().st_mtime_ns == stamp
+    assert json.loads((run / "training.json").read_text())["timesteps"] == 60
+
+
+@pytest.mark.parametrize("section, names", [
+    ({"episodes_per_object": -1}, "'demonstrations.episodes_per_object' must be >= 1"),
+    ({"epsilon": 1.5}, "'demonstrations.epsilon' must be in"),
+    ({"bc_epochs": 2.5}, "'demonstrations.bc_epochs' must be an integer"),
+    ({"keep_in_buffer": "yes"}, "'demonstrations.keep_in_buffer' must be true or false"),
+    ({"range_fractions": [0.2, 1.4]}, "'demonstrations.range_fractions'"),
+    ({"epsilom": 0.1}, "unknown key 'demonstrations.epsilom' \\(did you mean "
+                       "'demonstrations.epsilon'\\?\\)"),
+])
+def test_bad_demonstration_settings_are_config_errors_naming_the_key(section, names) -> None:
+    with pytest.raises(ConfigError, match=names):
+        validate_config({"demonstrations": section})
+
+
+def test_config_files_name_the_file_and_the_ablation_differs_only_in_demonstrations(
+        tmp_path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"base": str(demo_config()), "demonstrations":
+                                   {"episodes_per_object": -2}}))
+    with pytest.raises(ConfigError, match=r"bad\.yaml.*demonstrations\.episodes_per_object"):
+        load_config(bad)
+    with pytest.raises(ConfigError, match="need algo sac"):
+        validate_config({"algo": "ppo", "demonstrations": {}})
+    on, off = load_config("sac_coverage_demo.yaml"), load_config("sac_coverage_demo_off.yaml")
+    assert demo.demo_settings(off) is None and demo.demo_settings(on).learning_starts == 0
+    assert {k for k in on if on[k] != off.get(k)} == {"demonstrations"}
+
+
+def demo_config() -> Path:
+    from viewplan_ros.learning.training import CONFIG_DIR
+
+    return CONFIG_DIR / "sac_coverage_demo.yaml"

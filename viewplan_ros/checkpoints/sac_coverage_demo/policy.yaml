@@ -1,0 +1,31 @@
+algo: sac
+observation_shape:
+- 256
+- 4
+task:
+  task: coverage
+  state: v2
+  state_points: 256
+  gt_points: 8192
+encoder:
+  name: pointnet
+  sizes:
+    mlp1:
+    - 32
+    mlp2:
+    - 64
+    - 128
+    tnet_mlp:
+    - 32
+    - 64
+    tnet_head:
+    - 64
+  unseen_summary: true
+bf16: true
+net_arch:
+- 256
+- 256
+share_features_extractor: false
+use_sde: false
+timesteps: 4000
+action_mode: critic  # serving mode; checkpoint chosen with it on validation objects (README)
