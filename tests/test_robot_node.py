@@ -896,7 +896,9 @@ def test_whole_inspection_with_the_robot_is_collision_free_and_within_limits(
               10, "every arrival")
         time.sleep(0.2)  # the last states after the last arrival
     finally:
-        codes = graph.stop()
+        # a node still in a callback under load (a plan or a feasible mask of 512 views
+        # takes seconds on 2 busy cores) finishes it before it exits: 15 s per signal
+        codes = graph.stop(grace=15.0)
     assert codes == {name: 0 for name in codes}, {n: graph.log_tail(n) for n in codes}
     assert len(arrived) >= summary["num_views"]
     mesh_obj, _ = load_object(mesh, None, target_size)
