@@ -39,7 +39,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -643,7 +642,7 @@ def prepare_nbv_folder(run: Path, resume: bool, overwrite: bool) -> bool:
     """True to resume the DAgger run in ``run``; False for a fresh run in a folder made ready
     for it. The run-folder rules of ``training.prepare_run_folder``: a fresh run refuses a
     folder with results unless ``overwrite`` (which removes those outputs, nothing else)."""
-    from .training import RunFolderError
+    from .training import RunFolderError, clear_run_outputs
 
     if run.exists() and not run.is_dir():
         raise RunFolderError(f"run folder {run} is a file")
@@ -656,15 +655,7 @@ def prepare_nbv_folder(run: Path, resume: bool, overwrite: bool) -> bool:
                                  "drop --resume to start a new run")
         return True
     found = sorted(p for name in NBV_RUN_OUTPUTS for p in run.glob(name)) if run.is_dir() else []
-    if found and not overwrite:
-        raise RunFolderError(f"run folder {run} already holds results "
-                             f"({', '.join(p.name for p in found)}): use --resume to continue "
-                             "or --overwrite to start afresh")
-    for path in found:
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
-        else:
-            path.unlink()
+    clear_run_outputs(run, found, overwrite)
     return False
 
 

@@ -499,7 +499,13 @@ def prepare_run_folder(run: Path, resume: bool, overwrite: bool) -> Path | None:
             raise RunFolderError(f"no checkpoint to resume from in {run / 'checkpoints'}; "
                                  "drop --resume to start a new run")
         return latest
-    found = run_outputs(run)
+    clear_run_outputs(run, run_outputs(run), overwrite)
+    return None
+
+
+def clear_run_outputs(run: Path, found: list[Path], overwrite: bool) -> None:
+    """A new run in a folder that holds an earlier one's ``found`` outputs: refused, or
+    with ``overwrite`` those outputs removed (whatever else is there stays)."""
     if found and not overwrite:
         names = ", ".join(p.name for p in found)
         raise RunFolderError(f"run folder {run} already holds results ({names}): use --resume "
@@ -509,7 +515,6 @@ def prepare_run_folder(run: Path, resume: bool, overwrite: bool) -> Path | None:
             shutil.rmtree(path)
         else:
             path.unlink()
-    return None
 
 
 def _latest_checkpoint(folder: Path) -> Path | None:
