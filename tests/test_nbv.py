@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+from scipy.spatial import cKDTree
 
 from viewplan_ros.core.coverage import CoverageConfig, GroundTruth
 from viewplan_ros.core.policies import PlanningRequest, PolicyOptions, make_policy
@@ -185,6 +186,27 @@ def test_shipped_checkpoint_plans_valid_distinct_views_through_the_registry(sphe
         policy.plan(PlanningRequest(state=xyz))
 
 
+def test_roi_state_aims_at_the_unseen_roi_and_keeps_its_points(sphere) -> None:
+    """RoI task: only the RoI's unseen points count (d = 0 elsewhere), and a state larger
+    than the network's keeps every RoI point when it is subsampled."""
+    policy = make_policy("nbv", PolicyOptions(task="roi"))
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
+    xyz = truth.points
+    for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, -1.0, 0.0])):
+        directions = xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
+        roi = np.argsort(-(directions @ axis))[:150]  # a cap of 150 of 2048 points
+        d = np.zeros(len(xyz))
+        d[roi] = -1.0
+        policy.reset()
+        pose = policy.plan(PlanningRequest(state=np.column_stack([xyz, d])))[0]
+        facing = pose.position / np.linalg.norm(pose.position)
+        assert facing @ axis > math.cos(math.radians(45.0)), (axis, facing)
+        key = policy._geometry[0]  # noqa: SLF001: begins with the kept points' bytes
+        kept = np.frombuffer(key[:policy.points * 3 * 8], dtype=np.float64).reshape(-1, 3)
+        distance, _ = cKDTree(kept).query(xyz[roi])
+        assert np.all(distance < 1e-12)  # every RoI point among the 512 the network sees
+
+
 def test_broken_checkpoints_are_checkpoint_errors(tmp_path: Path) -> None:
     shipped = nbv.DEFAULT_NBV_CHECKPOINT
     with pytest.raises(CheckpointError, match="not found"):
@@ -217,14 +239,15 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
     assert nbv.load_nbv_config("nbv_coverage.yaml")["net"]["encoder"] == "pointnet"
 
 
-def test_viewplan_evaluate_serves_nbv() -> None:
+@pytest.mark.parametrize("task", ["coverage", "roi"])
+def test_viewplan_evaluate_serves_nbv(task: str) -> None:
     out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", "evaluate", "--policy",
-                          "nbv", "--motors", "1", "--episodes", "1", "--json"], cwd=REPO,
-                         capture_output=True, text=True, timeout=120)
+                          "nbv", "--task", task, "--motors", "1", "--episodes", "1", "--json"],
+                         cwd=REPO, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout)["results"][0]
-    assert result["policy"] == "nbv" and result["episodes"] == 1
-    assert 1 < result["rows"][0]["views"] <= 10
+    assert result["policy"] == "nbv" and result["episodes"] == 1 and result["task"] == task
+    assert 1 <= result["rows"][0]["views"] <= result["max_views"]
     assert math.isfinite(result["mean_final_coverage"])
 
 

@@ -300,7 +300,7 @@ POLICIES: dict[str, PolicyEntry] = {
                       needs_checkpoint=True, tasks=("roi",)),
     "heuristic": PolicyEntry(lambda o: HeuristicPolicy(), "mesh-free: faces the unseen points"),
     "nbv": PolicyEntry(_nbv, "view-gain network over candidate views (DAgger on the cache "
-                       "oracle)", needs_checkpoint=True, tasks=("coverage",)),
+                       "oracle)", needs_checkpoint=True),
     "greedy": PolicyEntry(_greedy, "simulation reference: knows the mesh", needs_scanner=True),
     "random": PolicyEntry(lambda o: RandomPolicy(o.seed), "uniform actions (paper benchmark)"),
 }

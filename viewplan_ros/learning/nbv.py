@@ -51,7 +51,7 @@ from torch import nn
 from tqdm import tqdm
 
 from ..core.coverage import CoverageConfig, seen_mask
-from ..core.encodings import exact_count_indices
+from ..core.encodings import NOT_REQUIRED, exact_count_indices, state_indices
 from ..core.inspection import COVERAGE_MAX_RADIUS, INITIAL_VIEW
 from ..core.policies import PlanningRequest, Policy
 from ..core.poses import CameraPose, fibonacci_sphere, five_parameter_pose, spherical_pose
@@ -309,9 +309,14 @@ class GainNet(nn.Module):
         prob[in_range] = torch.sigmoid(self.visibility_logits(features, in_range))
         return prob
 
+    def expected(self, state: torch.Tensor, visibility: torch.Tensor) -> torch.Tensor:
+        """(B, N) expected unseen points per slot (d = -1): the visibility model alone."""
+        unseen = (state[..., 3] < -0.5).to(visibility.dtype)                     # (B, m)
+        return torch.matmul(visibility, unseen[:, :, None]).squeeze(-1)
+
     def forward(self, state: torch.Tensor, visibility: torch.Tensor) -> torch.Tensor:
         unseen = (state[..., 3] < -0.5).to(visibility.dtype)                     # (B, m)
-        gains = torch.matmul(visibility, unseen[:, :, None]).squeeze(-1)        # (B, N)
+        gains = self.expected(state, visibility)                                # (B, N)
         relative = gains / gains.amax(dim=-1, keepdim=True).clamp(min=1e-6)
         if not self.residual:
             return relative
@@ -450,13 +455,21 @@ class NBVPolicy(Policy):
         if state.ndim != 2 or state.shape[1] < 4 or len(state) == 0:
             raise ValueError("nbv policy needs the V2 state (x, y, z, d); got V1 or none")
         if len(state) != self.points:
-            state = state[exact_count_indices(len(state), self.points, np.random.default_rng(0))]
+            required = state[:, 3] != NOT_REQUIRED  # RoI points first (all in coverage)
+            state = state[state_indices(len(state), self.points, np.random.default_rng(0),
+                                        priority=required)]
         xyz = state[:, :3] - np.asarray(request.centre, dtype=np.float64)
         max_radius = min(self.spec.max_radius, float(request.box.high[2]))
         geometry, visibility = self.geometry(xyz, request.sensor, max_radius)
+        # RoI task: points outside the RoIs are in the state with d = 0. The per-slot head
+        # learnt its correction on coverage states (every point required) and misleads there
+        # (3.35 against 3.15 views at n = 3, paper size), so RoI gains are the visibility
+        # model's expected unseen RoI points alone.
+        roi_state = bool(np.any(state[:, 3] == NOT_REQUIRED))
         with torch.no_grad():
-            scores = self.net(torch.tensor(np.column_stack([xyz, state[:, 3]]),
-                                           dtype=torch.float32)[None], visibility[None])[0]
+            tensor = torch.tensor(np.column_stack([xyz, state[:, 3]]), dtype=torch.float32)[None]
+            scores = (self.net.expected(tensor, visibility[None]) if roi_state
+                      else self.net(tensor, visibility[None]))[0]
         scores = scores.numpy()
         while len(self._tried) < len(scores):
             best = choose_slot(scores, self._tried)
