@@ -1,6 +1,7 @@
 """SL: dataset round trip, metric known answers, a tiny training run, multi-RoI planning."""
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -53,6 +54,29 @@ def test_dataset_resumes_and_refuses_other_settings(dataset) -> None:
     with pytest.raises(ValueError, match="other settings"):
         generate_dataset(dataset, DatasetConfig(motors=3, samples=120, shard_size=40),
                          workers=1, progress=False)
+
+
+def test_dataset_over_motors_and_parts_labels_each_object(tmp_path) -> None:
+    """The wider set: samples cycle through the motors, then the parts; every label is the
+    pose whose scan of that object gives the stored d."""
+    cfg = DatasetConfig(motors=1, parts=2, samples=6, shard_size=3, state_points=128)
+    manifest = generate_dataset(tmp_path, cfg, workers=1, progress=False)
+    used = json.loads(manifest.read_text())["objects_used"]
+    assert len(used) == 3 and used[0].startswith("motor_") and used[1].startswith("part_")
+    data = load_dataset(tmp_path)
+    assert list(data["motors"]) == [0, 1, 2, 0, 1, 2]
+    objects = cfg.objects()
+    for i in (1, 5):
+        scanner, truth = object_assets(objects[int(data["motors"][i])], cfg.sensor,
+                                       CoverageConfig(cfg.gt_points))
+        params = LABEL_BOX.to_params(data["labels"][i].astype(np.float64))
+        scan = scanner.scan(five_parameter_pose(*params), images=False).points
+        d = seen_mask(scan, data["clouds"][i, :, :3].astype(np.float64),
+                      float(data["seen_thresholds"][i]))
+        assert np.array_equal(d, data["clouds"][i, :, 3] > 0.5)
+    with pytest.raises(ValueError, match="other settings"):  # a parts-free set stays apart
+        generate_dataset(tmp_path, DatasetConfig(motors=1, samples=6, shard_size=3,
+                                                 state_points=128), workers=1, progress=False)
 
 
 def test_pose_metric_known_answers() -> None:

@@ -15,6 +15,10 @@ def register(sub) -> None:
                         description="Sharded .npz dataset with a manifest; resumable (Ctrl-C "
                         "keeps finished shards; the same command goes on).")
     ds.add_argument("--motors", type=positive_int, default=20, help="generated motors of --split")
+    ds.add_argument("--parts", type=int, default=0,
+                    help="generated parts of --split as well (the wider object set)")
+    ds.add_argument("--gt-points", type=positive_int, default=None,
+                    help="ground-truth points (default 1024; 2048: the paper's RoI size)")
     ds.add_argument("--split", choices=("train", "val", "test"), default="train")
     ds.add_argument("--seed", type=int, default=0)
     ds.add_argument("--samples", type=positive_int, default=4000)
@@ -56,9 +60,10 @@ def register(sub) -> None:
 def run_dataset(args: argparse.Namespace) -> int:
     from ..learning.sl_dataset import DatasetConfig, generate_dataset
 
-    cfg = DatasetConfig(motors=args.motors, seed=args.seed, samples=args.samples,
-                        state_points=args.state_points, shard_size=args.shard_size,
-                        split=args.split)
+    cfg = DatasetConfig(motors=args.motors, parts=args.parts, seed=args.seed,
+                        samples=args.samples, state_points=args.state_points,
+                        shard_size=args.shard_size, split=args.split,
+                        **({"gt_points": args.gt_points} if args.gt_points else {}))
     manifest = generate_dataset(args.out, cfg, workers=args.workers, progress=not args.quiet,
                                 ray_address=args.ray)
     print(f"dataset of {cfg.samples} samples in {args.out} ({manifest})")

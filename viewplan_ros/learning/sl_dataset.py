@@ -28,7 +28,7 @@ from ..core.encodings import exact_count_indices
 from ..core.inspection import ROI_GT_POINTS, ROI_MAX_RADIUS
 from ..core.poses import five_parameter_box, five_parameter_pose
 from ..core.sensor import ROI_RANGE, SensorModel
-from .objects import motor_split, object_assets
+from .objects import motor_split, object_assets, object_split
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,7 @@ class DatasetConfig:
     """What a dataset holds and how its poses are drawn (recorded in the manifest)."""
 
     motors: int = 20
+    parts: int = 0  # generated parts of the same split after the motors (the wider set)
     seed: int = 0
     samples: int = 4000
     state_points: int = 512
@@ -56,6 +57,14 @@ class DatasetConfig:
     @property
     def num_shards(self) -> int:
         return math.ceil(self.samples / self.shard_size)
+
+    def objects(self) -> list:
+        """The dataset's objects: ``motors`` motors, then ``parts`` parts, of ``split``
+        (sample i is of object i mod their number)."""
+        objects = motor_split(self.split, self.motors, self.motor_set)
+        if self.parts:
+            objects += object_split("part", self.split, self.parts, self.motor_set)
+        return objects
 
 
 #: Labels map onto this box: φ [0, 2π], θ [0, π], r [0, 0.5] m, α and β [-π/4, π/4].
@@ -95,7 +104,7 @@ def _write_shard(args: tuple) -> str:
     path = Path(out) / f"shard_{shard:05d}.npz"
     if path.exists():
         return path.name
-    objects = motor_split(cfg.split, cfg.motors, cfg.motor_set)
+    objects = cfg.objects()
     first = shard * cfg.shard_size
     rows = [make_sample(objects, i, cfg)
             for i in range(first, min(first + cfg.shard_size, cfg.samples))]
@@ -115,8 +124,8 @@ def generate_dataset(out_dir: str | Path, cfg: DatasetConfig, workers: int = 2,
     """Write (or complete) the dataset in ``out_dir``; returns the manifest path. Shards
     are built by ``workers`` local processes, or on Ray at ``ray_address`` ('auto' or
     host:port); each shard is a pure function of its index, so the result is the same."""
-    if cfg.samples < 1 or cfg.motors < 1:
-        raise ValueError("a dataset needs at least one motor and one sample")
+    if cfg.samples < 1 or cfg.motors < 1 or cfg.parts < 0:
+        raise ValueError("a dataset needs at least one motor and one sample (and parts >= 0)")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     manifest = out / "manifest.json"
@@ -124,10 +133,11 @@ def generate_dataset(out_dir: str | Path, cfg: DatasetConfig, workers: int = 2,
               "label_order": ["phi", "theta", "r", "alpha", "beta"],
               "skip_rule": f"redraw poses whose scan sees < {cfg.min_seen} ground-truth points",
               "sensor": cfg.sensor.to_dict(),
-              "motors_used": [o.name for o in motor_split(cfg.split, cfg.motors, cfg.motor_set)]}
+              "objects_used": [o.name for o in cfg.objects()]}
     if manifest.exists():
         old = json.loads(manifest.read_text())
-        if {k: old.get(k) for k in asdict(cfg)} != json.loads(json.dumps(asdict(cfg))):
+        defaults = json.loads(json.dumps(asdict(DatasetConfig())))  # keys added since
+        if {k: old.get(k, defaults[k]) for k in defaults} != json.loads(json.dumps(asdict(cfg))):
             raise ValueError(f"{out} holds a dataset with other settings; use another folder")
     manifest.write_text(json.dumps(record, indent=1) + "\n")
     jobs = [(str(out), s, asdict(cfg)) for s in range(cfg.num_shards)]
