@@ -75,8 +75,8 @@ fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   for n in 1 2 3; do
-    $EV --task roi --n-rois $n --roi-points 150 --policy rl --policy sl --policy greedy \
-      --policy heuristic --out "$REP/roi_n${n}_150.json"
+    $EV --task roi --n-rois $n --roi-points 150 --policy rl --policy sl --policy nbv \
+      --policy greedy --policy heuristic --out "$REP/roi_n${n}_150.json"
   done
   for m in 50 250; do
     $EV --task roi --n-rois 1 --roi-points $m --policy rl --policy sl --policy greedy \
@@ -84,7 +84,7 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   done
   for n in 1 2 3; do  # the paper's RoI size: 150 of 2048 ground-truth points (7.3 %)
     $EV --task roi --n-rois $n --roi-points 150 --gt-points 2048 --policy rl --policy sl \
-      --policy greedy --policy heuristic --out "$REP/roi_n${n}_paper.json"
+      --policy nbv --policy greedy --policy heuristic --out "$REP/roi_n${n}_paper.json"
   done
   viewplan plot --evals "$REP/roi_n1_150.json" --out "$REP/roi_n1.png"
   viewplan plot --evals "$REP/roi_n3_150.json" --out "$REP/roi_n3.png"
@@ -95,4 +95,9 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
     --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl"
   viewplan limits --motors 20 --parts 10 $MESHES --out "$REP/limits.json"
   viewplan limits --motors 20 --parts 10 $MESHES --policy nbv --out "$REP/limits_nbv.json"
+  for n in 1 2 3; do  # RoIs at the paper's size against each object's optimum, per family
+    viewplan limits --task roi --n-rois $n --roi-points 150 --gt-points 2048 --motors 20 \
+      --parts 10 $MESHES --policy greedy --policy heuristic --policy random --policy rl \
+      --policy sl --policy nbv --out "$REP/limits_roi_paper_n${n}.json"
+  done
 fi
