@@ -25,7 +25,7 @@ from viewplan_ros.learning.extractors import PointCloudExtractor, summarise_unse
 from viewplan_ros.learning.evaluation import evaluate_policy
 from viewplan_ros.learning.objects import ObjectSpec, motor_split, split_of
 from viewplan_ros.learning.policy_io import CheckpointError, RLPolicy, load_policy
-from viewplan_ros.learning.training import ValidationCallback, load_config, train
+from viewplan_ros.learning.training import ConfigError, ValidationCallback, load_config, train
 
 REPO = Path(__file__).resolve().parent.parent
 TINY_TASK = TaskConfig(state_points=64, coverage=CoverageConfig(gt_points=600))
@@ -181,6 +181,39 @@ def test_validation_after_resume_continues_where_it_stopped(tmp_path) -> None:
     callback.model = SimpleNamespace(num_timesteps=6000)
     callback._on_training_start()
     assert callback.next_at == 7000 and callback.best == (0.7, -3.9, 90.4)
+
+
+def test_critic_serving_validation_in_training_and_after(tmp_path) -> None:
+    """eval.action_mode: critic validates as rl is served and names the mode in best/;
+    ``viewplan validate`` re-scores every saved checkpoint of a run the same way."""
+    cfg = _tiny_config(300)
+    cfg.update(checkpoint_every=150)
+    cfg["motors"] = {"set_seed": 0, "train": 1, "val": 1}
+    cfg["eval"] = {"every": 150, "episodes": 2, "action_mode": "critic"}
+    run = tmp_path / "run"
+    train(cfg, run, device="cpu", progress=False)
+    assert yaml.safe_load((run / "best" / "policy.yaml").read_text())["action_mode"] == "critic"
+    assert RLPolicy(run / "best" / "policy.pt").label == "rl-critic"
+    out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", "validate", "--run-dir",
+                          str(run), "--action-mode", "critic", "--quiet"], cwd=REPO,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    rows = (run / "validation_critic.csv").read_text().splitlines()
+    assert rows[0] == "timesteps,success_rate,mean_views,final_coverage"
+    assert [r.split(",")[0] for r in rows[1:]] == ["150", "300"]
+    # the same episodes, seeds and draws as the training's own critic validation (the
+    # last zip is the final model, saved after one more gradient step than step 300's)
+    trained_rows = (run / "eval.csv").read_text().splitlines()[1:]
+    assert [float(v) for v in rows[1].split(",")] == [
+        float(v) for v in trained_rows[0].split(",")]
+    assert (run / "best_critic" / "policy.pt").is_file()
+    bad = dict(cfg, eval={"every": 150, "episodes": 2, "action_mode": "greedy"})
+    with pytest.raises(ConfigError, match="eval.action_mode"):
+        train(bad, tmp_path / "bad", device="cpu", progress=False)
+    missing = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", "validate",
+                              "--run-dir", str(tmp_path / "nothing")], cwd=REPO,
+                             capture_output=True, text=True, timeout=120)
+    assert missing.returncode != 0 and "config.yaml" in missing.stderr
 
 
 def test_checkpoints_load_safely_and_fail_clearly(trained, tmp_path) -> None:

@@ -34,6 +34,20 @@ def register(sub) -> None:
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(func=run_train)
 
+    val = sub.add_parser("validate", help="validate every checkpoint of a run again in a "
+                         "serving mode", description="Each saved checkpoint of RUN on its "
+                         "config's validation objects (same episodes and seeds as training), "
+                         "acting as --action-mode; writes validation_<mode>.csv and exports "
+                         "the best to best_<mode>/ (policy.yaml names the mode).")
+    val.add_argument("--run-dir", required=True, help="a training run folder")
+    val.add_argument("--action-mode", choices=RL_ACTION_MODES, default="critic")
+    val.add_argument("--episodes", type=positive_int, default=None,
+                     help="default: the config's eval.episodes")
+    val.add_argument("--threads", type=positive_int, default=None,
+                     help="torch threads (default: the run's torch_threads)")
+    val.add_argument("--quiet", action="store_true")
+    val.set_defaults(func=run_validate)
+
     ev = sub.add_parser("evaluate", help="evaluate policies on test objects and meshes",
                         description="Episodes on the core; success rate, views, coverage; "
                         "with --optimum also each object's set-cover optimum.")
@@ -102,6 +116,20 @@ def register(sub) -> None:
     enc.add_argument("--channels", type=positive_int, default=4, help="input channels (V2: 4)")
     enc.add_argument("--json", action="store_true")
     enc.set_defaults(func=run_encoders)
+
+
+def run_validate(args: argparse.Namespace) -> int:
+    preload_tcmalloc()
+    from ..learning.training import revalidate
+
+    result = revalidate(args.run_dir, args.action_mode, args.episodes, progress=not args.quiet,
+                        threads=args.threads)
+    for row in result["rows"]:
+        print(f"{row['timesteps']:>7} steps: success {100 * row['success_rate']:5.1f} %, "
+              f"{row['mean_views']:.2f} views, {row['final_coverage']:.1f} %")
+    print(f"best ({args.action_mode}): {result['best_timesteps']} steps -> {result['best']}; "
+          f"{result['csv']}")
+    return 0
 
 
 def run_train(args: argparse.Namespace) -> int:

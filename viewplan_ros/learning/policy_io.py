@@ -21,7 +21,7 @@ from .extractors import PointCloudExtractor
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
 DEFAULT_CHECKPOINTS = {
-    "coverage": CHECKPOINT_DIR / "sac_coverage_v2" / "policy.pt",
+    "coverage": CHECKPOINT_DIR / "sac_coverage_demo" / "policy.pt",  # SAC from demonstrations
     "roi": CHECKPOINT_DIR / "sac_roi" / "policy.pt",
 }
 
@@ -102,6 +102,35 @@ def load_policy(path: str | Path):
     return policy, meta
 
 
+def draw_actions(policy, obs: torch.Tensor, count: int,
+                 generator: torch.Generator | None) -> torch.Tensor:
+    """``count`` actions tanh(μ + σ ε) of a SAC actor for one observation, ε from
+    ``generator``, so two planners with the same seed plan the same views."""
+    mean, log_std, _ = policy.actor.get_action_dist_params(obs)
+    noise = torch.randn((count, mean.shape[1]), generator=generator)
+    return torch.tanh(mean + log_std.exp() * noise)
+
+
+def critic_choice(policy, state: np.ndarray, candidates: int = 16,
+                  generator: torch.Generator | None = None) -> np.ndarray:
+    """Critic serving of a SAC policy (a loaded one or a training model's ``.policy``): the
+    actor's mean and ``candidates`` draws; the one whose min twin-Q is highest."""
+    with torch.no_grad():
+        obs, _ = policy.obs_to_tensor(state)
+        mean = policy.actor(obs, deterministic=True)
+        own = not getattr(policy, "use_sde", False)
+        samples = (draw_actions(policy, obs, candidates, generator) if own else
+                   policy.actor(obs.repeat(candidates, 1, 1), deterministic=False))
+        actions = torch.cat([mean, samples])
+        critic = policy.critic  # features once, not once per candidate
+        features = critic.extract_features(obs, critic.features_extractor).expand(
+            len(actions), -1)
+        q_values = torch.cat([q(torch.cat([features, actions], dim=1))
+                              for q in critic.q_networks], dim=1)
+        best = int(q_values.min(dim=1).values.argmax())
+    return actions[best].cpu().numpy().astype(np.float64)
+
+
 class RLPolicy(Policy):
     """A trained policy behind the planner interface: state in, one look-at view out."""
 
@@ -159,24 +188,10 @@ class RLPolicy(Policy):
         return hasattr(self.policy, "actor") and not getattr(self.policy, "use_sde", False)
 
     def _draw(self, obs: torch.Tensor, count: int) -> torch.Tensor:
-        """``count`` actions tanh(μ + σ ε) for one observation, ε from this policy's
-        generator, so two planners with the same seed plan the same views."""
-        mean, log_std, _ = self.policy.actor.get_action_dist_params(obs)
-        noise = torch.randn((count, mean.shape[1]), generator=self.generator)
-        return torch.tanh(mean + log_std.exp() * noise)
+        return draw_actions(self.policy, obs, count, self.generator)
 
     def _critic_choice(self, state: np.ndarray) -> np.ndarray:
-        obs, _ = self.policy.obs_to_tensor(state)
-        mean = self.policy.actor(obs, deterministic=True)
-        samples = (self._draw(obs, self.candidates) if self._own_draws else
-                   self.policy.actor(obs.repeat(self.candidates, 1, 1), deterministic=False))
-        actions = torch.cat([mean, samples])
-        critic = self.policy.critic  # features once, not once per candidate
-        features = critic.extract_features(obs, critic.features_extractor).expand(len(actions), -1)
-        q_values = torch.cat([q(torch.cat([features, actions], dim=1))
-                              for q in critic.q_networks], dim=1)
-        best = int(q_values.min(dim=1).values.argmax())
-        return actions[best].cpu().numpy().astype(np.float64)
+        return critic_choice(self.policy, state, self.candidates, self.generator)
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         box = spherical_box(min(self.max_radius, request.box.high[2]))

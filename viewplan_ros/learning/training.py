@@ -38,10 +38,12 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 from tqdm import tqdm
 
 from ..core.inspection import TaskConfig
+from ..core.policies import RL_ACTION_MODES
 from .demonstrations import DEMO_KEYS, demonstration_problems, start_from_demonstrations
 from .envs import INFEASIBLE_MODES, InspectionEnv
 from .extractors import PointCloudExtractor
 from .objects import FAMILIES, SPLITS, Augmentation, mesh_objects, object_split
+from .policy_io import critic_choice
 
 ALGOS = {"sac": SAC, "ppo": PPO}
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
@@ -88,7 +90,7 @@ CONFIG_SCHEMA: dict[str, frozenset[str]] = {
     "parts": frozenset({"set_seed", *SPLITS}),
     "augment": frozenset({"max_tilt_deg", "scale_range", "resting_poses", "copies"}),
     "encoder": frozenset({"name", "sizes", "unseen_summary"}),
-    "eval": frozenset({"every", "episodes"}),
+    "eval": frozenset({"every", "episodes", "action_mode"}),
     "demonstrations": DEMO_KEYS,   # learning/demonstrations.py: the oracle starts SAC
     **{name: _constructor_keys(cls) for name, cls in ALGOS.items()},
 }
@@ -128,6 +130,11 @@ def validate_config(cfg: dict, source: str | Path = "training config") -> None:
         problems.append(f"unknown algo {algo!r}; choose one of {sorted(ALGOS)}")
     problems += _cell_problems(cfg)
     problems += demonstration_problems(cfg)
+    mode = (cfg.get("eval") or {}).get("action_mode", "mean") if isinstance(
+        cfg.get("eval"), dict) else "mean"
+    if mode not in RL_ACTION_MODES or (mode == "critic" and algo != "sac"):
+        problems.append(f"eval.action_mode {mode!r}: use one of {RL_ACTION_MODES} "
+                        "(critic: SAC only)")
     if problems:
         raise ConfigError(f"training config {source}: " + "; ".join(problems))
 
@@ -324,15 +331,36 @@ def run_episodes(policy_fn, env: InspectionEnv, episodes: int, seed: int) -> lis
     return rows
 
 
+def acting(model, mode: str = "mean"):
+    """``obs -> action`` of a training model as a policy of that ``mode`` is served (see
+    RLPolicy): ``mean``, ``sample`` or ``critic`` (SAC; its draws from a fixed seed, so two
+    validations of one model agree)."""
+    if mode == "mean":
+        return lambda obs: model.predict(obs, deterministic=True)[0]
+    if mode == "sample":
+        return lambda obs: model.predict(obs, deterministic=False)[0]
+    if mode != "critic":
+        raise ValueError(f"unknown action mode {mode!r}; use one of {RL_ACTION_MODES}")
+    if not hasattr(model.policy, "critic"):
+        raise ValueError("action mode 'critic' needs SAC")
+    generator = torch.Generator().manual_seed(0)
+
+    def act(obs):
+        model.policy.set_training_mode(False)  # as predict() does
+        return critic_choice(model.policy, obs, generator=generator)
+    return act
+
+
 class ValidationCallback(BaseCallback):
-    """Every ``every`` steps: deterministic episodes on the validation motors; logs success
-    rate and mean views, appends to eval.csv and exports the best policy so far."""
+    """Every ``every`` steps: episodes on the validation objects, acting as the policy will
+    be served (``action_mode``); logs success rate and mean views, appends to eval.csv and
+    exports the best policy so far."""
 
     def __init__(self, env: InspectionEnv, run_dir: Path, every: int, episodes: int,
-                 export) -> None:
+                 export, action_mode: str = "mean") -> None:
         super().__init__()
         self.env, self.run_dir, self.every, self.episodes = env, run_dir, every, episodes
-        self.export = export
+        self.export, self.action_mode = export, action_mode
         self.best = (-1.0, -1e9, -1.0)
         self.next_at = every
 
@@ -355,8 +383,8 @@ class ValidationCallback(BaseCallback):
         if self.model.num_timesteps < self.next_at:
             return True
         self.next_at += self.every
-        rows = run_episodes(lambda o: self.model.predict(o, deterministic=True)[0], self.env,
-                            self.episodes, seed=10_000)
+        rows = run_episodes(acting(self.model, self.action_mode), self.env, self.episodes,
+                            seed=10_000)
         success = float(np.mean([r["success"] for r in rows]))
         views = float(np.mean([r["views"] for r in rows]))
         coverage = float(np.mean([r["final_coverage"] for r in rows]))
@@ -377,6 +405,60 @@ class ValidationCallback(BaseCallback):
         return True
 
 
+def revalidate(run_dir: str | Path, action_mode: str, episodes: int | None = None,
+               progress: bool = True, threads: int | None = None) -> dict:
+    """Validate every saved checkpoint of a run again, acting in ``action_mode``, on its
+    config's validation objects with the training run's episodes and seeds: writes
+    ``validation_<mode>.csv`` and exports the best (success, then fewer views, then
+    coverage) to ``best_<mode>/``, whose policy.yaml names that mode. For a run trained
+    with a mean-action validation that will be served otherwise (e.g. critic). The last
+    checkpoint is the final model (saved after the last gradient step)."""
+    run = Path(run_dir)
+    cfg_file = run / "config.yaml"
+    if not cfg_file.is_file():
+        raise RunFolderError(f"{run} holds no config.yaml: not a training run folder")
+    cfg = read_yaml(cfg_file, "run config")
+    validate_config(cfg, cfg_file)
+    # the run's thread count: another one changes float sums, and near-equal critic values
+    # can then pick another action
+    torch.set_num_threads(int(threads or cfg.get("torch_threads", os.cpu_count() or 1)))
+    algo = cfg.get("algo", "sac")
+    zips = sorted((int(p.stem.split("_")[-2]), p) for p in (run / "checkpoints").glob(
+        f"{algo}_*_steps.zip") if p.stem.split("_")[-2].isdigit())
+    if not zips:
+        raise RunFolderError(f"{run}/checkpoints holds no {algo}_<steps>_steps.zip")
+    val_objects = object_list(cfg, "val")
+    if not val_objects:
+        raise ValueError(f"{cfg_file} names no validation objects")
+    config = task_config(cfg)
+    roi_counts = cfg.get("task", {}).get("roi_counts") if config.task == "roi" else None
+    env = make_env(val_objects, config, roi_counts, str(cfg.get("cell") or ""),
+                   str(cfg.get("infeasible", "nearest")))
+    episodes = int(episodes or cfg.get("eval", {}).get("episodes", 10))
+    served = {**cfg, "eval": {**cfg.get("eval", {}), "action_mode": action_mode}}
+    out = run / f"validation_{action_mode}.csv"
+    rows, best = [], None
+    for steps, path in tqdm(zips, desc=f"validation ({action_mode})", unit="checkpoint",
+                            disable=not progress):
+        model = ALGOS[algo].load(path, device="cpu")
+        done = run_episodes(acting(model, action_mode), env, episodes, seed=10_000)
+        row = {"timesteps": steps,
+               "success_rate": float(np.mean([r["success"] for r in done])),
+               "mean_views": float(np.mean([r["views"] for r in done])),
+               "final_coverage": float(np.mean([r["final_coverage"] for r in done]))}
+        rows.append(row)
+        score = (row["success_rate"], -row["mean_views"], row["final_coverage"])
+        if best is None or score > best[0]:
+            best = (score, steps)
+            export_policy(model, run / f"best_{action_mode}", served)
+    with out.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return {"action_mode": action_mode, "episodes": episodes, "rows": rows,
+            "best_timesteps": best[1], "csv": str(out), "best": str(run / f"best_{action_mode}")}
+
+
 def export_policy(model, out_dir: Path, cfg: dict) -> Path:
     """Weights-only state dict + YAML with what rebuilds the network (see load_policy)."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -392,6 +474,8 @@ def export_policy(model, out_dir: Path, cfg: dict) -> Path:
         "use_sde": bool(cfg.get(cfg.get("algo", "sac"), {}).get("use_sde", False)),
         "timesteps": int(model.num_timesteps),
     }
+    if cfg.get("eval", {}).get("action_mode"):  # the serving mode validation chose it with
+        meta["action_mode"] = str(cfg["eval"]["action_mode"])
     (out_dir / "policy.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     return out_dir / "policy.pt"
 
@@ -444,7 +528,8 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
         callbacks.append(ValidationCallback(
             make_env(val_objects, config, roi_counts, cell, infeasible), run,
             int(eval_cfg.get("every", 1000)),
-            int(eval_cfg.get("episodes", 10)), lambda m, d: export_policy(m, d, cfg)))
+            int(eval_cfg.get("episodes", 10)), lambda m, d: export_policy(m, d, cfg),
+            str(eval_cfg.get("action_mode", "mean"))))
     if progress:
         callbacks.append(ProgressCallback(total))
     if algo == "sac":
