@@ -9,7 +9,7 @@ bash launch_scripts/setup.sh
 source launch_scripts/env.sh
 CK=viewplan_ros/checkpoints
 REP=$CK/reports
-STEP="${1:-all}"  # all, train, nbv, sl, evaluate (= coverage + roi + limits), coverage, roi, limits
+STEP="${1:-all}"  # all, train, nbv, demo, sl, evaluate (= coverage + roi + limits), coverage, roi, limits
 
 ship() {  # ship RUN NAME WHICH MODE: a run's best/ or final/ policy and its serving mode
   mkdir -p "$CK/$2"
@@ -41,6 +41,18 @@ if [[ $STEP == all || $STEP == nbv ]]; then
     "$CK/nbv_coverage/"
 fi
 
+if [[ $STEP == all || $STEP == demo ]]; then
+  # The default coverage rl: SAC from cache-oracle demonstrations (needs the nbv step's label
+  # caches), its ablation without them; the checkpoint chosen by critic serving, as served.
+  viewplan train --overwrite --config sac_coverage_demo.yaml --run-dir runs/sac_coverage_demo --threads 1
+  viewplan train --overwrite --config sac_coverage_demo_off.yaml --run-dir runs/sac_coverage_demo_off --threads 1
+  viewplan validate --run-dir runs/sac_coverage_demo --action-mode critic --episodes 24
+  mkdir -p "$CK/sac_coverage_demo"
+  cp runs/sac_coverage_demo/best_critic/{policy.pt,policy.yaml} "$CK/sac_coverage_demo/"
+  cp runs/sac_coverage_demo/{config.yaml,training.json,validation_critic.csv} "$CK/sac_coverage_demo/"
+  cp runs/sac_coverage_demo/eval.csv "$CK/sac_coverage_demo/validation.csv"
+fi
+
 if [[ $STEP == all || $STEP == sl ]]; then
   viewplan dataset --motors 30 --samples 4000 --out datasets/sl_train
   viewplan dataset --split test --motors 10 --samples 500 --seed 1 --out datasets/sl_test
@@ -50,6 +62,12 @@ if [[ $STEP == all || $STEP == sl ]]; then
   mv "$REP/report.md" "$REP/sl_table.md"; mv "$REP/report.json" "$REP/sl_table.json"
   cp runs/sl_report/pointnet_run0/{model.pt,model.yaml,log.csv,metrics.json} "$CK/sl_pointnet/"
   cp runs/sl_report/pcn_run0/{model.pt,model.yaml,log.csv,metrics.json} "$CK/sl_pcn/"
+  # The wider object set (30 motors + 30 parts, 8,000 samples): reported, not shipped
+  viewplan dataset --motors 30 --parts 30 --samples 8000 --out datasets/sl_train_wide
+  viewplan sl-report --data datasets/sl_train_wide --test-data datasets/sl_test \
+    --out runs/sl_report_wide --epochs 12 --encoders pointnet pcn
+  cp runs/sl_report_wide/report.md "$REP/sl_table_wide.md"
+  cp runs/sl_report_wide/report.json "$REP/sl_table_wide.json"
 fi
 
 mkdir -p "$REP"

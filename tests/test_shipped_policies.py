@@ -93,8 +93,9 @@ def _fixed_state() -> np.ndarray:
     return np.concatenate([xyz, d[:, None]], axis=1).astype(np.float32)
 
 
-#: Actions of the shipped coverage policy on _fixed_state() as it loaded before the lean
-#: import (seed 0; critic: two calls in turn). bf16 inference: float32 differs by 2e-4.
+#: Actions of the shipped ``sac_coverage_v2`` policy on _fixed_state() as it loaded before
+#: the lean import (seed 0; critic: two calls in turn). bf16 inference: float32 differs by
+#: 2e-4.
 SHIPPED_ACTIONS = {
     "mean": [[0.4275169372558594, -0.0003726482391357422, -0.0956835150718689]] * 2,
     "critic": [[-0.9040583372116089, 0.15882441401481628, -0.07211991399526596],
@@ -104,9 +105,9 @@ SHIPPED_ACTIONS = {
 
 @pytest.mark.parametrize("mode", sorted(SHIPPED_ACTIONS))
 def test_shipped_coverage_policy_acts_as_before(mode: str) -> None:
-    from viewplan_ros.learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy
+    from viewplan_ros.learning.policy_io import CHECKPOINT_DIR, RLPolicy
 
-    policy = RLPolicy(DEFAULT_CHECKPOINTS["coverage"], seed=0, mode=mode)
+    policy = RLPolicy(CHECKPOINT_DIR / "sac_coverage_v2" / "policy.pt", seed=0, mode=mode)
     state = _fixed_state()
     actions = [policy.action(state) for _ in SHIPPED_ACTIONS[mode]]
     np.testing.assert_allclose(actions, SHIPPED_ACTIONS[mode], atol=5e-5)

@@ -27,5 +27,5 @@ net_arch:
 - 256
 share_features_extractor: false
 use_sde: false
-timesteps: 4000
-action_mode: critic  # serving mode; checkpoint chosen with it on validation objects (README)
+timesteps: 5000
+action_mode: critic
