@@ -73,16 +73,18 @@ fi
 mkdir -p "$REP"
 EV="viewplan evaluate --motors 20 --episodes 20"
 if [[ $STEP == all || $STEP == evaluate || $STEP == coverage ]]; then
-  $EV --task coverage --policy rl --policy greedy --policy heuristic --policy random \
+  V2="--checkpoint $CK/sac_coverage_v2/policy.pt"  # the paper's setting (the default rl
+  # is sac_coverage_demo: limits step)
+  $EV --task coverage --policy rl $V2 --policy greedy --policy heuristic --policy random \
     --out "$REP/coverage_v2.json"
   for mode in mean sample; do
-    $EV --task coverage --policy rl --action-mode $mode --out "$REP/coverage_v2_$mode.json"
+    $EV --task coverage --policy rl $V2 --action-mode $mode --out "$REP/coverage_v2_$mode.json"
   done
   $EV --task coverage --policy rl --checkpoint "$CK/sac_coverage_v2_plain/policy.pt" \
     --out "$REP/coverage_v2_plain.json"
   $EV --task coverage --state v1 --policy rl --checkpoint "$CK/sac_coverage_v1/policy.pt" \
     --out "$REP/coverage_v1.json"
-  viewplan evaluate --task coverage --policy rl --policy greedy --policy heuristic \
+  viewplan evaluate --task coverage --policy rl $V2 --policy greedy --policy heuristic \
     --policy random --motors 0 --mesh ../shared/meshes/featuretype.STL \
     --mesh ../shared/meshes/idler_riser.STL --mesh ../shared/meshes/plate_holes.STL \
     --mesh ../shared/meshes/teapot.stl --episodes 8 --out "$REP/coverage_real_meshes.json"
