@@ -29,20 +29,25 @@ def dataset(tmp_path_factory):
     return out
 
 
+def _rescanned_d(data: dict, i: int, cfg: DatasetConfig) -> np.ndarray:
+    """Sample i's label pose scanned again: the seen flags it gives are the stored d."""
+    scanner, truth = object_assets(cfg.objects()[int(data["motors"][i])], cfg.sensor,
+                                   CoverageConfig(cfg.gt_points))
+    params = LABEL_BOX.to_params(data["labels"][i].astype(np.float64))
+    scan = scanner.scan(five_parameter_pose(*params), images=False).points
+    d = seen_mask(scan, data["clouds"][i, :, :3].astype(np.float64),
+                  float(data["seen_thresholds"][i]))
+    assert np.array_equal(d, data["clouds"][i, :, 3] > 0.5)
+    return d
+
+
 def test_dataset_round_trip_rescan_reproduces_d(dataset) -> None:
     data = load_dataset(dataset)
     assert data["clouds"].shape == (120, 256, 4) and data["labels"].shape == (120, 5)
     assert np.all(np.abs(data["labels"]) <= 1.0)
-    objects = motor_split("train", CFG.motors)
+    assert [o.name for o in CFG.objects()] == [o.name for o in motor_split("train", 2)]
     for i in (0, 37, 119):
-        scanner, truth = object_assets(objects[int(data["motors"][i])], CFG.sensor,
-                                       CoverageConfig(CFG.gt_points))
-        params = LABEL_BOX.to_params(data["labels"][i].astype(np.float64))
-        scan = scanner.scan(five_parameter_pose(*params), images=False).points
-        d = seen_mask(scan, data["clouds"][i, :, :3].astype(np.float64),
-                      float(data["seen_thresholds"][i]))
-        assert np.array_equal(d, data["clouds"][i, :, 3] > 0.5)
-        assert d.sum() > 0  # the skip rule: no empty targets
+        assert _rescanned_d(data, i, CFG).sum() > 0  # the skip rule: no empty targets
 
 
 def test_dataset_resumes_and_refuses_other_settings(dataset) -> None:
@@ -65,15 +70,8 @@ def test_dataset_over_motors_and_parts_labels_each_object(tmp_path) -> None:
     assert len(used) == 3 and used[0].startswith("motor_") and used[1].startswith("part_")
     data = load_dataset(tmp_path)
     assert list(data["motors"]) == [0, 1, 2, 0, 1, 2]
-    objects = cfg.objects()
     for i in (1, 5):
-        scanner, truth = object_assets(objects[int(data["motors"][i])], cfg.sensor,
-                                       CoverageConfig(cfg.gt_points))
-        params = LABEL_BOX.to_params(data["labels"][i].astype(np.float64))
-        scan = scanner.scan(five_parameter_pose(*params), images=False).points
-        d = seen_mask(scan, data["clouds"][i, :, :3].astype(np.float64),
-                      float(data["seen_thresholds"][i]))
-        assert np.array_equal(d, data["clouds"][i, :, 3] > 0.5)
+        _rescanned_d(data, i, cfg)
     with pytest.raises(ValueError, match="other settings"):  # a parts-free set stays apart
         generate_dataset(tmp_path, DatasetConfig(motors=1, samples=6, shard_size=3,
                                                  state_points=128), workers=1, progress=False)
