@@ -95,8 +95,9 @@ fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   for n in 1 2 3; do
-    $EV --task roi --n-rois $n --roi-points 150 --policy rl --policy sl --policy nbv \
-      --policy greedy --policy heuristic --out "$REP/roi_n${n}_150.json"
+    $EV --task roi --n-rois $n --roi-points 150 --policy rl --policy sl --policy greedy \
+      --policy heuristic --out "$REP/roi_n${n}_150.json"
+    $EV --task roi --n-rois $n --roi-points 150 --policy nbv --out "$REP/roi_n${n}_150_nbv.json"
   done
   for m in 50 250; do
     $EV --task roi --n-rois 1 --roi-points $m --policy rl --policy sl --policy greedy \
@@ -104,7 +105,9 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   done
   for n in 1 2 3; do  # the paper's RoI size: 150 of 2048 ground-truth points (7.3 %)
     $EV --task roi --n-rois $n --roi-points 150 --gt-points 2048 --policy rl --policy sl \
-      --policy nbv --policy greedy --policy heuristic --out "$REP/roi_n${n}_paper.json"
+      --policy greedy --policy heuristic --out "$REP/roi_n${n}_paper.json"
+    $EV --task roi --n-rois $n --roi-points 150 --gt-points 2048 --policy nbv \
+      --out "$REP/roi_n${n}_paper_nbv.json"
   done
   viewplan plot --evals "$REP/roi_n1_150.json" --out "$REP/roi_n1.png"
   viewplan plot --evals "$REP/roi_n3_150.json" --out "$REP/roi_n3.png"
