@@ -72,3 +72,21 @@ def test_roi_episodes_get_the_optimum_of_their_own_rois(tmp_path) -> None:
     assert all(r["free_optimum_views"] == r["optimum_views"] for r in rows)  # no fixed view
     assert all(1 <= r["optimum_views"] <= r["views"] or not r["success"] for r in rows)
     assert len(limits.cached_objects) == 1
+
+
+def test_roi_first_view_is_judged_against_the_best_single_candidate(tmp_path) -> None:
+    """best_first_view_roi_coverage: the most of the RoIs any one candidate sees (SL's
+    single-shot metric at its limit); greedy on the same cache takes that very view first."""
+    config = TaskConfig.from_flat("roi", n_rois=1, roi_points=40, state_points=128,
+                                  sensor=SENSOR.with_range(0.15, 0.30), gt_points=600)
+    limits = Limits(config, str(tmp_path), time_limit=20)
+    objects = motor_split("test", 1)
+    greedy = evaluate_policy("greedy", objects, config, 2, limits=limits)
+    heuristic = evaluate_policy("heuristic", objects, config, 2, limits=limits)
+    for g, h in zip(greedy["rows"], heuristic["rows"]):
+        assert 0.0 < g["best_first_view_roi_coverage"] <= 100.0
+        assert g["first_view_roi_coverage"] == pytest.approx(g["best_first_view_roi_coverage"],
+                                                             abs=0.01)
+        assert h["best_first_view_roi_coverage"] == g["best_first_view_roi_coverage"]
+    assert greedy["mean_best_first_view_roi_coverage"] == pytest.approx(
+        greedy["mean_first_view_roi_coverage"], abs=0.01)

@@ -112,6 +112,12 @@ class Limits:
                    "best_views"], "reachable_coverage": best["reachable_coverage"],
                "target_reachable": bool(reachable), "candidates": len(cache),
                "cache_build_s": cache.build_seconds}
+        if episode.rois:  # the limit of SL's single-shot metric: the best one candidate
+            roi = np.zeros(cache.num_points, dtype=bool)
+            roi[np.unique(np.concatenate(episode.rois))] = True
+            gains = cache.gains(roi) if mask is None else cache.gains(roi)[mask]
+            out["best_first_view_roi_coverage"] = round(
+                100.0 * float(gains.max()) / float(roi.sum()), 2) if len(gains) else 0.0
         if mask is not None:
             out.update(feasible_candidates=int(mask.sum()),
                        free_space_reachable_coverage=round(cache.reachable_coverage(required), 3))
@@ -308,6 +314,10 @@ def _first_view_summary(rows: list[dict]) -> dict:
     if not rows or "first_view_roi_coverage" not in rows[0]:
         return {}
     finite = [r["first_view_chamfer_mm"] for r in rows if r["first_view_chamfer_mm"] is not None]
+    best = [r["best_first_view_roi_coverage"] for r in rows
+            if "best_first_view_roi_coverage" in r]
     return {"mean_first_view_roi_coverage": round(float(np.mean(
                 [r["first_view_roi_coverage"] for r in rows])), 2),
-            "mean_first_view_chamfer_mm": round(float(np.mean(finite)), 2) if finite else None}
+            "mean_first_view_chamfer_mm": round(float(np.mean(finite)), 2) if finite else None,
+            **({"mean_best_first_view_roi_coverage": round(float(np.mean(best)), 2)}
+               if best else {})}

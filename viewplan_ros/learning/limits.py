@@ -66,10 +66,13 @@ def limits_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config
 
 
 def limits_table(report: dict) -> str:
-    """Markdown: per set and policy, success, views, optimum, views over it, unreachable."""
+    """Markdown: per set and policy, success, views, optimum, views over it, unreachable; for
+    RoIs also the first view's RoI coverage next to the best any one candidate reaches."""
+    roi = report.get("task") == "roi"
     lines = ["| set | policy | success (reachable) | mean views | optimum (free) | over optimum "
-             "| unreachable | final coverage | reachable coverage |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| unreachable | final coverage | reachable coverage |"
+             + (" first view RoI coverage (best) |" if roi else ""),
+             "|---|---|---|---|---|---|---|---|---|" + ("---|" if roi else "")]
     for set_name, data in report["sets"].items():
         for policy, r in data["policies"].items():
             lines.append(
@@ -77,7 +80,9 @@ def limits_table(report: dict) -> str:
                 f"({_pct(r['success_rate_reachable'])}) | {r['mean_views']:.2f} | "
                 f"{_num(r['mean_optimum_views'])} ({_num(r['mean_free_optimum_views'])}) | "
                 f"{_num(r['mean_views_over_optimum'])} | {r['unreachable_episodes']} | "
-                f"{r['mean_final_coverage']:.1f} % | {r['mean_reachable_coverage']:.1f} % |")
+                f"{r['mean_final_coverage']:.1f} % | {r['mean_reachable_coverage']:.1f} % |"
+                + (f" {_num(r.get('mean_first_view_roi_coverage'), 1)} % "
+                   f"({_num(r.get('mean_best_first_view_roi_coverage'), 1)} %) |" if roi else ""))
     return "\n".join(lines) + "\n"
 
 
