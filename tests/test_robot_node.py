@@ -426,7 +426,9 @@ def test_bad_trajectories_are_refused_naming_why(make_graph, cell) -> None:
     order = names[::-1]
     status = io.trajectory(order, [(2.0, target[::-1], []), (4.0, home[::-1], [])])
     assert status["state"] == "arrived", status
-    np.testing.assert_allclose(io.states.items[-1].position, home, atol=1e-9)
+    # the status and the last joint state travel on two topics: either may come first
+    wait_until(lambda: np.allclose(io.states.items[-1].position, home, atol=1e-9),
+               TIMEOUT, "the joint state back at home")
     # a controller trajectory with velocities (MoveIt-style: a point every 0.1 s) runs
     times, positions, velocities = _moveit_points(cell)
     status = io.trajectory(names, [(float(t), q, v) for t, q, v in
