@@ -90,3 +90,9 @@ def test_roi_first_view_is_judged_against_the_best_single_candidate(tmp_path) ->
         assert h["best_first_view_roi_coverage"] == g["best_first_view_roi_coverage"]
     assert greedy["mean_best_first_view_roi_coverage"] == pytest.approx(
         greedy["mean_first_view_roi_coverage"], abs=0.01)
+    out = tmp_path / "limits_roi.json"
+    report = limits_report({"test_motors": objects}, ["greedy"], config, {"test_motors": 2}, out,
+                           cache_dir=str(tmp_path))
+    best = report["sets"]["test_motors"]["policies"]["greedy"]["mean_best_first_view_roi_coverage"]
+    assert best == greedy["mean_best_first_view_roi_coverage"]
+    assert f"({best:.1f} %) |" in out.with_suffix(".md").read_text()

@@ -23,7 +23,8 @@ from .objects import ObjectSpec
 #: Figures of a policy's result that go into the table (and limits.json).
 COLUMNS = ("success_rate", "success_rate_reachable", "mean_views", "mean_optimum_views",
            "mean_free_optimum_views", "mean_views_over_optimum", "unreachable_episodes",
-           "mean_final_coverage", "mean_reachable_coverage", "optimum_proven_share")
+           "mean_final_coverage", "mean_reachable_coverage", "optimum_proven_share",
+           "mean_first_view_roi_coverage", "mean_best_first_view_roi_coverage")  # RoIs only
 
 
 def limits_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config: TaskConfig,
