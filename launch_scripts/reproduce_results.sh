@@ -123,4 +123,6 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
       --parts 10 $MESHES --policy greedy --policy heuristic --policy random --policy rl \
       --policy sl --policy nbv --out "$REP/limits_roi_paper_n${n}.json"
   done
+  viewplan limits --task roi --n-rois 1 --roi-points 150 --motors 20 --parts 10 $MESHES \
+    --policy greedy --policy rl --policy sl --policy nbv --out "$REP/limits_roi_150_n1.json"
 fi
