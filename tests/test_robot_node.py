@@ -82,11 +82,15 @@ class RobotIO:
 
         return json.loads(self.status.wait(match, timeout, f"{kind} {key} {states}").data)
 
-    def goal(self, view: CameraPose, frame: str = ifc.WORLD_FRAME) -> dict:
-        """Send a camera goal; its final status (arrived or failed)."""
+    def send(self, view: CameraPose, frame: str = ifc.WORLD_FRAME) -> Time:
+        """Send a camera goal without waiting; its stamp (the key of its answers)."""
         stamp = self.graph.now()
         self.goals.publish(pose_stamped(view, Header(stamp=stamp, frame_id=frame)))
-        return self.answer(stamp, ("arrived", "failed"))
+        return stamp
+
+    def goal(self, view: CameraPose, frame: str = ifc.WORLD_FRAME) -> dict:
+        """Send a camera goal; its final status (arrived or failed)."""
+        return self.answer(self.send(view, frame), ("arrived", "failed"))
 
     def trajectory(self, names: list[str], points: list[tuple[float, list, list]]) -> dict:
         """Send a JointTrajectory of (time_from_start, positions, velocities); its answer."""
@@ -337,9 +341,7 @@ def test_motion_runs_on_its_time_law_no_step_time_lost(make_graph, cell) -> None
 def test_a_bad_goal_or_trajectory_does_not_stop_the_running_motion(make_graph, cell) -> None:
     graph = make_graph({"speedup": 0.5}, RobotNode)
     io = RobotIO(graph)
-    first = graph.now()
-    io.goals.publish(pose_stamped(spherical_pose(*REACHABLE[1]),
-                                  Header(stamp=first, frame_id=ifc.WORLD_FRAME)))
+    first = io.send(spherical_pose(*REACHABLE[1]))
     assert io.answer(first, ("moving",))["motion_time"] > 1.0
     nan = cell.home.copy()
     nan[0] = float("nan")
@@ -363,9 +365,7 @@ def test_state_rate_below_what_the_scanner_needs_is_refused(make_graph) -> None:
 def test_a_new_goal_while_moving_preempts_the_old_one(make_graph, cell) -> None:
     graph = make_graph({"speedup": 0.5}, RobotNode)
     io = RobotIO(graph)
-    first = graph.now()
-    io.goals.publish(pose_stamped(spherical_pose(*REACHABLE[1]),
-                                  Header(stamp=first, frame_id=ifc.WORLD_FRAME)))
+    first = io.send(spherical_pose(*REACHABLE[1]))
     assert io.answer(first, ("moving",))["motion_time"] > 1.0  # > 2 s at half speed
     moved = io.goal(spherical_pose(*REACHABLE[0]))  # sent while the first one moves
     assert moved["state"] == "arrived", moved

@@ -687,24 +687,24 @@ def _hermite_limits(plan: JointTrajectoryPlan, names: Sequence[str], max_velocit
         v0, v1 = plan.velocities[k], plan.velocities[k + 1]
         a0 = (6.0 * (p1 - p0) - h * (4.0 * v0 + 2.0 * v1)) / (h * h)
         a1 = (-6.0 * (p1 - p0) + h * (2.0 * v0 + 4.0 * v1)) / (h * h)
-        peak = np.maximum(np.abs(a0), np.abs(a1))
-        hard = np.flatnonzero(peak > max_acceleration * (1.0 + LIMIT_SLACK))
-        if hard.size:
-            j = int(hard[0])
-            raise TrajectoryRefused(
-                f"segment to point {k}: {names[j]} accelerates at {peak[j]:.4f} rad/s^2 "
-                f"along the curve, beyond its limit {max_acceleration[j]:.4f} rad/s^2")
+        _refuse_beyond(np.maximum(np.abs(a0), np.abs(a1)), max_acceleration, names,
+                       f"segment to point {k}", "accelerates at", "rad/s^2")
         with np.errstate(divide="ignore", invalid="ignore"):
             s = np.where(np.abs(a0 - a1) > 1e-12, a0 / (a0 - a1), 0.0)
         s = np.clip(s, 0.0, 1.0)
         middle = (v0 + a0 * s * h + 0.5 * (a1 - a0) * s * s * h)  # v(t) with a linear a(t)
-        peak = np.maximum(np.maximum(np.abs(v0), np.abs(v1)), np.abs(middle))
-        fast = np.flatnonzero(peak > max_velocity * (1.0 + LIMIT_SLACK))
-        if fast.size:
-            j = int(fast[0])
-            raise TrajectoryRefused(
-                f"segment to point {k}: {names[j]} moves at {peak[j]:.4f} rad/s along the "
-                f"curve, beyond its limit {max_velocity[j]:.4f} rad/s")
+        _refuse_beyond(np.maximum(np.maximum(np.abs(v0), np.abs(v1)), np.abs(middle)),
+                       max_velocity, names, f"segment to point {k}", "moves at", "rad/s")
+
+
+def _refuse_beyond(peak: np.ndarray, limit: np.ndarray, names: Sequence[str], where: str,
+                   verb: str, unit: str) -> None:
+    """TrajectoryRefused naming the first joint whose ``peak`` exceeds its ``limit``."""
+    over = np.flatnonzero(peak > limit * (1.0 + LIMIT_SLACK))
+    if over.size:
+        j = int(over[0])
+        raise TrajectoryRefused(f"{where}: {names[j]} {verb} {peak[j]:.4f} {unit} along the "
+                                f"curve, beyond its limit {limit[j]:.4f} {unit}")
 
 
 def _dense_times(plan: JointTrajectoryPlan, step: float) -> np.ndarray:
