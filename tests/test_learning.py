@@ -13,6 +13,7 @@ import pytest
 import torch
 import yaml
 import gymnasium as gym
+from stable_baselines3 import SAC
 from gymnasium.utils.env_checker import check_env
 
 from viewplan_ros.core.coverage import CoverageConfig
@@ -25,7 +26,9 @@ from viewplan_ros.learning.extractors import PointCloudExtractor, summarise_unse
 from viewplan_ros.learning.evaluation import evaluate_policy
 from viewplan_ros.learning.objects import ObjectSpec, motor_split, split_of
 from viewplan_ros.learning.policy_io import CheckpointError, RLPolicy, load_policy
-from viewplan_ros.learning.training import ConfigError, ValidationCallback, load_config, train
+from viewplan_ros.learning.training import (
+    ConfigError, ValidationCallback, acting, export_policy, load_config, train,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 TINY_TASK = TaskConfig(state_points=64, coverage=CoverageConfig(gt_points=600))
@@ -207,6 +210,17 @@ def test_critic_serving_validation_in_training_and_after(tmp_path) -> None:
     assert [float(v) for v in rows[1].split(",")] == [
         float(v) for v in trained_rows[0].split(",")]
     assert (run / "best_critic" / "policy.pt").is_file()
+    # validation acts exactly as the planner serves the exported policy, not as the mean
+    model = SAC.load(run / "checkpoints" / "sac_150_steps.zip", device="cpu")
+    export_policy(model, tmp_path / "served", cfg)
+    served = RLPolicy(tmp_path / "served" / "policy.pt", seed=0)
+    validating, mean = acting(model, "critic"), acting(model, "mean")
+    rng = np.random.default_rng(0)
+    states = [np.column_stack([rng.uniform(-0.1, 0.1, (64, 3)), rng.choice([-1.0, 1.0], 64)])
+              .astype(np.float32) for _ in range(5)]
+    picked = [validating(state) for state in states]
+    np.testing.assert_allclose(picked, [served.action(state) for state in states], atol=1e-6)
+    assert any(not np.allclose(p, mean(state)) for p, state in zip(picked, states))
     bad = dict(cfg, eval={"every": 150, "episodes": 2, "action_mode": "greedy"})
     with pytest.raises(ConfigError, match="eval.action_mode"):
         train(bad, tmp_path / "bad", device="cpu", progress=False)

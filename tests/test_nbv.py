@@ -205,6 +205,14 @@ def test_roi_state_aims_at_the_unseen_roi_and_keeps_its_points(sphere) -> None:
         kept = np.frombuffer(key[:policy.points * 3 * 8], dtype=np.float64).reshape(-1, 3)
         distance, _ = cKDTree(kept).query(xyz[roi])
         assert np.all(distance < 1e-12)  # every RoI point among the 512 the network sees
+        # RoI gains are the visibility model's alone (the coverage-trained head left out)
+        _, source = cKDTree(xyz).query(kept)
+        geometry, visibility = policy._geometry[1], policy._geometry[2]  # noqa: SLF001
+        state = torch.tensor(np.column_stack([kept, d[source]]), dtype=torch.float32)[None]
+        with torch.no_grad():
+            expected = policy.net.expected(state, visibility[None])[0].numpy()
+        best = five_parameter_pose(*geometry.views[int(np.argmax(expected))])
+        np.testing.assert_allclose(pose.position, best.position, atol=1e-9)
 
 
 def test_broken_checkpoints_are_checkpoint_errors(tmp_path: Path) -> None:
