@@ -454,18 +454,19 @@ class NBVPolicy(Policy):
         state = np.asarray(request.state, dtype=np.float64)
         if state.ndim != 2 or state.shape[1] < 4 or len(state) == 0:
             raise ValueError("nbv policy needs the V2 state (x, y, z, d); got V1 or none")
-        if len(state) != self.points:
-            required = state[:, 3] != NOT_REQUIRED  # RoI points first (all in coverage)
+        required = state[:, 3] != NOT_REQUIRED  # all in coverage; the RoIs' points in RoI
+        # RoI task: points outside the RoIs are in the state with d = 0. The per-slot head
+        # learnt its correction on coverage states (every point required) and misleads there
+        # (3.35 against 3.15 views at n = 3, paper size), so RoI gains are the visibility
+        # model's expected unseen RoI points alone. Decided on the whole state: a subsample
+        # of RoI points only is still a RoI state.
+        roi_state = not bool(required.all())
+        if len(state) != self.points:  # RoI points kept first
             state = state[state_indices(len(state), self.points, np.random.default_rng(0),
                                         priority=required)]
         xyz = state[:, :3] - np.asarray(request.centre, dtype=np.float64)
         max_radius = min(self.spec.max_radius, float(request.box.high[2]))
         geometry, visibility = self.geometry(xyz, request.sensor, max_radius)
-        # RoI task: points outside the RoIs are in the state with d = 0. The per-slot head
-        # learnt its correction on coverage states (every point required) and misleads there
-        # (3.35 against 3.15 views at n = 3, paper size), so RoI gains are the visibility
-        # model's expected unseen RoI points alone.
-        roi_state = bool(np.any(state[:, 3] == NOT_REQUIRED))
         with torch.no_grad():
             tensor = torch.tensor(np.column_stack([xyz, state[:, 3]]), dtype=torch.float32)[None]
             scores = (self.net.expected(tensor, visibility[None]) if roi_state
