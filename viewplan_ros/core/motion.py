@@ -668,8 +668,9 @@ def parse_trajectory(cell: Cell, names: Sequence[str], times: Sequence[float],
     if any(with_velocity) and np.max(np.abs(speeds[-1])) > 1e-9:
         raise TrajectoryRefused("the last point has non-zero velocities: the arm must come "
                                 "to rest at the end of a trajectory")
-    if joint_path_length(np.array(rows)) > MAX_TRAJECTORY_PATH:
-        raise TrajectoryRefused(f"joint path of {joint_path_length(np.array(rows)):.1f} rad, "
+    path = joint_path_length(np.array(rows))
+    if path > MAX_TRAJECTORY_PATH:
+        raise TrajectoryRefused(f"joint path of {path:.1f} rad, "
                                 f"longer than the {MAX_TRAJECTORY_PATH:.0f} rad this robot "
                                 f"checks in one trajectory")
     return TrajectoryPoints(np.array(stamps), np.array(rows),

@@ -225,10 +225,6 @@ class CacheOracle:
                             gt_seed=0, cache_dir=cache_dir or None, workers=1)
         return cls(cache, truth.points)
 
-    def choose(self, env: InspectionEnv) -> int:
-        """The candidate that sees the most still unseen required points now."""
-        return int(self.ranked(env)[0])
-
     def action(self, candidate: int, env: InspectionEnv) -> np.ndarray:
         """The env's normalised action that takes candidate ``candidate``'s view."""
         return env.box.to_unit(self.cache.views[candidate, :3]).astype(np.float32)

@@ -113,11 +113,10 @@ class Limits:
                "target_reachable": bool(reachable), "candidates": len(cache),
                "cache_build_s": cache.build_seconds}
         if episode.rois:  # the limit of SL's single-shot metric: the best one candidate
-            roi = np.zeros(cache.num_points, dtype=bool)
-            roi[np.unique(np.concatenate(episode.rois))] = True
-            gains = cache.gains(roi) if mask is None else cache.gains(roi)[mask]
+            gains = cache.gains(required)  # required: the union of the RoIs
+            gains = gains if mask is None else gains[mask]
             out["best_first_view_roi_coverage"] = round(
-                100.0 * float(gains.max()) / float(roi.sum()), 2) if len(gains) else 0.0
+                100.0 * float(gains.max()) / float(required.sum()), 2) if len(gains) else 0.0
         if mask is not None:
             out.update(feasible_candidates=int(mask.sum()),
                        free_space_reachable_coverage=round(cache.reachable_coverage(required), 3))

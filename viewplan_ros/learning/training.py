@@ -449,8 +449,8 @@ def revalidate(run_dir: str | Path, action_mode: str, episodes: int | None = Non
         rows.append(row)
         score = (row["success_rate"], -row["mean_views"], row["final_coverage"])
         if best is None or score > best[0]:
-            best = (score, steps)
-            export_policy(model, run / f"best_{action_mode}", served)
+            best = (score, steps, model)
+    export_policy(best[2], run / f"best_{action_mode}", served)  # once, the best of all
     with out.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
@@ -557,7 +557,8 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
 #: What a run writes into its folder (names or glob patterns): what ``overwrite`` removes,
 #: and what makes a fresh run refuse the folder. Nothing else is touched.
 RUN_OUTPUTS = ("config.yaml", "checkpoints", "final", "best", "eval.csv", "progress.csv",
-               "monitor.monitor.csv", "monitor.csv", "training.json", "events.out.tfevents.*")
+               "monitor.monitor.csv", "monitor.csv", "training.json", "events.out.tfevents.*",
+               "best_*", "validation_*.csv")  # the last two: viewplan validate's
 
 
 def run_outputs(run: Path) -> list[Path]:
