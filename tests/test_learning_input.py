@@ -179,9 +179,14 @@ def test_broken_sl_model_yaml_is_a_checkpoint_error(tmp_path, text, message) -> 
 
 # -- 4. Ctrl-C in `viewplan dataset` -------------------------------------------------------
 
+#: 8 shards of 10: after the first one lands, seconds of work are left for Ctrl-C to stop
+#: (with 4 a loaded machine finished the last ones between the check and the signal).
+DATASET_SAMPLES = 80
+
+
 def _dataset_command(out: Path) -> list[str]:
     return [sys.executable, "-m", "viewplan_ros.cli", "dataset", "--motors", "2",
-            "--samples", "40", "--shard-size", "10", "--workers", "2", "--state-points", "64",
+            "--samples", str(DATASET_SAMPLES), "--shard-size", "10", "--workers", "2", "--state-points", "64",
             "--out", str(out)]
 
 
@@ -200,7 +205,8 @@ def _interrupt_after_first_shard(out: Path) -> subprocess.CompletedProcess | Non
     while not list(out.glob("shard_*[0-9].npz")) and proc.poll() is None:
         assert time.monotonic() < deadline, "no shard written in 120 s"
         time.sleep(0.01)
-    finished = proc.poll() is not None or len(list(out.glob("shard_*[0-9].npz"))) == 4
+    finished = proc.poll() is not None or len(list(out.glob("shard_*[0-9].npz"))) == (
+        DATASET_SAMPLES // 10)
     if not finished:
         os.killpg(proc.pid, signal.SIGINT)
     try:
@@ -235,8 +241,8 @@ def test_ctrl_c_in_dataset_stops_cleanly_and_resumes(tmp_path) -> None:
                            capture_output=True, timeout=300)
     assert again.returncode == 0, again.stderr
     data = load_dataset(out)
-    assert sorted(data["sample_ids"].tolist()) == list(range(40))
-    assert yaml.safe_load((out / "manifest.json").read_text())["samples"] == 40
+    assert sorted(data["sample_ids"].tolist()) == list(range(DATASET_SAMPLES))
+    assert yaml.safe_load((out / "manifest.json").read_text())["samples"] == DATASET_SAMPLES
 
 
 def test_training_objects_take_parts_and_augmentation_but_never_shared_meshes(
