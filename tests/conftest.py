@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,12 @@ import trimesh
 
 REPO = Path(__file__).resolve().parent.parent
 SHARED_MESHES = Path(os.environ.get("VIEWPLAN_SHARED_MESHES", REPO.parent / "shared" / "meshes"))
+
+# A run started in the background by a non-interactive shell (`nohup ... &`) inherits SIGINT
+# ignored, and so would every node and CLI process the tests start: the tests stop them with
+# SIGINT as a terminal's Ctrl-C does. Handled again here, exec'd children get it back.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def quad(z: float, half: float = 1.0) -> trimesh.Trimesh:
