@@ -145,3 +145,19 @@ def test_nbv_plans_two_rois_through_the_graph(tmp_path) -> None:
     finally:
         codes = graph.stop()
     assert codes == {name: 0 for name in codes}, {n: graph.log_tail(n) for n in codes}
+
+
+def test_sl_plans_two_rois_through_the_graph(tmp_path) -> None:
+    """The planner node serves the SL policy as shipped (regression, then the search around
+    it on the tracker's state cloud) for two RoIs in the four-process graph."""
+    config = GraphConfig(task="roi", policy="sl", n_rois=2, motor_seed=5, object_name="motor_5")
+    graph = NodeGraph(config, log_dir=tmp_path, env=_env(next_domain_id()))
+    try:
+        graph.start(timeout=60)
+        summary = graph.inspect(timeout=120)
+        assert summary["error"] is None, summary
+        assert summary["success"] and summary["final_coverage"] >= 90.0, summary
+        assert 1 <= summary["num_views"] <= 6
+    finally:
+        codes = graph.stop()
+    assert codes == {name: 0 for name in codes}, {n: graph.log_tail(n) for n in codes}

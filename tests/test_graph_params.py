@@ -81,6 +81,8 @@ CASES = [
                  target_size=1)),
     ({"task": "roi", "checkpoint": "/c/7.pt", "action_mode": "critic"},
      GraphConfig(task="roi", checkpoint="/c/7.pt", action_mode="critic")),
+    ({"task": "roi", "policy": "sl", "sl_mode": "regress"},
+     GraphConfig(task="roi", policy="sl", sl_mode="regress")),
 ]
 
 

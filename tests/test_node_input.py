@@ -43,6 +43,7 @@ REFUSED = [
     (PlannerNode, "max_views", -1),
     (PlannerNode, "target_coverage", 120.0),
     (PlannerNode, "action_mode", "greedy"),
+    (PlannerNode, "sl_mode", "critic"),
     (TrackerNode, "roi_radius", NAN),
     (TrackerNode, "roi_points", 0),
     (TrackerNode, "state", "v3"),

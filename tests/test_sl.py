@@ -133,3 +133,75 @@ def test_sl_planner_returns_an_ordered_multi_pose_path(dataset, tmp_path) -> Non
         range(3)))
     assert policy.last_path_length == pytest.approx(best)
     assert all(np.all(np.isfinite(p.position)) for p in poses)
+
+
+def test_aimed_pose_looks_through_its_target() -> None:
+    from viewplan_ros.core.poses import InvalidPoseError, aimed_pose
+
+    position, target = np.array([0.3, -0.1, 0.2]), np.array([0.02, 0.05, -0.01])
+    pose = aimed_pose(position, target)
+    towards = (target - position) / np.linalg.norm(target - position)
+    assert pose.optical_axis @ towards == pytest.approx(1.0)
+    assert np.allclose(pose.position, position)
+    with pytest.raises(InvalidPoseError, match="same point"):
+        aimed_pose(target, target)
+
+
+def _shipped_roi_episodes(count: int, n_rois: int = 1):
+    """RoI episodes of test motors as ``viewplan evaluate`` plans them (planning requests)."""
+    from viewplan_ros.core.inspection import TaskConfig
+    from viewplan_ros.learning.envs import InspectionEnv
+
+    objects = motor_split("test", count)
+    env = InspectionEnv(objects, TaskConfig.roi_task(n_rois, 150))
+    for k in range(count):
+        env.reset(seed=k, options={"object_index": k})
+        yield env
+
+
+def test_sl_modes_search_sees_more_of_the_roi_than_the_regressed_pose() -> None:
+    """On test motors the served search mode's first view sees clearly more of the RoI (true
+    rescan) than the pose as regressed, and its views look at the RoI; unknown modes are
+    refused by name."""
+    from viewplan_ros.core.runner import planning_request
+
+    with pytest.raises(ValueError, match="unknown sl mode 'best'.*regress"):
+        SLPolicy(mode="best")
+    policies = {m: SLPolicy(mode=m) for m in ("regress", "aim", "search")}
+    assert policies["search"].label == "sl" and policies["regress"].label == "sl-regress"
+    coverage = {m: [] for m in policies}
+    for env in _shipped_roi_episodes(4):
+        episode, truth = env.episode, env.episode.ground_truth
+        roi = episode.rois[0]
+        for mode, policy in policies.items():
+            (pose,) = policy.plan(planning_request(episode))
+            seen = seen_mask(env.scanner.scan(pose, images=False).points, truth.points,
+                             truth.seen_threshold)
+            coverage[mode].append(100.0 * seen[roi].mean())
+            if mode != "regress":
+                towards = truth.points[roi].mean(axis=0) - pose.position
+                angle = math.degrees(math.acos(np.clip(
+                    pose.optical_axis @ towards / np.linalg.norm(towards), -1, 1)))
+                assert angle < 5.0  # aimed at the RoI's (state) centroid
+    means = {m: float(np.mean(v)) for m, v in coverage.items()}
+    assert means["search"] >= means["regress"] + 5.0, means
+
+
+def test_sl_plans_in_the_object_frame_wherever_the_object_is() -> None:
+    """The regressor learnt object-centred clouds: an object placed elsewhere (a turntable)
+    gets the same views, moved with it."""
+    from dataclasses import replace
+
+    from viewplan_ros.core.runner import planning_request
+
+    policy = SLPolicy()
+    env = next(_shipped_roi_episodes(1))
+    request = planning_request(env.episode)
+    shift = np.array([0.4, -0.2, 0.1])
+    state = np.array(request.state, dtype=np.float64)
+    state[:, :3] += shift
+    moved = replace(request, state=state, centre=np.asarray(request.centre) + shift,
+                    rois=[np.asarray(r) + shift for r in request.rois])
+    (here,), (there,) = policy.plan(request), policy.plan(moved)
+    assert np.allclose(there.position, here.position + shift, atol=1e-6)
+    assert np.allclose(there.rotation, here.rotation, atol=1e-6)

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from ..core.inspection import TASKS
-from ..core.policies import POLICIES, POLICY_NAMES, RL_ACTION_MODES
+from ..core.policies import POLICIES, POLICY_NAMES, RL_ACTION_MODES, SL_MODES
 from .common import add_object_args, percent, positive_float, positive_int
 
 
@@ -20,6 +20,9 @@ def register(sub) -> None:
     inspect.add_argument("--checkpoint", default=None, help="rl/sl: weights (default: shipped)")
     inspect.add_argument("--action-mode", choices=RL_ACTION_MODES, default=None,
                          help="rl: how the policy acts (default: as the checkpoint says)")
+    inspect.add_argument("--sl-mode", choices=SL_MODES, default=None,
+                         help="sl: the regressed pose, aimed at the RoI, or the best aimed "
+                         "view around it (default search)")
     inspect.add_argument("--task", choices=TASKS, default="coverage")
     inspect.add_argument("--n-rois", type=positive_int, default=None,
                          help="RoIs for --task roi (default 1)")
@@ -144,7 +147,8 @@ def _inspect_graph(args: argparse.Namespace) -> int:
         task=args.task, mesh=str(Path(args.mesh).resolve()) if args.mesh else None,
         motor_seed=args.motor_seed, target_size=args.target_size, policy=args.policy,
         checkpoint=str(Path(args.checkpoint).resolve()) if args.checkpoint else None,
-        action_mode=args.action_mode, seed=args.seed, target_coverage=args.target,
+        action_mode=args.action_mode, sl_mode=args.sl_mode, seed=args.seed,
+        target_coverage=args.target,
         max_views=args.budget, n_rois=args.n_rois, roi_points=args.roi_points,
         object_name=name, params_file=args.params,
         cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
@@ -219,7 +223,8 @@ def _inspect_core(args: argparse.Namespace) -> int:
         scanner = Scanner(mesh, config.sensor)
     policy = make_policy(args.policy, PolicyOptions(
         task=config.task, seed=args.seed, scanner=scanner, checkpoint=args.checkpoint,
-        action_mode=args.action_mode, target_coverage=args.target, cache_dir=args.cache_dir,
+        action_mode=args.action_mode, sl_mode=args.sl_mode, target_coverage=args.target,
+        cache_dir=args.cache_dir,
         cell=cell, feasible=feasible))
     show = None if args.json else (lambda view: show_view(view.__dict__))
     summary = run_inspection(episode, scanner, policy, name, on_view=show).to_dict()

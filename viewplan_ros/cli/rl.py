@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from ..core.inspection import STATES
-from ..core.policies import POLICY_NAMES, RL_ACTION_MODES
+from ..core.policies import POLICY_NAMES, RL_ACTION_MODES, SL_MODES
 from .common import (
     add_object_set_args, add_task_args, object_set, positive_float, positive_int,
     preload_tcmalloc, task_from_args,
@@ -58,6 +58,9 @@ def register(sub) -> None:
     ev.add_argument("--action-mode", choices=RL_ACTION_MODES, default=None,
                     help="rl: mean action, sample, or the candidate the critic values most "
                     "(default: as the checkpoint says)")
+    ev.add_argument("--sl-mode", choices=SL_MODES, default=None,
+                    help="sl: the regressed pose (the paper), aimed at the RoI, or the best "
+                    "aimed view around it by the cloud's visibility (default search)")
     add_object_set_args(ev)
     add_task_args(ev)
     ev.add_argument("--state", choices=STATES, default="v2")
@@ -179,6 +182,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         checkpoint = args.checkpoint_sl if name == "sl" else args.checkpoint
         result = evaluate_policy(name, objects, config, args.episodes, seed=args.seed,
                                  checkpoint=checkpoint, action_mode=args.action_mode,
+                                 sl_mode=args.sl_mode,
                                  progress=(lambda k, n: bar.update(1)) if bar else None,
                                  limits=limits, cache_dir=args.cache_dir, cell=cell)
         if bar:

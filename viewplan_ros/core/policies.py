@@ -229,6 +229,8 @@ class HeuristicPolicy(Policy):
 
 #: How the learned (rl) policy turns a state into an action; see learning.policy_io.RLPolicy.
 RL_ACTION_MODES = ("mean", "sample", "critic")
+#: What the sl policy takes of its regressed pose; see learning.sl_policy (default: search).
+SL_MODES = ("regress", "aim", "search")
 
 
 @dataclass(frozen=True)
@@ -240,6 +242,7 @@ class PolicyOptions:
     :param cache_dir: where visibility caches are looked up (greedy; None: the default).
     :param checkpoint: weights to serve (empty/None: the shipped one for the task).
     :param action_mode: rl only: ``mean``, ``sample``, ``critic`` or None (as shipped).
+    :param sl_mode: sl only: ``regress``, ``aim``, ``search`` or None (search).
     :param cell: a robot cell with the object's collision body (``Cell.with_object``): the
         policy is wrapped so every proposal is feasible there (core.cell_planning).
     :param feasible: that cell's feasible candidates: greedy plans among them only.
@@ -251,6 +254,7 @@ class PolicyOptions:
     cache_dir: str | None = None
     checkpoint: str | None = None
     action_mode: str | None = None
+    sl_mode: str | None = None
     target_coverage: float = 90.0
     cell: Cell | None = None
     feasible: FeasibleCandidates | None = None
@@ -277,7 +281,8 @@ def _rl(options: PolicyOptions) -> Policy:
 def _sl(options: PolicyOptions) -> Policy:
     from ..learning.sl_policy import DEFAULT_SL_CHECKPOINT, SLPolicy
 
-    return SLPolicy(options.checkpoint or DEFAULT_SL_CHECKPOINT, options.target_coverage)
+    return SLPolicy(options.checkpoint or DEFAULT_SL_CHECKPOINT, options.target_coverage,
+                    mode=options.sl_mode)
 
 
 def _nbv(options: PolicyOptions) -> Policy:

@@ -114,6 +114,16 @@ def spherical_pose(
     return CameraPose(c + r * direction_from_angles(phi, theta), look_at_rotation(phi, theta))
 
 
+def aimed_pose(position: np.ndarray, target: np.ndarray) -> CameraPose:
+    """Camera at ``position`` with its optical axis through ``target`` (roll 0, as the
+    look-at views of the centre)."""
+    position = np.asarray(position, dtype=np.float64)
+    offset = position - np.asarray(target, dtype=np.float64)
+    if not np.all(np.isfinite(offset)) or np.linalg.norm(offset) < 1e-9:
+        raise InvalidPoseError(f"cannot aim from {position} at {target}: same point or NaN")
+    return CameraPose(position, look_at_rotation(*angles_from_direction(offset)))
+
+
 def five_parameter_pose(
     phi: float, theta: float, r: float, alpha: float, beta: float, centre: np.ndarray | None = None
 ) -> CameraPose:

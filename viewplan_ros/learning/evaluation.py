@@ -126,15 +126,17 @@ class Limits:
 def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, episodes: int,
                     seed: int = 0, checkpoint: str | None = None, progress=None,
                     action_mode: str | None = None, limits: Limits | None = None,
-                    cache_dir: str | None = None, cell=None, audit_cell=None) -> dict:
+                    cache_dir: str | None = None, cell=None, audit_cell=None,
+                    sl_mode: str | None = None) -> dict:
     """Run ``episodes`` episodes (objects in turn) and summarise them.
 
     Every policy comes from the registry and plans poses from the same planning request
     the planner node builds; ``action_mode`` (rl only): mean, sample or critic (see
-    RLPolicy), None: as the checkpoint says. The result's policy name is the policy's label
-    (``rl-critic``). With ``limits`` every episode also gets its optimum, and the summary
-    the views over optimum and the episodes whose target no plan reaches (reported apart,
-    not hidden in the success rate). ``cache_dir``: where greedy finds visibility caches.
+    RLPolicy), None: as the checkpoint says; ``sl_mode`` (sl only): regress, aim or search
+    (see SLPolicy). The result's policy name is the policy's label (``rl-critic``). With
+    ``limits`` every episode also gets its optimum, and the summary the views over optimum
+    and the episodes whose target no plan reaches (reported apart, not hidden in the
+    success rate). ``cache_dir``: where greedy finds visibility caches.
     ``cell``: run under this robot cell (module docstring; ``limits`` must be of the same
     cell). ``audit_cell``: run in free space, but count the views this cell could take as
     proposed (``executable_share``).
@@ -153,7 +155,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     audit = CellObjects(audit_cell) if audit_cell is not None else None
     options = PolicyOptions(task=config.task, seed=seed, checkpoint=checkpoint,
                             cache_dir=limits.cache_dir if limits else cache_dir,
-                            action_mode=action_mode,
+                            action_mode=action_mode, sl_mode=sl_mode,
                             target_coverage=config.reward.target_coverage)
     policy, built_for = None, None
     budget = config.reward.max_views

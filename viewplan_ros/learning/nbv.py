@@ -141,6 +141,33 @@ def hidden_point_removal(points: np.ndarray, camera: np.ndarray, gamma: float) -
     return visible
 
 
+def in_view(xyz: np.ndarray, pose: CameraPose, sensor: SensorModel
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Points ``xyz`` in the camera frame of ``pose``, which lie in its frustum (lateral),
+    which also in the sensor's working range, and their distances from the camera."""
+    cam = (np.asarray(xyz, dtype=np.float64) - pose.position) @ pose.rotation
+    z = cam[:, 2]
+    tan_x = math.tan(math.radians(sensor.fov_x_deg) / 2.0)
+    tan_y = math.tan(math.radians(sensor.fov_y_deg) / 2.0)
+    lateral = (z > 1e-9) & (np.abs(cam[:, 0]) <= tan_x * z) & (np.abs(cam[:, 1]) <= tan_y * z)
+    dist = np.linalg.norm(cam, axis=1)
+    return cam, lateral, lateral & (dist >= sensor.near) & (dist <= sensor.far), dist
+
+
+def estimated_visible(xyz: np.ndarray, pose: CameraPose, sensor: SensorModel,
+                      gamma: float = 2.0) -> np.ndarray:
+    """Bool mask of the cloud's points that ``pose`` should see, from the cloud alone: in
+    the frustum and range, and not hidden by the cloud's other points in the frustum
+    (hidden point removal at ``gamma``)."""
+    xyz = np.asarray(xyz, dtype=np.float64)
+    _, lateral, ok, _ = in_view(xyz, pose, sensor)
+    visible = np.zeros(len(xyz), dtype=bool)
+    if ok.any():
+        inside = np.flatnonzero(lateral)
+        visible[inside] = hidden_point_removal(xyz[inside], pose.position, gamma)
+    return visible & ok
+
+
 def state_normals(state_xyz: np.ndarray, neighbours: int = 12) -> tuple[np.ndarray, float]:
     """(m, 3) unit normals (sign unknown) of the state cloud, the smallest principal axis of
     each point's ``neighbours`` nearest points, and the mean distance to the 4 nearest (the
@@ -207,12 +234,8 @@ class SlotGeometry:
         feats = np.zeros((n, m, len(PAIR_FEATURES)), dtype=np.float32)
         for j, params in enumerate(views):
             pose = five_parameter_pose(*(float(v) for v in params))
-            cam = (xyz - pose.position) @ pose.rotation
+            cam, lateral, ok, dist = in_view(xyz, pose, sensor)
             z = cam[:, 2]
-            lateral = (z > 1e-9) & (np.abs(cam[:, 0]) <= tan_x * z) & (
-                np.abs(cam[:, 1]) <= tan_y * z)
-            dist = np.linalg.norm(cam, axis=1)
-            ok = lateral & (dist >= sensor.near) & (dist <= sensor.far)
             in_range[j] = ok
             if not ok.any():
                 continue

@@ -5,9 +5,25 @@ d = 1 on that RoI (the SL encoding) and predicts a 5-parameter pose; the poses a
 ordered by nearest neighbour + 2-opt over the camera positions and returned together.
 Calling it again after the views were taken re-plans only the RoIs that fell short, for
 their still unseen points.
+
+What is taken of the regression (``mode``, SL_MODES):
+
+- ``regress``: the pose as regressed (the paper's method).
+- ``aim``: the regressed camera position, aimed at the RoI's centroid. The regressor's
+  orientation is where it errs most (e_ξ about 50 degrees: many poses see a RoI, and a
+  label is one of them), and the RoI is known, so where to look need not be learnt.
+- ``search`` (default): aimed views on a local grid around the regressed one (``PoseSearch``),
+  each scored by the RoI points it should see, estimated from the state cloud alone (in
+  the frustum and range, not hidden by the cloud: hidden point removal); the best is taken.
+  Mesh-free, like everything the planner sees.
+
+On 20 validation motors (one 150-point RoI of 1024, first view): regress 82.3 %, aim 87.5 %,
+search 91.5 %; on 10 validation parts 61.7 / 63.5 / 68.5 %. The grid and the exponent were
+chosen there (no test object).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -15,38 +31,101 @@ import torch
 from scipy.spatial import cKDTree
 
 from ..core.encodings import exact_count_indices
-from ..core.policies import PlanningRequest, Policy
-from ..core.poses import CameraPose, five_parameter_pose
+from ..core.policies import SL_MODES, PlanningRequest, Policy
+from ..core.poses import CameraPose, aimed_pose, five_parameter_pose
+from ..core.sensor import SensorModel
 from ..core.trajectory import order_views
 from .policy_io import CHECKPOINT_DIR
 from .sl_dataset import LABEL_BOX
 from .sl_training import load_regressor, predict
 
 DEFAULT_SL_CHECKPOINT = CHECKPOINT_DIR / "sl_pointnet" / "model.pt"  # best RoI coverage
+DEFAULT_SL_MODE = "search"
+
+
+@dataclass(frozen=True)
+class PoseSearch:
+    """The grid of ``search`` mode around the regressed view (chosen on validation objects):
+    φ and θ offsets of ``-steps..steps`` x ``step_deg``, each at these radius scales."""
+
+    step_deg: float = 20.0
+    steps: int = 2
+    radius_scales: tuple[float, ...] = (0.85, 1.0, 1.15)
+    hpr_gamma: float = 2.0
 
 
 class SLPolicy(Policy):
     name = "sl"
 
     def __init__(self, checkpoint: str | Path = DEFAULT_SL_CHECKPOINT,
-                 target_coverage: float = 90.0) -> None:
+                 target_coverage: float = 90.0, mode: str | None = None,
+                 search: PoseSearch = PoseSearch()) -> None:
+        mode = mode or DEFAULT_SL_MODE
+        if mode not in SL_MODES:
+            raise ValueError(f"unknown sl mode {mode!r}; use one of {SL_MODES}")
         self.model, self.meta = load_regressor(checkpoint)
         self.points = int(self.meta.get("state_points", 512))
         self.target = target_coverage
+        self.mode, self.search = mode, search
         self.last_path_length = 0.0
 
-    def predict_pose(self, cloud_xyz: np.ndarray, roi_mask: np.ndarray) -> CameraPose:
-        """Pose that should see the points flagged in ``roi_mask`` (SL encoding)."""
+    @property
+    def label(self) -> str:
+        """``sl`` as served by default, ``sl-<mode>`` otherwise (the ablations)."""
+        return self.name if self.mode == DEFAULT_SL_MODE else f"{self.name}-{self.mode}"
+
+    def regress(self, cloud_xyz: np.ndarray, roi_mask: np.ndarray) -> np.ndarray:
+        """The regressed (φ, θ, r, α, β) that should see the points flagged in ``roi_mask``."""
         idx = exact_count_indices(len(cloud_xyz), self.points, np.random.default_rng(0))
         if roi_mask.any() and not roi_mask[idx].any():  # keep the target in the input
             idx[: min(roi_mask.sum(), self.points)] = np.flatnonzero(roi_mask)[: self.points]
         x = np.concatenate([cloud_xyz[idx], roi_mask[idx, None]], axis=1).astype(np.float32)
         unit = predict(self.model, torch.from_numpy(x)[None])[0].astype(np.float64)
-        return five_parameter_pose(*LABEL_BOX.to_params(unit))
+        return LABEL_BOX.to_params(unit)
+
+    def predict_pose(self, cloud_xyz: np.ndarray, roi_mask: np.ndarray) -> CameraPose:
+        """The pose as regressed (SL encoding; the paper's single-shot prediction)."""
+        return five_parameter_pose(*self.regress(cloud_xyz, roi_mask))
+
+    def choose_pose(self, cloud_xyz: np.ndarray, roi_mask: np.ndarray,
+                    sensor: SensorModel | None = None,
+                    radius_range: tuple[float, float] | None = None) -> CameraPose:
+        """The view this policy takes for one RoI, as ``mode`` says (module docstring).
+        ``radius_range``: the action box's radii, which the search stays within."""
+        params = self.regress(cloud_xyz, roi_mask)
+        if self.mode == "regress" or not roi_mask.any():
+            return five_parameter_pose(*params)
+        target = np.asarray(cloud_xyz, dtype=np.float64)[roi_mask].mean(axis=0)
+        if self.mode == "aim":
+            return _aimed(five_parameter_pose(*params).position, target) or \
+                five_parameter_pose(*params)
+        from .nbv import estimated_visible  # one mesh-free visibility estimate
+
+        sensor = sensor or SensorModel()
+        low, high = radius_range or (0.0, float(LABEL_BOX.high[2]))
+        offsets = np.radians(self.search.step_deg) * np.arange(-self.search.steps,
+                                                               self.search.steps + 1)
+        best, best_score = five_parameter_pose(*params), -1
+        for d_phi in offsets[np.argsort(np.abs(offsets), kind="stable")]:  # centre first
+            for d_theta in offsets[np.argsort(np.abs(offsets), kind="stable")]:
+                for scale in sorted(self.search.radius_scales, key=lambda v: abs(v - 1.0)):
+                    theta = float(np.clip(params[1] + d_theta, 1e-3, np.pi - 1e-3))
+                    r = float(np.clip(params[2] * scale, low, high))
+                    pose = _aimed(five_parameter_pose(params[0] + d_phi, theta, r, 0.0,
+                                                      0.0).position, target)
+                    if pose is None:
+                        continue
+                    score = int(np.count_nonzero(estimated_visible(
+                        cloud_xyz, pose, sensor, self.search.hpr_gamma)[roi_mask]))
+                    if score > best_score:  # ties: the view nearest the regressed one
+                        best, best_score = pose, score
+        return best
 
     def plan_rois(self, cloud_xyz: np.ndarray, roi_masks: list[np.ndarray],
-                  start: np.ndarray | None = None) -> list[CameraPose]:
-        poses = [self.predict_pose(cloud_xyz, m) for m in roi_masks if m.any()]
+                  start: np.ndarray | None = None, sensor: SensorModel | None = None,
+                  radius_range: tuple[float, float] | None = None) -> list[CameraPose]:
+        poses = [self.choose_pose(cloud_xyz, m, sensor, radius_range)
+                 for m in roi_masks if m.any()]
         if not poses:
             return []
         order, length = order_views(np.array([p.position for p in poses]), start)
@@ -76,5 +155,18 @@ class SLPolicy(Policy):
             # Re-planning aims at what is still unseen: the whole RoI again would give the
             # same pose, and a view already taken gains nothing.
             masks.append(unseen if seen and unseen.any() else near)
-        start = request.start_position
-        return self.plan_rois(xyz, masks, start)
+        # the regressor learnt object-centred clouds and poses (SL dataset)
+        centre = np.asarray(request.centre, dtype=np.float64)
+        start = None if request.start_position is None else request.start_position - centre
+        box = request.box
+        poses = self.plan_rois(xyz - centre, masks, start, request.sensor,
+                               (float(box.low[2]), float(box.high[2])))
+        return [CameraPose(p.position + centre, p.rotation) for p in poses]
+
+
+def _aimed(position: np.ndarray, target: np.ndarray) -> CameraPose | None:
+    """``position`` aimed at ``target``; None where they coincide."""
+    try:
+        return aimed_pose(position, target)
+    except ValueError:
+        return None

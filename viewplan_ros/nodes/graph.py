@@ -60,6 +60,7 @@ class GraphConfig:
     policy: str | None = None
     checkpoint: str | None = None
     action_mode: str | None = None
+    sl_mode: str | None = None
     seed: int | None = None
     target_coverage: float | None = None
     max_views: int | None = None

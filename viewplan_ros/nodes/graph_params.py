@@ -49,7 +49,7 @@ FLOAT_PARAMETERS = frozenset({
     "speedup", "state_rate"})
 #: Parameters that are text whatever they look like (a mesh called 1234.stl, an object 7).
 STRING_PARAMETERS = frozenset({
-    "mesh", "policy", "checkpoint", "action_mode", "task", "state", "object_name",
+    "mesh", "policy", "checkpoint", "action_mode", "sl_mode", "task", "state", "object_name",
     "cache_dir", "world_frame", "camera_frame", "cloud_frame", "sensor_qos", "cell",
     "pose_source", "cell_frame"})
 #: Which nodes take each user choice (a choice a node does not declare never reaches it).
@@ -61,6 +61,7 @@ ROUTES: dict[str, tuple[str, ...]] = {
     "policy": ("planner_node", "inspector_node"),
     "checkpoint": ("planner_node",),
     "action_mode": ("planner_node",),
+    "sl_mode": ("planner_node",),
     "target_coverage": ("planner_node", "inspector_node"),
     "max_views": ("planner_node", "inspector_node"),
     "state": ("tracker_node",),
@@ -82,6 +83,7 @@ LAUNCH_ARGUMENTS: dict[str, str] = {
     "policy": "next-view policy (rl, sl, heuristic, greedy, random)",
     "checkpoint": "rl/sl weights (empty: shipped)",
     "action_mode": "rl serving mode (checkpoint, mean, sample, critic)",
+    "sl_mode": "sl: regress (the paper's pose), aim, or search (default)",
     "target_coverage": "target coverage [%]",
     "max_views": "view budget (default: 10; roi 4 + 2(n - 1))",
     "n_rois": "RoIs grown on the surface (task roi)",

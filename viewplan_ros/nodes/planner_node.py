@@ -46,7 +46,7 @@ from std_srvs.srv import Trigger
 from ..core.cell_planning import CellPolicy
 from ..core.inspection import COVERAGE_MAX_RADIUS, TASKS
 from ..core.policies import (
-    POLICIES, RL_ACTION_MODES, PlanningRequest, Policy, PolicyOptions,
+    POLICIES, RL_ACTION_MODES, SL_MODES, PlanningRequest, Policy, PolicyOptions,
     make_policy, policy_entry,
 )
 from ..core.poses import CameraPose, InvalidPoseError, spherical_box
@@ -79,7 +79,7 @@ class PlannerNode(Node):
     """Thin ROS adapter over the policy registry (:mod:`viewplan_ros.core.policies`)."""
 
     #: Parameters that (re)build the policy when they change.
-    _REBUILD = {"policy", "checkpoint", "task", "action_mode", "mesh", "motor_seed",
+    _REBUILD = {"policy", "checkpoint", "task", "action_mode", "sl_mode", "mesh", "motor_seed",
                 "target_size", "seed", "cache_dir", "target_coverage", "cell",
                 *SENSOR_PARAMETERS}
 
@@ -96,6 +96,9 @@ class PlannerNode(Node):
         rules.declare("action_mode", "checkpoint", "rl: 'mean' action, 'sample' from the "
                       "policy, 'critic' (best of sampled candidates by SAC's critics), or as "
                       "the checkpoint's policy.yaml says ('checkpoint')", choices=ACTION_MODES)
+        rules.declare("sl_mode", "search", "sl: the pose as regressed ('regress', the "
+                      "paper's), aimed at the RoI ('aim'), or the best aimed view around it "
+                      "by the state cloud's visibility ('search')", choices=SL_MODES)
         rules.declare("target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once "
                       "reached", range=(0.1, 100.0))
         rules.declare("max_views", 10, "view budget, the initial view included",
@@ -180,7 +183,7 @@ class PlannerNode(Node):
             task=get("task"), seed=int(get("seed")), scanner=scanner,
             cache_dir=get("cache_dir") or None,
             checkpoint=get("checkpoint") or None,
-            action_mode=None if mode == "checkpoint" else mode,
+            action_mode=None if mode == "checkpoint" else mode, sl_mode=get("sl_mode"),
             target_coverage=float(get("target_coverage")), cell=cell, feasible=feasible)
         policy = make_policy(name, options)
         with self._policy_lock:

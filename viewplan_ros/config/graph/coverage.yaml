@@ -25,6 +25,7 @@ planner_node:
     task: coverage
     policy: heuristic
     action_mode: checkpoint
+    sl_mode: search         # sl: regress (the paper), aim, or search around the regressed view
     target_coverage: 90.0
     max_views: 10
     max_radius: 1.0

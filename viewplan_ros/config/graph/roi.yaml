@@ -26,6 +26,7 @@ planner_node:
     task: roi
     policy: heuristic
     action_mode: checkpoint
+    sl_mode: search         # sl: regress (the paper), aim, or search around the regressed view
     target_coverage: 90.0
     max_views: 4            # 4 + 2(n - 1); set from n_rois when a user gives n_rois
     max_radius: 0.5
