@@ -111,6 +111,28 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   done
   viewplan plot --evals "$REP/roi_n1_150.json" --out "$REP/roi_n1.png"
   viewplan plot --evals "$REP/roi_n3_150.json" --out "$REP/roi_n3.png"
+  # sl as served (search around the regression) per family, on the limits' episodes, and
+  # what each sl_mode gives on the test motors (4 min)
+  SLS="$REP/sl_search"; mkdir -p "$SLS"
+  MESHES="--mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
+    --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl"
+  SL="viewplan evaluate --task roi --roi-points 150 --policy sl"
+  for size in paper 150; do
+    GT=$([[ $size == paper ]] && echo "--gt-points 2048" || true)
+    for n in 1 2 3; do
+      $SL $GT --n-rois $n --motors 20 --episodes 20 --out "$SLS/${size}_n${n}_motors.json"
+      $SL $GT --n-rois $n --motors 0 --parts 10 --episodes 10 --out "$SLS/${size}_n${n}_parts.json"
+      $SL $GT --n-rois $n --motors 0 $MESHES --episodes 8 --out "$SLS/${size}_n${n}_meshes.json"
+    done
+    for mode in regress aim; do
+      $SL $GT --n-rois 1 --motors 20 --episodes 20 --sl-mode $mode \
+        --out "$SLS/${size}_n1_motors_$mode.json"
+    done
+  done
+  for m in 50 250; do
+    viewplan evaluate --task roi --n-rois 1 --roi-points $m --policy sl --motors 20 \
+      --episodes 20 --out "$SLS/roi${m}_n1_motors.json"
+  done
 fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
