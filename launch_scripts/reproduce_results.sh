@@ -133,6 +133,16 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
     viewplan evaluate --task roi --n-rois 1 --roi-points $m --policy sl --motors 20 \
       --episodes 20 --out "$SLS/roi${m}_n1_motors.json"
   done
+  # nbv as served (the refined RoI view) on the limits' parts and meshes episodes (8 min)
+  NB="$REP/nbv_roi"; mkdir -p "$NB"
+  for size in paper 150; do
+    GT=$([[ $size == paper ]] && echo "--gt-points 2048" || true)
+    for n in 1 2 3; do
+      NBV="viewplan evaluate --task roi --roi-points 150 --policy nbv $GT --n-rois $n --motors 0"
+      $NBV --parts 10 --episodes 10 --out "$NB/${size}_n${n}_parts.json"
+      $NBV $MESHES --episodes 8 --out "$NB/${size}_n${n}_meshes.json"
+    done
+  done
 fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then

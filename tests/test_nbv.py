@@ -189,7 +189,7 @@ def test_shipped_checkpoint_plans_valid_distinct_views_through_the_registry(sphe
 def test_roi_state_aims_at_the_unseen_roi_and_keeps_its_points(sphere) -> None:
     """RoI task: only the RoI's unseen points count (d = 0 elsewhere), and a state larger
     than the network's keeps every RoI point when it is subsampled."""
-    policy = make_policy("nbv", PolicyOptions(task="roi"))
+    policy = nbv.NBVPolicy(refine=False)  # the slot alone; the refinement: the test below
     truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
     xyz = truth.points
     for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, -1.0, 0.0])):
@@ -257,6 +257,31 @@ def test_viewplan_evaluate_serves_nbv(task: str) -> None:
     assert result["policy"] == "nbv" and result["episodes"] == 1 and result["task"] == task
     assert 1 <= result["rows"][0]["views"] <= result["max_views"]
     assert math.isfinite(result["mean_final_coverage"])
+
+
+def test_roi_view_is_refined_around_the_best_slot_by_the_same_model(sphere) -> None:
+    """RoI task as served: the view taken is the best slot's or one aimed at the unseen RoI
+    points near it, and the visibility model expects it to see at least as many of them."""
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
+    xyz = truth.points[np.random.default_rng(1).choice(len(truth), 512, replace=False)]
+    directions = xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
+    d = np.zeros(len(xyz))
+    d[np.argsort(-(directions @ np.array([0.6, 0.0, 0.8])))[:40]] = -1.0  # a small cap
+    request = PlanningRequest(state=np.column_stack([xyz, d]))
+    slot = nbv.NBVPolicy(refine=False).plan(request)[0]
+    policy = nbv.NBVPolicy()
+    pose = policy.plan(request)[0]
+    target = xyz[d < 0].mean(axis=0)
+    towards = (target - pose.position) / np.linalg.norm(target - pose.position)
+    assert np.allclose(pose.position, slot.position) or pose.optical_axis @ towards > 0.9999
+    geometry = policy._geometry[1]  # noqa: SLF001
+    both = nbv.SlotGeometry.of_poses(xyz, [slot, pose], request.sensor,
+                                 openness=geometry.openness, **policy.options)
+    state = torch.tensor(np.column_stack([xyz, d]), dtype=torch.float32)[None]
+    with torch.no_grad():
+        gains = policy.net.expected(state, policy.net.visibility(*both.tensors())[None])[0]
+    assert float(gains[1]) >= float(gains[0])
+    assert not np.allclose(pose.position, slot.position), "nothing better around the slot"
 
 
 def test_under_a_cell_nbv_takes_its_best_reachable_slot(sphere) -> None:

@@ -26,6 +26,11 @@ sees. How the gain is predicted, and why:
   unseen summary, the slot's direction and fraction) corrects the relative gains; its last
   layer starts at zero. The gain loss (MSE on relative gains + listwise KL) trains both.
 
+RoI task: a slot's gain is the visibility model's expected unseen RoI points (the head
+learnt on coverage states and is left out), and the best slot's view is then refined on an
+aimed grid around it by the same model (``NBVPolicy.refine``; chosen on validation objects:
+one RoI at the paper's size, validation motors 1.60 -> 1.55 views, parts 90 % -> 100 %).
+
 Labels come from each training object's visibility cache, on the states the learner itself
 visits: DAgger rounds roll out a mixture of oracle and network (the oracle acts with
 probability beta, which decays), label every visited state with ``cache.gains`` (relative
@@ -54,7 +59,10 @@ from ..core.coverage import CoverageConfig, seen_mask
 from ..core.encodings import NOT_REQUIRED, exact_count_indices, state_indices
 from ..core.inspection import COVERAGE_MAX_RADIUS, INITIAL_VIEW
 from ..core.policies import PlanningRequest, Policy
-from ..core.poses import CameraPose, fibonacci_sphere, five_parameter_pose, spherical_pose
+from ..core.poses import (
+    CameraPose, aimed_pose, fibonacci_sphere, five_parameter_pose, pose_to_five_parameters,
+    spherical_pose,
+)
 from ..core.sensor import SensorModel
 from ..core.visibility import CandidateSpec, VisibilityCache, build_cache
 from .encoders import build_encoder, count_parameters, shared_mlp
@@ -213,6 +221,7 @@ class SlotGeometry:
     views: np.ndarray       # (N, 5)
     in_range: np.ndarray    # (N, m) bool
     features: np.ndarray    # (N, m, F) uint8, value x 255
+    openness: np.ndarray | None = None  # (m,) share of the views that see each point
 
     @classmethod
     def of_state(cls, state_xyz: np.ndarray, sensor: SensorModel, spec: CandidateSpec,
@@ -223,17 +232,32 @@ class SlotGeometry:
         state's mean neighbour distance."""
         xyz = np.asarray(state_xyz, dtype=np.float64)
         views = slot_views(xyz, sensor, spec)
+        poses = [five_parameter_pose(*(float(v) for v in params)) for params in views]
+        return cls.of_poses(xyz, poses, sensor, views, gammas, zbuffer_width, surfel_radius,
+                            depth_tolerance)
+
+    @classmethod
+    def of_poses(cls, state_xyz: np.ndarray, poses: list[CameraPose], sensor: SensorModel,
+                 views: np.ndarray | None = None, gammas: tuple[float, float] = (1.5, 3.0),
+                 zbuffer_width: int = 128, surfel_radius: float = 0.7,
+                 depth_tolerance: float = 1.5, openness: np.ndarray | None = None
+                 ) -> "SlotGeometry":
+        """The same for any camera poses (object frame); ``views`` their 5 parameters (from
+        the poses when None). ``openness`` (m,): the slots' share of views that see each
+        point; None: from these poses, which is right only when they are the slots."""
+        xyz = np.asarray(state_xyz, dtype=np.float64)
+        if views is None:
+            views = np.array([pose_to_five_parameters(p) for p in poses]).reshape(-1, 5)
         normals, spacing = state_normals(xyz)
         tan_x = math.tan(math.radians(sensor.fov_x_deg) / 2.0)
         tan_y = math.tan(math.radians(sensor.fov_y_deg) / 2.0)
         width = int(zbuffer_width)
         height = max(1, int(round(width * sensor.height / sensor.width)))
         fx, fy = (width / 2.0) / tan_x, (height / 2.0) / tan_y
-        n, m = len(views), len(xyz)
+        n, m = len(poses), len(xyz)
         in_range = np.zeros((n, m), dtype=bool)
         feats = np.zeros((n, m, len(PAIR_FEATURES)), dtype=np.float32)
-        for j, params in enumerate(views):
-            pose = five_parameter_pose(*(float(v) for v in params))
+        for j, pose in enumerate(poses):
             cam, lateral, ok, dist = in_view(xyz, pose, sensor)
             z = cam[:, 2]
             in_range[j] = ok
@@ -253,10 +277,13 @@ class SlotGeometry:
             feats[j, ok, 5] = (dist[ok] - sensor.near) / (sensor.far - sensor.near)
             feats[j, ok, 6] = np.maximum(np.abs(cam[ok, 0]) / (tan_x * z[ok]),
                                          np.abs(cam[ok, 1]) / (tan_y * z[ok]))
-        feats[:, :, 7] = np.mean(feats[:, :, 0] * in_range, axis=0)[None, :]
+        if openness is None:
+            openness = np.mean(feats[:, :, 0] * in_range, axis=0)
+        feats[:, :, 7] = np.asarray(openness, dtype=np.float32)[None, :]
         feats *= in_range[:, :, None]
         return cls(views, in_range,
-                   np.round(255.0 * np.clip(feats, 0.0, 1.0)).astype(np.uint8))
+                   np.round(255.0 * np.clip(feats, 0.0, 1.0)).astype(np.uint8),
+                   np.asarray(openness, dtype=np.float32))
 
     def tensors(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(features (N, m, F) float32 in [0, 1], in_range (N, m) bool) for the network."""
@@ -434,12 +461,26 @@ def choose_slot(scores: np.ndarray, tried: set[int]) -> int:
     return int(np.argmax(scores))
 
 
+#: RoI task: φ / θ offsets [deg] and radius scales of the aimed views tried around the best
+#: slot (``NBVPolicy.refine``).
+ROI_REFINE_OFFSETS_DEG = (-20.0, -10.0, 0.0, 10.0, 20.0)
+ROI_REFINE_RADIUS_SCALES = (0.85, 1.0, 1.15)
+
+
 class NBVPolicy(Policy):
-    """Scores every candidate slot with the gain network and takes the best new one."""
+    """Scores every candidate slot with the gain network and takes the best new one.
+
+    RoI task, ``refine`` on: the best slot's view, and views on a grid around it aimed at
+    the unseen RoI points' centroid, are scored by the same visibility model (expected
+    unseen RoI points); the best is taken. A RoI is small against the slots' spacing
+    (128 directions, about 18 degrees apart) and the slots look at the object's centre.
+    """
 
     name = "nbv"
 
-    def __init__(self, checkpoint: str | Path = DEFAULT_NBV_CHECKPOINT) -> None:
+    def __init__(self, checkpoint: str | Path = DEFAULT_NBV_CHECKPOINT,
+                 refine: bool = True) -> None:
+        self.refine = bool(refine)
         self.net, self.meta = load_nbv(checkpoint)
         self.spec = candidate_spec(self.meta)
         self.points = int(self.meta.get("state_points", 512))
@@ -498,12 +539,46 @@ class NBVPolicy(Policy):
         while len(self._tried) < len(scores):
             best = choose_slot(scores, self._tried)
             self._tried.add(best)
-            pose = five_parameter_pose(*(float(v) for v in geometry.views[best]),
-                                       centre=request.centre)
-            if self.candidates is None or self.candidates.allows(pose):
-                return [pose]
+            slot = five_parameter_pose(*(float(v) for v in geometry.views[best]))
+            options = [slot]
+            if roi_state and self.refine:  # the refined view, else the slot as it is
+                options.insert(0, self.refined(slot, xyz, state[:, 3], request, geometry))
+            for local in options:
+                pose = CameraPose(local.position + np.asarray(request.centre, dtype=np.float64),
+                                  local.rotation)
+                if self.candidates is None or self.candidates.allows(pose):
+                    return [pose]
         raise ValueError("nbv policy: every candidate slot has been taken or is out of the "
                          "cell's reach")
+
+
+    def refined(self, slot: CameraPose, xyz: np.ndarray, d: np.ndarray,
+                request: PlanningRequest, geometry: SlotGeometry) -> CameraPose:
+        """The best of ``slot`` and the aimed views around it by expected unseen RoI points
+        (object frame); ``slot`` itself where none is expected to see more."""
+        unseen = d < -0.5
+        if not unseen.any():
+            return slot
+        target = xyz[unseen].mean(axis=0)
+        phi, theta, r = pose_to_five_parameters(slot)[:3]
+        low, high = float(request.box.low[2]), float(request.box.high[2])
+        poses = [slot]
+        for d_phi in np.radians(ROI_REFINE_OFFSETS_DEG):
+            for d_theta in np.radians(ROI_REFINE_OFFSETS_DEG):
+                for scale in ROI_REFINE_RADIUS_SCALES:
+                    position = five_parameter_pose(
+                        phi + d_phi, float(np.clip(theta + d_theta, 1e-3, math.pi - 1e-3)),
+                        float(np.clip(r * scale, low, high)), 0.0, 0.0).position
+                    if np.linalg.norm(position - target) > 1e-6:
+                        poses.append(aimed_pose(position, target))
+        around = SlotGeometry.of_poses(xyz, poses, request.sensor, openness=geometry.openness,
+                                       **self.options)
+        with torch.no_grad():
+            visibility = self.net.visibility(*around.tensors())
+            gains = self.net.expected(torch.tensor(np.column_stack([xyz, d]),
+                                                   dtype=torch.float32)[None],
+                                      visibility[None])[0].numpy()
+        return poses[int(np.argmax(gains))]  # ties: the slot (first)
 
 
 # ---------------------------------------------------------------- labels (training)
