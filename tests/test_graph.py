@@ -9,6 +9,8 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
+
 from nav_msgs.srv import GetPlan
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
@@ -131,26 +133,13 @@ def test_launch_script_runs_an_inspection_and_stops_cleanly(tmp_path) -> None:
     assert all(summary["ready_seconds"][n] > 0 for n in summary["ready_seconds"])
 
 
-def test_nbv_plans_two_rois_through_the_graph(tmp_path) -> None:
-    """The planner node serves the view-gain policy for the RoI task (its visibility model
-    on the tracker's RoI state) in the four-process graph."""
-    config = GraphConfig(task="roi", policy="nbv", n_rois=2, motor_seed=5, object_name="motor_5")
-    graph = NodeGraph(config, log_dir=tmp_path, env=_env(next_domain_id()))
-    try:
-        graph.start(timeout=60)
-        summary = graph.inspect(timeout=120)
-        assert summary["error"] is None, summary
-        assert summary["success"] and summary["final_coverage"] >= 90.0, summary
-        assert 1 <= summary["num_views"] <= 6
-    finally:
-        codes = graph.stop()
-    assert codes == {name: 0 for name in codes}, {n: graph.log_tail(n) for n in codes}
-
-
-def test_sl_plans_two_rois_through_the_graph(tmp_path) -> None:
-    """The planner node serves the SL policy as shipped (regression, then the search around
-    it on the tracker's state cloud) for two RoIs in the four-process graph."""
-    config = GraphConfig(task="roi", policy="sl", n_rois=2, motor_seed=5, object_name="motor_5")
+@pytest.mark.parametrize("policy", ["nbv", "sl"])
+def test_learned_roi_policies_plan_two_rois_through_the_graph(policy: str, tmp_path) -> None:
+    """The planner node serves the view-gain policy (its visibility model on the tracker's
+    RoI state, the best slot refined) and the SL policy as shipped (regression, then the
+    search around it on the state cloud) for two RoIs in the four-process graph."""
+    config = GraphConfig(task="roi", policy=policy, n_rois=2, motor_seed=5,
+                         object_name="motor_5")
     graph = NodeGraph(config, log_dir=tmp_path, env=_env(next_domain_id()))
     try:
         graph.start(timeout=60)
