@@ -144,3 +144,30 @@ def test_intrinsics_match_opening_angles() -> None:
     k = sensor.intrinsic_matrix
     assert 2 * math.degrees(math.atan((sensor.width / 2) / k[0, 0])) == pytest.approx(27.0)
     assert 2 * math.degrees(math.atan((sensor.height / 2) / k[1, 1])) == pytest.approx(25.0)
+
+
+def test_aimed_pose_looks_through_its_target() -> None:
+    from viewplan_ros.core.poses import InvalidPoseError, aimed_pose
+
+    position, target = np.array([0.3, -0.1, 0.2]), np.array([0.02, 0.05, -0.01])
+    pose = aimed_pose(position, target)
+    towards = (target - position) / np.linalg.norm(target - position)
+    assert pose.optical_axis @ towards == pytest.approx(1.0)
+    assert np.allclose(pose.position, position)
+    with pytest.raises(InvalidPoseError, match="same point"):
+        aimed_pose(target, target)
+
+
+def test_aimed_views_around_a_view_nearest_first_within_the_radii() -> None:
+    from viewplan_ros.core.poses import aimed_views_around, direction_from_angles
+
+    target = np.array([0.01, 0.0, 0.02])
+    views = aimed_views_around(1.0, 1.2, 0.3, target, (-20.0, 0.0, 20.0), (0.8, 1.0, 1.5),
+                               (0.1, 0.4))
+    assert len(views) == 27
+    assert np.allclose(views[0].position, 0.3 * direction_from_angles(1.0, 1.2))
+    radii = np.linalg.norm([v.position for v in views], axis=1)
+    assert radii.min() == pytest.approx(0.24) and radii.max() == pytest.approx(0.4)
+    for view in views:
+        towards = (target - view.position) / np.linalg.norm(target - view.position)
+        assert view.optical_axis @ towards == pytest.approx(1.0)

@@ -135,18 +135,6 @@ def test_sl_planner_returns_an_ordered_multi_pose_path(dataset, tmp_path) -> Non
     assert all(np.all(np.isfinite(p.position)) for p in poses)
 
 
-def test_aimed_pose_looks_through_its_target() -> None:
-    from viewplan_ros.core.poses import InvalidPoseError, aimed_pose
-
-    position, target = np.array([0.3, -0.1, 0.2]), np.array([0.02, 0.05, -0.01])
-    pose = aimed_pose(position, target)
-    towards = (target - position) / np.linalg.norm(target - position)
-    assert pose.optical_axis @ towards == pytest.approx(1.0)
-    assert np.allclose(pose.position, position)
-    with pytest.raises(InvalidPoseError, match="same point"):
-        aimed_pose(target, target)
-
-
 def _shipped_roi_episodes(count: int, n_rois: int = 1):
     """RoI episodes of test motors as ``viewplan evaluate`` plans them (planning requests)."""
     from viewplan_ros.core.inspection import TaskConfig

@@ -124,6 +124,27 @@ def aimed_pose(position: np.ndarray, target: np.ndarray) -> CameraPose:
     return CameraPose(position, look_at_rotation(*angles_from_direction(offset)))
 
 
+def aimed_views_around(phi: float, theta: float, r: float, target: np.ndarray,
+                       offsets_deg: tuple[float, ...], radius_scales: tuple[float, ...],
+                       radius_range: tuple[float, float] = (0.0, math.inf)
+                       ) -> list[CameraPose]:
+    """Views on a grid around the look-at view (φ, θ, r) of the origin: every φ and θ offset
+    [deg] at every radius scale (clipped to ``radius_range``), each aimed at ``target``;
+    the nearest to the given view first (smallest offsets, scale nearest 1)."""
+    offsets = sorted((math.radians(o) for o in offsets_deg), key=abs)
+    scales = sorted(radius_scales, key=lambda v: abs(v - 1.0))
+    views = []
+    for d_phi in offsets:
+        for d_theta in offsets:
+            for scale in scales:
+                radius = float(np.clip(r * scale, *radius_range))
+                position = radius * direction_from_angles(
+                    phi + d_phi, float(np.clip(theta + d_theta, 1e-3, math.pi - 1e-3)))
+                if np.linalg.norm(position - np.asarray(target, dtype=np.float64)) > 1e-9:
+                    views.append(aimed_pose(position, target))
+    return views
+
+
 def five_parameter_pose(
     phi: float, theta: float, r: float, alpha: float, beta: float, centre: np.ndarray | None = None
 ) -> CameraPose:

@@ -60,7 +60,7 @@ from ..core.encodings import NOT_REQUIRED, exact_count_indices, state_indices
 from ..core.inspection import COVERAGE_MAX_RADIUS, INITIAL_VIEW
 from ..core.policies import PlanningRequest, Policy
 from ..core.poses import (
-    CameraPose, aimed_pose, fibonacci_sphere, five_parameter_pose, pose_to_five_parameters,
+    CameraPose, aimed_views_around, fibonacci_sphere, five_parameter_pose, pose_to_five_parameters,
     spherical_pose,
 )
 from ..core.sensor import SensorModel
@@ -562,15 +562,8 @@ class NBVPolicy(Policy):
         target = xyz[unseen].mean(axis=0)
         phi, theta, r = pose_to_five_parameters(slot)[:3]
         low, high = float(request.box.low[2]), float(request.box.high[2])
-        poses = [slot]
-        for d_phi in np.radians(ROI_REFINE_OFFSETS_DEG):
-            for d_theta in np.radians(ROI_REFINE_OFFSETS_DEG):
-                for scale in ROI_REFINE_RADIUS_SCALES:
-                    position = five_parameter_pose(
-                        phi + d_phi, float(np.clip(theta + d_theta, 1e-3, math.pi - 1e-3)),
-                        float(np.clip(r * scale, low, high)), 0.0, 0.0).position
-                    if np.linalg.norm(position - target) > 1e-6:
-                        poses.append(aimed_pose(position, target))
+        poses = [slot] + aimed_views_around(phi, theta, r, target, ROI_REFINE_OFFSETS_DEG,
+                                            ROI_REFINE_RADIUS_SCALES, (low, high))
         around = SlotGeometry.of_poses(xyz, poses, request.sensor, openness=geometry.openness,
                                        **self.options)
         with torch.no_grad():

@@ -32,7 +32,7 @@ from scipy.spatial import cKDTree
 
 from ..core.encodings import exact_count_indices
 from ..core.policies import SL_MODES, PlanningRequest, Policy
-from ..core.poses import CameraPose, aimed_pose, five_parameter_pose
+from ..core.poses import CameraPose, aimed_pose, aimed_views_around, five_parameter_pose
 from ..core.sensor import SensorModel
 from ..core.trajectory import order_views
 from .policy_io import CHECKPOINT_DIR
@@ -103,22 +103,14 @@ class SLPolicy(Policy):
 
         sensor = sensor or SensorModel()
         low, high = radius_range or (0.0, float(LABEL_BOX.high[2]))
-        offsets = np.radians(self.search.step_deg) * np.arange(-self.search.steps,
-                                                               self.search.steps + 1)
         best, best_score = five_parameter_pose(*params), -1
-        for d_phi in offsets[np.argsort(np.abs(offsets), kind="stable")]:  # centre first
-            for d_theta in offsets[np.argsort(np.abs(offsets), kind="stable")]:
-                for scale in sorted(self.search.radius_scales, key=lambda v: abs(v - 1.0)):
-                    theta = float(np.clip(params[1] + d_theta, 1e-3, np.pi - 1e-3))
-                    r = float(np.clip(params[2] * scale, low, high))
-                    pose = _aimed(five_parameter_pose(params[0] + d_phi, theta, r, 0.0,
-                                                      0.0).position, target)
-                    if pose is None:
-                        continue
-                    score = int(np.count_nonzero(estimated_visible(
-                        cloud_xyz, pose, sensor, self.search.hpr_gamma)[roi_mask]))
-                    if score > best_score:  # ties: the view nearest the regressed one
-                        best, best_score = pose, score
+        steps = np.arange(-self.search.steps, self.search.steps + 1) * self.search.step_deg
+        for pose in aimed_views_around(*params[:3], target, tuple(steps),
+                                       self.search.radius_scales, (low, high)):
+            score = int(np.count_nonzero(estimated_visible(
+                cloud_xyz, pose, sensor, self.search.hpr_gamma)[roi_mask]))
+            if score > best_score:  # ties: the view nearest the regressed one
+                best, best_score = pose, score
         return best
 
     def plan_rois(self, cloud_xyz: np.ndarray, roi_masks: list[np.ndarray],
