@@ -12,14 +12,15 @@ What is taken of the regression (``mode``, SL_MODES):
 - ``aim``: the regressed camera position, aimed at the RoI's centroid. The regressor's
   orientation is where it errs most (e_ξ about 50 degrees: many poses see a RoI, and a
   label is one of them), and the RoI is known, so where to look need not be learnt.
-- ``search`` (default): aimed views on a local grid around the regressed one (``PoseSearch``),
-  each scored by the RoI points it should see, estimated from the state cloud alone (in
-  the frustum and range, not hidden by the cloud: hidden point removal); the best is taken.
-  Mesh-free, like everything the planner sees.
+- ``search`` (default): aimed views on a local grid around the regressed one, then on a
+  finer grid around the best of those (``PoseSearch``), each scored by the RoI points it
+  should see, estimated from the state cloud alone (in the frustum and range, not hidden by
+  the cloud: hidden point removal); the best is taken. Mesh-free, like everything the
+  planner sees.
 
 On 20 validation motors (one 150-point RoI of 1024, first view): regress 82.3 %, aim 87.5 %,
-search 91.5 %; on 10 validation parts 61.7 / 63.5 / 68.5 %. The grid and the exponent were
-chosen there (no test object).
+search 91.1 % (one grid 91.0 %); on 10 validation parts 61.7 / 63.5 / 68.8 % (68.2 %). The
+grids and the exponent were chosen there (no test object).
 """
 from __future__ import annotations
 
@@ -32,7 +33,9 @@ from scipy.spatial import cKDTree
 
 from ..core.encodings import exact_count_indices
 from ..core.policies import SL_MODES, PlanningRequest, Policy
-from ..core.poses import CameraPose, aimed_pose, aimed_views_around, five_parameter_pose
+from ..core.poses import (
+    CameraPose, aimed_pose, aimed_views_around, five_parameter_pose, pose_to_five_parameters,
+)
 from ..core.sensor import SensorModel
 from ..core.trajectory import order_views
 from .policy_io import CHECKPOINT_DIR
@@ -45,13 +48,15 @@ DEFAULT_SL_MODE = "search"
 
 @dataclass(frozen=True)
 class PoseSearch:
-    """The grid of ``search`` mode around the regressed view (chosen on validation objects):
-    φ and θ offsets of ``-steps..steps`` x ``step_deg``, each at these radius scales."""
+    """The grids of ``search`` mode (chosen on validation objects): φ and θ offsets of
+    ``-steps..steps`` x ``step_deg`` around the regressed view, each at these radius scales,
+    then the same at ``fine_step_deg`` around the best of those."""
 
     step_deg: float = 20.0
     steps: int = 2
     radius_scales: tuple[float, ...] = (0.85, 1.0, 1.15)
     hpr_gamma: float = 2.0
+    fine_step_deg: float = 7.0  # > 0: a second grid of this step around the first's best
 
 
 class SLPolicy(Policy):
@@ -102,15 +107,21 @@ class SLPolicy(Policy):
         from .nbv import estimated_visible  # one mesh-free visibility estimate
 
         sensor = sensor or SensorModel()
-        low, high = radius_range or (0.0, float(LABEL_BOX.high[2]))
+        radii = radius_range or (0.0, float(LABEL_BOX.high[2]))
+        search = self.search
         best, best_score = five_parameter_pose(*params), -1
-        steps = np.arange(-self.search.steps, self.search.steps + 1) * self.search.step_deg
-        for pose in aimed_views_around(*params[:3], target, tuple(steps),
-                                       self.search.radius_scales, (low, high)):
-            score = int(np.count_nonzero(estimated_visible(
-                cloud_xyz, pose, sensor, self.search.hpr_gamma)[roi_mask]))
-            if score > best_score:  # ties: the view nearest the regressed one
-                best, best_score = pose, score
+        around = params[:3]
+        for step in (search.step_deg, search.fine_step_deg):
+            if step <= 0:
+                break
+            offsets = tuple(np.arange(-search.steps, search.steps + 1) * step)
+            for pose in aimed_views_around(*around, target, offsets, search.radius_scales,
+                                           radii):
+                score = int(np.count_nonzero(estimated_visible(
+                    cloud_xyz, pose, sensor, search.hpr_gamma)[roi_mask]))
+                if score > best_score:  # ties: the view nearest the regressed one
+                    best, best_score = pose, score
+            around = pose_to_five_parameters(best)[:3]
         return best
 
     def plan_rois(self, cloud_xyz: np.ndarray, roi_masks: list[np.ndarray],
