@@ -654,11 +654,10 @@ def start_from_demonstrations(model: "SAC", cfg: dict, run_dir: str | Path,
 def _validate(model: "SAC", objects: list[ObjectSpec], config: TaskConfig) -> dict:
     """The cloned actor's mean action on the validation objects (as ValidationCallback
     judges it at every evaluation), one episode per object at least 8."""
-    from .training import run_episodes
+    from .training import acting, run_episodes, validation_summary
 
     env = InspectionEnv(objects, config)
-    rows = run_episodes(lambda o: model.predict(o, deterministic=True)[0], env,
-                        max(8, len(objects)), seed=10_000)
-    return {"success_rate": round(float(np.mean([r["success"] for r in rows])), 4),
-            "mean_views": round(float(np.mean([r["views"] for r in rows])), 3),
-            "final_coverage": round(float(np.mean([r["final_coverage"] for r in rows])), 2)}
+    summary = validation_summary(run_episodes(acting(model, "mean"), env,
+                                              max(8, len(objects)), seed=10_000))
+    return {key: round(value, digits) for (key, value), digits in zip(summary.items(),
+                                                                       (4, 3, 2))}

@@ -331,6 +331,19 @@ def run_episodes(policy_fn, env: InspectionEnv, episodes: int, seed: int) -> lis
     return rows
 
 
+def validation_summary(rows: list[dict]) -> dict:
+    """What a validation records of its episodes (eval.csv, validation_<mode>.csv)."""
+    return {"success_rate": float(np.mean([r["success"] for r in rows])),
+            "mean_views": float(np.mean([r["views"] for r in rows])),
+            "final_coverage": float(np.mean([r["final_coverage"] for r in rows]))}
+
+
+def validation_score(summary: dict) -> tuple[float, float, float]:
+    """How validations are ranked: success, then fewer views, then coverage."""
+    return (float(summary["success_rate"]), -float(summary["mean_views"]),
+            float(summary["final_coverage"]))
+
+
 def acting(model, mode: str = "mean"):
     """``obs -> action`` of a training model as a policy of that ``mode`` is served (see
     RLPolicy): ``mean``, ``sample`` or ``critic`` (SAC; its draws from a fixed seed, so two
@@ -375,30 +388,24 @@ class ValidationCallback(BaseCallback):
             with path.open(newline="") as f:
                 for row in csv.DictReader(f):
                     if int(row["timesteps"]) <= done:
-                        self.best = max(self.best, (float(row["success_rate"]),
-                                                    -float(row["mean_views"]),
-                                                    float(row["final_coverage"])))
+                        self.best = max(self.best, validation_score(row))
 
     def _on_step(self) -> bool:
         if self.model.num_timesteps < self.next_at:
             return True
         self.next_at += self.every
-        rows = run_episodes(acting(self.model, self.action_mode), self.env, self.episodes,
-                            seed=10_000)
-        success = float(np.mean([r["success"] for r in rows]))
-        views = float(np.mean([r["views"] for r in rows]))
-        coverage = float(np.mean([r["final_coverage"] for r in rows]))
-        self.logger.record("eval/success_rate", success)
-        self.logger.record("eval/mean_views", views)
-        self.logger.record("eval/final_coverage", coverage)
+        summary = validation_summary(run_episodes(acting(self.model, self.action_mode),
+                                                  self.env, self.episodes, seed=10_000))
+        for key, value in summary.items():
+            self.logger.record(f"eval/{key}", value)
         path = self.run_dir / "eval.csv"
         new = not path.exists()
         with path.open("a", newline="") as f:
             writer = csv.writer(f)
             if new:
-                writer.writerow(["timesteps", "success_rate", "mean_views", "final_coverage"])
-            writer.writerow([self.model.num_timesteps, success, views, coverage])
-        score = (success, -views, coverage)
+                writer.writerow(["timesteps", *summary])
+            writer.writerow([self.model.num_timesteps, *summary.values()])
+        score = validation_score(summary)
         if score > self.best:
             self.best = score
             self.export(self.model, self.run_dir / "best")
@@ -441,13 +448,10 @@ def revalidate(run_dir: str | Path, action_mode: str, episodes: int | None = Non
     for steps, path in tqdm(zips, desc=f"validation ({action_mode})", unit="checkpoint",
                             disable=not progress):
         model = ALGOS[algo].load(path, device="cpu")
-        done = run_episodes(acting(model, action_mode), env, episodes, seed=10_000)
-        row = {"timesteps": steps,
-               "success_rate": float(np.mean([r["success"] for r in done])),
-               "mean_views": float(np.mean([r["views"] for r in done])),
-               "final_coverage": float(np.mean([r["final_coverage"] for r in done]))}
+        row = {"timesteps": steps, **validation_summary(
+            run_episodes(acting(model, action_mode), env, episodes, seed=10_000))}
         rows.append(row)
-        score = (row["success_rate"], -row["mean_views"], row["final_coverage"])
+        score = validation_score(row)
         if best is None or score > best[0]:
             best = (score, steps, model)
     export_policy(best[2], run / f"best_{action_mode}", served)  # once, the best of all
