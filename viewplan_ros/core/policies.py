@@ -229,8 +229,9 @@ class HeuristicPolicy(Policy):
 
 #: How the learned (rl) policy turns a state into an action; see learning.policy_io.RLPolicy.
 RL_ACTION_MODES = ("mean", "sample", "critic")
-#: What the sl policy takes of its regressed pose; see learning.sl_policy (default: search).
+#: What the sl policy takes of its regressed pose; see learning.sl_policy.
 SL_MODES = ("regress", "aim", "search")
+DEFAULT_SL_MODE = "search"
 
 
 @dataclass(frozen=True)

@@ -659,5 +659,5 @@ def _validate(model: "SAC", objects: list[ObjectSpec], config: TaskConfig) -> di
     env = InspectionEnv(objects, config)
     summary = validation_summary(run_episodes(acting(model, "mean"), env,
                                               max(8, len(objects)), seed=10_000))
-    return {key: round(value, digits) for (key, value), digits in zip(summary.items(),
-                                                                       (4, 3, 2))}
+    digits = {"success_rate": 4, "mean_views": 3, "final_coverage": 2}
+    return {key: round(value, digits[key]) for key, value in summary.items()}

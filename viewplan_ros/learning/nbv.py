@@ -539,10 +539,12 @@ class NBVPolicy(Policy):
         while len(self._tried) < len(scores):
             best = choose_slot(scores, self._tried)
             self._tried.add(best)
-            slot = five_parameter_pose(*(float(v) for v in geometry.views[best]))
+            view = [float(v) for v in geometry.views[best]]
+            slot = five_parameter_pose(*view)
             options = [slot]
             if roi_state and self.refine:  # the refined view, else the slot as it is
-                options.insert(0, self.refined(slot, xyz, state[:, 3], request, geometry))
+                options.insert(0, self.refined(slot, view[:3], xyz, state[:, 3], request,
+                                               geometry))
             for local in options:
                 pose = CameraPose(local.position + np.asarray(request.centre, dtype=np.float64),
                                   local.rotation)
@@ -551,19 +553,18 @@ class NBVPolicy(Policy):
         raise ValueError("nbv policy: every candidate slot has been taken or is out of the "
                          "cell's reach")
 
-
-    def refined(self, slot: CameraPose, xyz: np.ndarray, d: np.ndarray,
+    def refined(self, slot: CameraPose, around: list[float], xyz: np.ndarray, d: np.ndarray,
                 request: PlanningRequest, geometry: SlotGeometry) -> CameraPose:
-        """The best of ``slot`` and the aimed views around it by expected unseen RoI points
-        (object frame); ``slot`` itself where none is expected to see more."""
+        """The best of ``slot`` and the aimed views around its (φ, θ, r) ``around`` by
+        expected unseen RoI points (object frame); ``slot`` itself where none is expected to
+        see more."""
         unseen = d < -0.5
         if not unseen.any():
             return slot
-        target = xyz[unseen].mean(axis=0)
-        phi, theta, r = pose_to_five_parameters(slot)[:3]
         low, high = float(request.box.low[2]), float(request.box.high[2])
-        poses = [slot] + aimed_views_around(phi, theta, r, target, ROI_REFINE_OFFSETS_DEG,
-                                            ROI_REFINE_RADIUS_SCALES, (low, high))
+        poses = [slot] + aimed_views_around(*around, xyz[unseen].mean(axis=0),
+                                            ROI_REFINE_OFFSETS_DEG, ROI_REFINE_RADIUS_SCALES,
+                                            (low, high))
         around = SlotGeometry.of_poses(xyz, poses, request.sensor, openness=geometry.openness,
                                        **self.options)
         with torch.no_grad():

@@ -32,7 +32,7 @@ import torch
 from scipy.spatial import cKDTree
 
 from ..core.encodings import exact_count_indices
-from ..core.policies import SL_MODES, PlanningRequest, Policy
+from ..core.policies import DEFAULT_SL_MODE, SL_MODES, PlanningRequest, Policy
 from ..core.poses import (
     CameraPose, aimed_pose, aimed_views_around, five_parameter_pose, pose_to_five_parameters,
 )
@@ -43,7 +43,6 @@ from .sl_dataset import LABEL_BOX
 from .sl_training import load_regressor, predict
 
 DEFAULT_SL_CHECKPOINT = CHECKPOINT_DIR / "sl_pointnet" / "model.pt"  # best RoI coverage
-DEFAULT_SL_MODE = "search"
 
 
 @dataclass(frozen=True)

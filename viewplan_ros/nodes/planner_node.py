@@ -46,7 +46,7 @@ from std_srvs.srv import Trigger
 from ..core.cell_planning import CellPolicy
 from ..core.inspection import COVERAGE_MAX_RADIUS, TASKS
 from ..core.policies import (
-    POLICIES, RL_ACTION_MODES, SL_MODES, PlanningRequest, Policy, PolicyOptions,
+    DEFAULT_SL_MODE, POLICIES, RL_ACTION_MODES, SL_MODES, PlanningRequest, Policy, PolicyOptions,
     make_policy, policy_entry,
 )
 from ..core.poses import CameraPose, InvalidPoseError, spherical_box
@@ -96,7 +96,7 @@ class PlannerNode(Node):
         rules.declare("action_mode", "checkpoint", "rl: 'mean' action, 'sample' from the "
                       "policy, 'critic' (best of sampled candidates by SAC's critics), or as "
                       "the checkpoint's policy.yaml says ('checkpoint')", choices=ACTION_MODES)
-        rules.declare("sl_mode", "search", "sl: the pose as regressed ('regress', the "
+        rules.declare("sl_mode", DEFAULT_SL_MODE, "sl: the pose as regressed ('regress', the "
                       "paper's), aimed at the RoI ('aim'), or the best aimed view around it "
                       "by the state cloud's visibility ('search')", choices=SL_MODES)
         rules.declare("target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once "
