@@ -143,6 +143,14 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
       $NBV $MESHES --episodes 8 --out "$NB/${size}_n${n}_meshes.json"
     done
   done
+  for n in 1 2 3; do  # coverage-per-view curves of sl and nbv as served, per family
+    for fam in motors parts meshes; do
+      NBF="$NB/paper_n${n}_${fam}.json"
+      [[ $fam == motors ]] && NBF="$REP/roi_n${n}_paper_nbv.json"
+      viewplan plot --evals "$SLS/paper_n${n}_${fam}.json" "$NBF" \
+        --out "$SLS/paper_n${n}_${fam}_sl_nbv.png"
+    done
+  done
 fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
