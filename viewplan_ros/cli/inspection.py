@@ -200,8 +200,8 @@ def _inspect_core(args: argparse.Namespace) -> int:
     from ..core.inspection import InspectionEpisode, TaskConfig
     from ..core.objects import load_object
     from ..core.policies import PolicyOptions, make_policy, policy_entry
+    from ..core.cell_planning import cell_scanner
     from ..core.runner import run_inspection
-    from ..core.scanner import Scanner
 
     mesh, name = load_object(args.mesh, args.motor_seed, args.target_size)
     config = TaskConfig.from_flat(args.task, n_rois=args.n_rois or 1,
@@ -214,13 +214,11 @@ def _inspect_core(args: argparse.Namespace) -> int:
         raise ValueError(f"policy {args.policy!r} plans only the {'/'.join(entry.tasks)} task")
     cell = feasible = None
     if args.cell:  # the object on the cell's turntable: scanned among its occluders
-        from ..core.cell_planning import FeasibleCandidates, cell_scanner, load_cell
+        from ..core.cell_planning import FeasibleCandidates, load_cell
 
         cell = load_cell(args.cell).with_object(mesh)
         feasible = FeasibleCandidates(cell, mesh, args.cache_dir)
-        scanner = cell_scanner(cell, mesh, config.sensor)
-    else:
-        scanner = Scanner(mesh, config.sensor)
+    scanner = cell_scanner(cell, mesh, config.sensor)
     policy = make_policy(args.policy, PolicyOptions(
         task=config.task, seed=args.seed, scanner=scanner, checkpoint=args.checkpoint,
         action_mode=args.action_mode, sl_mode=args.sl_mode, target_coverage=args.target,

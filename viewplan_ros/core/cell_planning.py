@@ -597,14 +597,16 @@ def views_cycle_time(cell: Cell, views: Sequence[CameraPose],
     return cycle_time(cell, configs, start)
 
 
-def cell_scanner(cell: Cell, mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
+def cell_scanner(cell: Cell | None, mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
                  seed: int | None = 0) -> Scanner:
     """The scanner of ``mesh`` on ``cell``'s turntable: ``core.scanner.Scanner`` with the
     cell's occluders (``Cell.occluders``) in its scene, so a view that looks through the
-    plate sees nothing there. Every scanner under a cell is built here."""
+    plate sees nothing there; without a cell (None) the object alone. Every scanner that
+    nodes and commands build for a cell or none is built here."""
     from .scanner import Scanner
 
-    return Scanner(mesh, sensor, seed=seed, occluders=cell.occluders(mesh))
+    return Scanner(mesh, sensor, seed=seed,
+                   occluders=None if cell is None else cell.occluders(mesh))
 
 
 class CellObjects:

@@ -169,15 +169,9 @@ class PlannerNode(Node):
             cell = self._cells.load(get("cell")).with_object(mesh)
             feasible = FeasibleCandidates(cell, mesh, get("cache_dir") or None)
         if entry.needs_scanner:  # open3d only for the simulation reference
-            sensor = sensor_from_parameters(self, overrides)
-            if cell is not None:  # the turntable hides what it covers, as in the scanner
-                from ..core.cell_planning import cell_scanner
+            from ..core.cell_planning import cell_scanner  # under a cell: its occluders too
 
-                scanner = cell_scanner(cell, mesh, sensor)
-            else:
-                from ..core.scanner import Scanner
-
-                scanner = Scanner(mesh, sensor)
+            scanner = cell_scanner(cell, mesh, sensor_from_parameters(self, overrides))
         mode = get("action_mode")
         options = PolicyOptions(
             task=get("task"), seed=int(get("seed")), scanner=scanner,

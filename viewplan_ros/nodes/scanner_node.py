@@ -23,6 +23,7 @@ from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
+from ..core.cell_planning import cell_scanner
 from ..core.poses import INITIAL_VIEW, CameraPose, InvalidPoseError, spherical_pose
 from ..core.scanner import Scanner
 from . import interfaces as ifc
@@ -116,12 +117,8 @@ class ScannerNode(Node):
         get = getter(self, changes)
         mesh, name = object_from_parameters(self, changes)
         sensor = sensor_from_parameters(self, changes)
-        seed, cell = int(get("seed")), get("cell")
-        if not cell:
-            return Scanner(mesh, sensor, seed=seed), name
-        from ..core.cell_planning import cell_scanner
-
-        return cell_scanner(self._cells.load(cell), mesh, sensor, seed), name
+        cell = self._cells.load(get("cell")) if get("cell") else None
+        return cell_scanner(cell, mesh, sensor, int(get("seed"))), name
 
     def _load_object(self) -> None:
         try:
