@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from viewplan_ros.core.inspection import TaskConfig
+from viewplan_ros.core.policies import DEFAULT_POLICY
 from viewplan_ros.nodes.graph import GraphConfig
 from viewplan_ros.nodes.graph_params import (
     FLOAT_PARAMETERS, LAUNCH_ARGUMENTS, ROUTES, STRING_PARAMETERS, graph_parameters,
@@ -126,6 +127,8 @@ def test_parameter_files_agree_with_the_core_task(task: str) -> None:
     for node in ("scanner_node", "tracker_node", "planner_node"):
         assert (params[node]["near"], params[node]["far"]) == (core.sensor.near, core.sensor.far)
     assert params["tracker_node"]["task"] == params["planner_node"]["task"] == task
+    assert params["planner_node"]["policy"] == params["inspector_node"]["policy"] == (
+        DEFAULT_POLICY)  # the one default: planner node and viewplan inspect use it too
     assert params["planner_node"]["max_radius"] == core.max_radius
     assert params["planner_node"]["max_views"] == params["inspector_node"]["max_views"] == (
         core.reward.max_views)

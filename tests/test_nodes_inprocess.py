@@ -36,6 +36,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from viewplan_ros.core.objects import load_object
+from viewplan_ros.core.policies import DEFAULT_POLICY
 from viewplan_ros.core.poses import INITIAL_VIEW, CameraPose, spherical_pose
 from viewplan_ros.core.rois import rois_from_points
 from viewplan_ros.core.scanner import Scanner
@@ -579,8 +580,8 @@ def test_planner_refuses_unknown_policy_at_runtime(make_graph) -> None:
     planner = graph.nodes[0]
     result = planner.set_parameters([Parameter("policy", value="telepathy")])[0]
     assert not result.successful and "telepathy" in result.reason
-    assert planner.get_parameter("policy").value == "heuristic"
-    assert planner.policy is not None and planner.policy.name == "heuristic"
+    assert planner.get_parameter("policy").value == DEFAULT_POLICY  # kept
+    assert planner.policy is not None and planner.policy.name == DEFAULT_POLICY
     assert planner.set_parameters([Parameter("policy", value="random")])[0].successful
 
 

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from ..core.inspection import TASKS
-from ..core.policies import POLICIES, POLICY_NAMES, RL_ACTION_MODES, SL_MODES
+from ..core.policies import DEFAULT_POLICY, POLICIES, POLICY_NAMES, RL_ACTION_MODES, SL_MODES
 from .common import add_object_args, percent, positive_float, positive_int
 
 
@@ -14,9 +14,9 @@ def register(sub) -> None:
     inspect = sub.add_parser("inspect", help="run one whole simulated inspection",
                              description="Run one simulated inspection and report coverage.")
     add_object_args(inspect)
-    inspect.add_argument("--policy", default="rl", choices=POLICY_NAMES,
+    inspect.add_argument("--policy", default=DEFAULT_POLICY, choices=POLICY_NAMES,
                          help="; ".join(f"{n}: {e.description}" for n, e in POLICIES.items())
-                         + " (default rl)")
+                         + f" (default {DEFAULT_POLICY})")
     inspect.add_argument("--checkpoint", default=None, help="rl/sl: weights (default: shipped)")
     inspect.add_argument("--action-mode", choices=RL_ACTION_MODES, default=None,
                          help="rl: how the policy acts (default: as the checkpoint says)")

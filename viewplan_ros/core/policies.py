@@ -311,6 +311,10 @@ POLICIES: dict[str, PolicyEntry] = {
     "random": PolicyEntry(lambda o: RandomPolicy(o.seed), "uniform actions (paper benchmark)"),
 }
 POLICY_NAMES = tuple(POLICIES)
+#: What plans when nobody chose a policy (the planner node, its parameter files,
+#: ``viewplan inspect``): the view-gain policy, the best of the shipped planners on every
+#: family measured (README, limits tables). A test checks the files say the same.
+DEFAULT_POLICY = "nbv"
 
 
 def policy_entry(name: str) -> PolicyEntry:

@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from ..core.inspection import TASKS
+from ..core.policies import DEFAULT_POLICY, POLICY_NAMES
 from ..core.reward import roi_view_budget
 
 NODES = ("scanner_node", "tracker_node", "planner_node", "inspector_node")
@@ -80,7 +81,7 @@ LAUNCH_ARGUMENTS: dict[str, str] = {
     "mesh": "mesh file (empty: bundled default motor)",
     "motor_seed": "generated motor seed (-1: off)",
     "target_size": "scale the object's largest extent to this [m]",
-    "policy": "next-view policy (rl, sl, heuristic, greedy, random)",
+    "policy": f"next-view policy ({', '.join(POLICY_NAMES)}; default {DEFAULT_POLICY})",
     "checkpoint": "rl/sl weights (empty: shipped)",
     "action_mode": "rl serving mode (checkpoint, mean, sample, critic)",
     "sl_mode": "sl: regress (the paper's pose), aim, or search (default)",

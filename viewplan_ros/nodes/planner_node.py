@@ -46,8 +46,8 @@ from std_srvs.srv import Trigger
 from ..core.cell_planning import CellPolicy
 from ..core.inspection import COVERAGE_MAX_RADIUS, TASKS
 from ..core.policies import (
-    DEFAULT_SL_MODE, POLICIES, RL_ACTION_MODES, SL_MODES, PlanningRequest, Policy, PolicyOptions,
-    make_policy, policy_entry,
+    DEFAULT_POLICY, DEFAULT_SL_MODE, POLICIES, RL_ACTION_MODES, SL_MODES, PlanningRequest, Policy,
+    PolicyOptions, make_policy, policy_entry,
 )
 from ..core.poses import CameraPose, InvalidPoseError, spherical_box
 from . import interfaces as ifc
@@ -88,7 +88,7 @@ class PlannerNode(Node):
         self.rules = rules = ParameterRules(self)
         # not a checked choice: a policy that does not build leaves the node serving the
         # reason on next_view (start-up) or refuses the change (run time)
-        rules.declare("policy", "heuristic", "next-view policy: "
+        rules.declare("policy", DEFAULT_POLICY, "next-view policy: "
                       + "; ".join(f"{n} ({e.description})" for n, e in POLICIES.items()))
         rules.declare("checkpoint", "", "rl/sl: weights to serve (empty: the shipped ones "
                       "for the task)")

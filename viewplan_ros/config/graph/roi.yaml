@@ -24,7 +24,7 @@ tracker_node:
 planner_node:
   ros__parameters:
     task: roi
-    policy: heuristic
+    policy: nbv             # core.policies.DEFAULT_POLICY: the best shipped planner
     action_mode: checkpoint
     sl_mode: search         # sl: regress (the paper), aim, or search around the regressed view
     target_coverage: 90.0
@@ -35,6 +35,7 @@ planner_node:
     tracker_timeout: 2.0
 inspector_node:
   ros__parameters:
+    policy: nbv             # the planner's, for the summary
     initial_acquisition: false
     target_coverage: 90.0
     max_views: 4
