@@ -25,7 +25,7 @@ from viewplan_ros.learning.envs import InspectionEnv
 from viewplan_ros.learning.extractors import PointCloudExtractor, summarise_unseen
 from viewplan_ros.learning.evaluation import evaluate_policy
 from viewplan_ros.learning.objects import ObjectSpec, motor_split, split_of
-from viewplan_ros.learning.policy_io import CheckpointError, RLPolicy, load_policy
+from viewplan_ros.learning.policy_io import CheckpointError, RLPolicy, draw_actions, load_policy
 from viewplan_ros.learning.training import (
     ConfigError, ValidationCallback, acting, export_policy, load_config, train,
 )
@@ -274,7 +274,7 @@ def test_critic_mode_picks_a_valued_candidate_reproducibly(trained) -> None:
         assert value(a) >= value(RLPolicy(checkpoint, mode="mean").action(state)) - 1e-5
         # the same seed draws the same 16 candidates: the choice is the best valued of them
         replay = RLPolicy(checkpoint, seed=3, mode="critic")
-        candidates = replay._draw(obs, replay.candidates)
+        candidates = draw_actions(replay.policy, obs, replay.candidates, replay.generator)
         assert value(a) >= max(value(c.numpy()) for c in candidates) - 1e-5
     with pytest.raises(ValueError, match="unknown action mode"):
         RLPolicy(checkpoint, mode="greedy")

@@ -231,3 +231,26 @@ def test_cache_build_command_builds_once_and_reports(sphere_path, tmp_path) -> N
     again = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert json.loads(again.stdout.strip().splitlines()[-1]) == row  # read, not rebuilt
     assert len(list(tmp_path.glob("*.npz"))) == 1
+
+
+def test_cache_build_command_under_a_cell(sphere_path, tmp_path) -> None:
+    """--cell builds the cache as scanned among the cell's occluders (another cache than in
+    free space) and the cell's feasibility masks, both reused by a second run."""
+    import json
+    import subprocess
+    import sys
+
+    argv = [sys.executable, "-m", "viewplan_ros.cli", "cache", "build", "--motors", "0",
+            "--mesh", str(sphere_path), "--target-size", "0", "--cache-dir", str(tmp_path),
+            "--gt-points", "1000", "--cell", "default", "--json"]
+    first = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    row = json.loads(first.stdout.strip().splitlines()[-1])
+    assert row["candidates"] == 512 and 0 < row["feasible"] < 512
+    assert row["cell_reachable_coverage"] <= row["reachable_coverage"] <= 100.0
+    assert len(list(tmp_path.glob("*.npz"))) == 1 and list(tmp_path.glob("feasible_*"))
+    again = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert json.loads(again.stdout.strip().splitlines()[-1]) == row  # read, not rebuilt
+    bad = subprocess.run(argv[:-3] + ["--cell", str(tmp_path / "none.yaml")],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "none.yaml" in bad.stderr

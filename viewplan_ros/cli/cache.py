@@ -22,6 +22,10 @@ def register(sub) -> None:
                        help="build on a Ray cluster: 'auto' or host:port (needs ray)")
     build.add_argument("--cache-dir", default=None,
                        help="folder (default $VIEWPLAN_CACHE or ~/.cache/viewplan/visibility)")
+    build.add_argument("--cell", default=None,
+                       help="robot cell YAML ('default': the shipped UR5 + turntable): the "
+                       "caches as scanned among the cell's occluders, and which candidates "
+                       "the cell reaches, as evaluate/limits --cell use them")
     build.add_argument("--json", action="store_true", help="one JSON line per object")
     build.set_defaults(func=run_build)
 
@@ -34,8 +38,15 @@ def run_build(args: argparse.Namespace) -> int:
 
     config = task_from_args(args)
     spec = CandidateSpec.for_task(config.task, config.max_radius)
+    cell = None
+    if args.cell:
+        from ..core.cell_planning import CellObjects, load_cell
+
+        cell = CellObjects(load_cell(args.cell), args.cache_dir)
     for obj in object_set(args):
         scanner, _ = object_assets(obj, config.sensor, config.coverage)
+        if cell is not None:  # the turntable hides what it covers, as evaluate --cell scans
+            scanner = cell.scanner(obj.name, scanner.mesh, config.sensor)
         bar = None if args.json else tqdm(desc=obj.name, unit="view", leave=True)
 
         def progress(done: int, total: int) -> None:
@@ -45,13 +56,20 @@ def run_build(args: argparse.Namespace) -> int:
 
         cache = build_cache(scanner.mesh, config.sensor, config.coverage, spec, gt_seed=0,
                             cache_dir=args.cache_dir, workers=args.workers, progress=progress,
-                            ray_address=args.ray)
+                            ray_address=args.ray, occluders=scanner.occluders)
         if bar is not None:
             bar.close()
         row = {"object": obj.name, "candidates": len(cache), "points": cache.num_points,
                "build_s": cache.build_seconds,
                "reachable_coverage": round(cache.reachable_coverage(), 2)}
-        print(json.dumps(row) if args.json else
-              f"{obj.name}: {row['candidates']} views x {row['points']} points, built in "
-              f"{row['build_s']} s, reachable coverage {row['reachable_coverage']} %")
+        text = (f"{obj.name}: {row['candidates']} views x {row['points']} points, built in "
+                f"{row['build_s']} s, reachable coverage {row['reachable_coverage']} %")
+        if cell is not None:
+            mask = cell.candidates(obj.name, scanner.mesh).mask(cache)
+            row.update(feasible=int(mask.sum()),
+                       cell_reachable_coverage=round(cache.reachable_coverage(
+                           candidates=mask), 2))
+            text += (f"; the cell reaches {row['feasible']} views, coverage "
+                     f"{row['cell_reachable_coverage']} %")
+        print(json.dumps(row) if args.json else text)
     return 0

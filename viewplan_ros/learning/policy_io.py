@@ -102,6 +102,37 @@ def load_policy(path: str | Path):
     return policy, meta
 
 
+def check_action_mode(policy, mode: str, what: str = "this policy") -> str:
+    """``mode`` when ``policy`` (an SB3 policy) can act so; else a ValueError naming it."""
+    if mode not in RL_ACTION_MODES:
+        raise ValueError(f"unknown action mode {mode!r}; use one of {RL_ACTION_MODES}")
+    if mode == "critic" and not hasattr(policy, "critic"):
+        raise ValueError(f"action mode 'critic' needs SAC ({what} is not)")
+    return mode
+
+
+def act(policy, state: np.ndarray, mode: str, generator: torch.Generator,
+        candidates: int = 16) -> np.ndarray:
+    """One action of an SB3 policy (a loaded one or a training model's ``.policy``) acting
+    in ``mode`` (checked by :func:`check_action_mode`): the actor's ``mean``, a ``sample``
+    (drawn from ``generator`` where the actor allows, so a seed fixes the views), or the
+    ``critic``'s choice. Serving and validation both act through here."""
+    policy.set_training_mode(False)  # as predict() does
+    with torch.no_grad():
+        if mode == "critic":
+            return critic_choice(policy, state, candidates, generator)
+        if mode == "sample" and own_draws(policy):
+            obs, _ = policy.obs_to_tensor(state)
+            return draw_actions(policy, obs, 1, generator)[0].numpy().astype(np.float64)
+        action, _ = policy.predict(state, deterministic=mode == "mean")
+    return np.asarray(action, dtype=np.float64)
+
+
+def own_draws(policy) -> bool:
+    """SAC without gSDE: a squashed Gaussian we can sample with our own generator."""
+    return hasattr(policy, "actor") and not getattr(policy, "use_sde", False)
+
+
 def draw_actions(policy, obs: torch.Tensor, count: int,
                  generator: torch.Generator | None) -> torch.Tensor:
     """``count`` actions tanh(μ + σ ε) of a SAC actor for one observation, ε from
@@ -148,11 +179,8 @@ class RLPolicy(Policy):
         self.policy, self.meta = load_policy(checkpoint)
         self.mode = mode or self.meta.get("action_mode") or (
             "mean" if self.meta.get("deterministic", True) else "sample")
-        if self.mode not in RL_ACTION_MODES:
-            raise ValueError(f"unknown action mode {self.mode!r}; use one of {RL_ACTION_MODES}")
-        if self.mode == "critic" and not hasattr(self.policy, "critic"):
-            raise ValueError(f"action mode 'critic' needs a SAC checkpoint ({checkpoint} is "
-                             f"{self.meta.get('algo', 'sac')})")
+        check_action_mode(self.policy, self.mode,
+                          f"{checkpoint}, {self.meta.get('algo', 'sac')},")
         self.candidates = int(candidates)
         self.shape = tuple(self.meta["observation_shape"])
         task = self.meta.get("task", {})
@@ -173,25 +201,7 @@ class RLPolicy(Policy):
             state = state[exact_count_indices(len(state), self.shape[0],
                                               np.random.default_rng(0))]
         state = np.clip(state, -2, 2)
-        with torch.no_grad():
-            if self.mode == "critic":
-                return self._critic_choice(state)
-            if self.mode == "sample" and self._own_draws:
-                obs, _ = self.policy.obs_to_tensor(state)
-                return self._draw(obs, 1)[0].numpy().astype(np.float64)
-            action, _ = self.policy.predict(state, deterministic=self.mode == "mean")
-        return np.asarray(action, dtype=np.float64)
-
-    @property
-    def _own_draws(self) -> bool:
-        """SAC without gSDE: a squashed Gaussian we can sample with our own generator."""
-        return hasattr(self.policy, "actor") and not getattr(self.policy, "use_sde", False)
-
-    def _draw(self, obs: torch.Tensor, count: int) -> torch.Tensor:
-        return draw_actions(self.policy, obs, count, self.generator)
-
-    def _critic_choice(self, state: np.ndarray) -> np.ndarray:
-        return critic_choice(self.policy, state, self.candidates, self.generator)
+        return act(self.policy, state, self.mode, self.generator, self.candidates)
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         box = spherical_box(min(self.max_radius, request.box.high[2]))

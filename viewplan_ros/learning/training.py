@@ -43,7 +43,7 @@ from .demonstrations import DEMO_KEYS, demonstration_problems, start_from_demons
 from .envs import INFEASIBLE_MODES, InspectionEnv
 from .extractors import PointCloudExtractor
 from .objects import FAMILIES, SPLITS, Augmentation, mesh_objects, object_split
-from .policy_io import critic_choice
+from .policy_io import act, check_action_mode
 
 ALGOS = {"sac": SAC, "ppo": PPO}
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
@@ -348,20 +348,9 @@ def acting(model, mode: str = "mean"):
     """``obs -> action`` of a training model as a policy of that ``mode`` is served (see
     RLPolicy): ``mean``, ``sample`` or ``critic`` (SAC; its draws from a fixed seed, so two
     validations of one model agree)."""
-    if mode == "mean":
-        return lambda obs: model.predict(obs, deterministic=True)[0]
-    if mode == "sample":
-        return lambda obs: model.predict(obs, deterministic=False)[0]
-    if mode != "critic":
-        raise ValueError(f"unknown action mode {mode!r}; use one of {RL_ACTION_MODES}")
-    if not hasattr(model.policy, "critic"):
-        raise ValueError("action mode 'critic' needs SAC")
+    check_action_mode(model.policy, mode, "this model")
     generator = torch.Generator().manual_seed(0)
-
-    def act(obs):
-        model.policy.set_training_mode(False)  # as predict() does
-        return critic_choice(model.policy, obs, generator=generator)
-    return act
+    return lambda obs: act(model.policy, obs, mode, generator)
 
 
 class ValidationCallback(BaseCallback):
