@@ -714,12 +714,9 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
 def load_nbv_config(path: str | Path) -> dict:
     """An nbv config (a file, or a name in the shipped config folder), checked: broken YAML
     and unknown keys are errors naming the file."""
-    from .training import read_yaml, resolve_config_path
+    from .training import load_checked_config
 
-    file = resolve_config_path(path, "nbv config")
-    cfg = read_yaml(file, "nbv config")
-    check_nbv_config(cfg, file)
-    return cfg
+    return load_checked_config(path, "nbv config", check_nbv_config)
 
 
 def full_config(cfg: dict) -> dict:
@@ -748,13 +745,9 @@ def prepare_nbv_folder(run: Path, resume: bool, overwrite: bool) -> bool:
     """True to resume the DAgger run in ``run``; False for a fresh run in a folder made ready
     for it. The run-folder rules of ``training.prepare_run_folder``: a fresh run refuses a
     folder with results unless ``overwrite`` (which removes those outputs, nothing else)."""
-    from .training import RunFolderError, clear_run_outputs
+    from .training import RunFolderError, check_run_flags, clear_run_outputs
 
-    if run.exists() and not run.is_dir():
-        raise RunFolderError(f"run folder {run} is a file")
-    if resume and overwrite:
-        raise RunFolderError("resume and overwrite exclude each other: --resume continues "
-                             f"the run in {run}, --overwrite discards it")
+    check_run_flags(run, resume, overwrite)
     if resume:
         if not (run / "dagger" / "state.json").is_file():
             raise RunFolderError(f"no finished DAgger round to resume from in {run / 'dagger'}; "

@@ -41,12 +41,9 @@ def check_sl_config(cfg: dict, source: str | Path = "(as given to train_sl)") ->
 def load_sl_config(path: str | Path) -> dict:
     """An SL config (a file, or a name in the shipped config folder), checked: broken YAML
     and unknown keys are errors naming the file."""
-    from .training import read_yaml, resolve_config_path
+    from .training import load_checked_config
 
-    file = resolve_config_path(path, "SL config")
-    cfg = read_yaml(file, "SL config")
-    check_sl_config(cfg, file)
-    return cfg
+    return load_checked_config(path, "SL config", check_sl_config)
 
 
 def encode_labels(unit: np.ndarray, phi_encoding: str) -> np.ndarray:

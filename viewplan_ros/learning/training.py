@@ -185,6 +185,15 @@ def resolve_config_path(path: str | Path, what: str = "training config") -> Path
     return file
 
 
+def load_checked_config(path: str | Path, what: str, check) -> dict:
+    """A config without ``base:`` (a file, or a name in the shipped config folder), checked
+    by ``check(cfg, file)``: broken YAML and unknown keys are errors naming the file."""
+    file = resolve_config_path(path, what)
+    cfg = read_yaml(file, what)
+    check(cfg, file)
+    return cfg
+
+
 def load_config(path: str | Path) -> dict:
     """A YAML training config; ``base:`` names another config (same folder) it extends.
 
@@ -561,17 +570,23 @@ def run_outputs(run: Path) -> list[Path]:
     return sorted({p for pattern in RUN_OUTPUTS for p in run.glob(pattern)})
 
 
+def check_run_flags(run: Path, resume: bool, overwrite: bool) -> None:
+    """What every run folder refuses before anything is read: a file for a folder, and
+    resume with overwrite."""
+    if run.exists() and not run.is_dir():
+        raise RunFolderError(f"run folder {run} is a file")
+    if resume and overwrite:
+        raise RunFolderError("resume and overwrite exclude each other: --resume continues "
+                             f"the run in {run}, --overwrite discards it")
+
+
 def prepare_run_folder(run: Path, resume: bool, overwrite: bool) -> Path | None:
     """The checkpoint to resume from, or None for a fresh run in a folder made ready for it.
 
     Refuses (RunFolderError) rather than mixing runs: a fresh run over old results would
     keep stale checkpoints that a later ``--resume`` picks up, and best/ and eval.csv of a
     run it has nothing to do with."""
-    if run.exists() and not run.is_dir():
-        raise RunFolderError(f"run folder {run} is a file")
-    if resume and overwrite:
-        raise RunFolderError("resume and overwrite exclude each other: --resume continues "
-                             f"the run in {run}, --overwrite discards it")
+    check_run_flags(run, resume, overwrite)
     if resume:
         latest = _latest_checkpoint(run / "checkpoints")
         if latest is None:
