@@ -296,6 +296,25 @@ def test_joint_space_order_is_no_slower_than_the_cartesian_one(cell) -> None:
     assert [v.requested for v in planned] == [w.requested for w in joint]
 
 
+def test_inspect_names_the_command_that_builds_its_cell_cache(sphere_path, tmp_path, capsys,
+                                                              monkeypatch) -> None:
+    """Without the cache its cell figures need, inspect prints the cache build command; that
+    command builds exactly the cache the next inspection reads."""
+    monkeypatch.setenv("VIEWPLAN_CACHE", str(tmp_path / "caches"))
+    argv = ["inspect", "--backend", "core", "--policy", "heuristic", "--budget", "2",
+            "--mesh", str(sphere_path), "--cell", "default"]
+    assert viewplan(argv) == 0
+    line = next(t for t in capsys.readouterr().out.splitlines() if t.startswith("cell "))
+    assert "reachable coverage unknown" in line
+    command = line.split("occluders; ")[1].split(" builds it")[0].split()
+    assert command[:3] == ["viewplan", "cache", "build"] and str(sphere_path) in command
+    assert viewplan(command[1:] + ["--json"]) == 0
+    capsys.readouterr()
+    assert viewplan(argv) == 0
+    line = next(t for t in capsys.readouterr().out.splitlines() if t.startswith("cell "))
+    assert "reachable coverage unknown" not in line and "reachable coverage" in line
+
+
 def test_inspect_under_a_cell_end_to_end(tmp_path, capsys) -> None:
     code = viewplan(["inspect", "--backend", "core", "--policy", "heuristic", "--budget", "3",
                      "--cell", "default", "--report-dir", str(tmp_path), "--json"])

@@ -84,13 +84,24 @@ def _finish(args: argparse.Namespace, summary: dict, name: str, points) -> int:
               f"{summary['final_coverage']:.2f} % (target {summary['target_coverage']} % "
               f"{verdict})")
         if summary.get("cell"):
-            show_cell(summary["cell"])
+            show_cell(summary["cell"], _cache_hint(args))
         if args.report_dir:
             print(f"report: {summary['report']['json']}, plot: {summary['report']['png']}")
     return 0 if not summary.get("error") else 1
 
 
-def show_cell(cell: dict) -> None:
+def _cache_hint(args: argparse.Namespace) -> str:
+    """The command that builds the cache an inspection's cell figures need."""
+    if args.motor_seed is not None:
+        return "a generated motor's cache: viewplan evaluate --optimum --cell builds those"
+    from ..core.objects import DEFAULT_MOTOR
+
+    return (f"viewplan cache build --motors 0 --mesh {args.mesh or DEFAULT_MOTOR} "
+            f"--target-size {args.target_size or 0} --cell {args.cell} --task {args.task} "
+            "builds it")
+
+
+def show_cell(cell: dict, cache_hint: str = "viewplan cache build --cell builds it") -> None:
     """The cell's figures of an inspection (``summary['cell']``)."""
     if cell.get("error"):
         print(f"cell {cell['name']}: no cycle time: {cell['error']}")
@@ -98,7 +109,7 @@ def show_cell(cell: dict) -> None:
     reach = cell.get("reachable_coverage")
     print(f"cell {cell['name']}: reachable coverage "
           + (f"{reach:.2f} %" if reach is not None else "unknown (no visibility cache "
-             "among the cell's occluders; viewplan evaluate --optimum --cell builds it)")
+             f"among the cell's occluders; {cache_hint})")
           + f", motion {cell['motion_time_s']:.2f} s + capture {cell['capture_time_s']:.2f} s "
           f"= cycle {cell['cycle_time_s']:.2f} s, joint path {cell['joint_path_length_rad']:.2f} "
           f"rad"

@@ -674,7 +674,7 @@ def task_reachable_coverage(cell: Cell, mesh: trimesh.Trimesh, config,
                             cache_dir: str | Path | None = None) -> float | None:
     """Reachable coverage [%] under ``cell`` (with the object) of the task's visibility
     cache of ``mesh`` among the cell's occluders, when that cache was built (``viewplan
-    evaluate --cell`` builds it); None if not, or if ``points`` (the ground truth
+    cache build --cell`` or ``evaluate --optimum --cell`` build it); None if not, or if ``points`` (the ground truth
     ``required`` indexes) is another sampling than its.
 
     :param config: the ``TaskConfig`` (sensor, coverage, candidate set of the task).
