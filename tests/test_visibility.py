@@ -251,6 +251,9 @@ def test_cache_build_command_under_a_cell(sphere_path, tmp_path) -> None:
     assert len(list(tmp_path.glob("*.npz"))) == 1 and list(tmp_path.glob("feasible_*"))
     again = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert json.loads(again.stdout.strip().splitlines()[-1]) == row  # read, not rebuilt
+    free = subprocess.run(argv[:-3] + ["--json"], capture_output=True, text=True, timeout=600)
+    assert free.returncode == 0, free.stderr
+    assert len(list(tmp_path.glob("*.npz"))) == 2  # the free-space cache is another one
     bad = subprocess.run(argv[:-3] + ["--cell", str(tmp_path / "none.yaml")],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "none.yaml" in bad.stderr

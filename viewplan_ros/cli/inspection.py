@@ -208,10 +208,10 @@ def _cell_choice(cell: str | None) -> str | None:
 
 def _inspect_core(args: argparse.Namespace) -> int:
     """In one process on the core: no ROS, same loop and figures."""
+    from ..core.cell_planning import cell_scanner
     from ..core.inspection import InspectionEpisode, TaskConfig
     from ..core.objects import load_object
     from ..core.policies import PolicyOptions, make_policy, policy_entry
-    from ..core.cell_planning import cell_scanner
     from ..core.runner import run_inspection
 
     mesh, name = load_object(args.mesh, args.motor_seed, args.target_size)

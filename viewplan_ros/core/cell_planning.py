@@ -674,8 +674,8 @@ def task_reachable_coverage(cell: Cell, mesh: trimesh.Trimesh, config,
                             cache_dir: str | Path | None = None) -> float | None:
     """Reachable coverage [%] under ``cell`` (with the object) of the task's visibility
     cache of ``mesh`` among the cell's occluders, when that cache was built (``viewplan
-    cache build --cell`` or ``evaluate --optimum --cell`` build it); None if not, or if ``points`` (the ground truth
-    ``required`` indexes) is another sampling than its.
+    cache build --cell`` or ``evaluate --optimum --cell`` build it); None if not, or if
+    ``points`` (the ground truth ``required`` indexes) is another sampling than its.
 
     :param config: the ``TaskConfig`` (sensor, coverage, candidate set of the task).
     :param required: the points that count (default all; the RoIs in the RoI task).

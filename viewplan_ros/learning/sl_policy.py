@@ -34,10 +34,12 @@ from scipy.spatial import cKDTree
 from ..core.encodings import exact_count_indices
 from ..core.policies import DEFAULT_SL_MODE, SL_MODES, PlanningRequest, Policy
 from ..core.poses import (
-    CameraPose, aimed_pose, aimed_views_around, five_parameter_pose, pose_to_five_parameters,
+    CameraPose, InvalidPoseError, aimed_pose, aimed_views_around, five_parameter_pose,
+    pose_to_five_parameters,
 )
 from ..core.sensor import SensorModel
 from ..core.trajectory import order_views
+from .nbv import estimated_visible  # the one mesh-free visibility estimate
 from .policy_io import CHECKPOINT_DIR
 from .sl_dataset import LABEL_BOX
 from .sl_training import load_regressor, predict
@@ -101,10 +103,11 @@ class SLPolicy(Policy):
             return five_parameter_pose(*params)
         target = np.asarray(cloud_xyz, dtype=np.float64)[roi_mask].mean(axis=0)
         if self.mode == "aim":
-            return _aimed(five_parameter_pose(*params).position, target) or \
-                five_parameter_pose(*params)
-        from .nbv import estimated_visible  # one mesh-free visibility estimate
-
+            regressed = five_parameter_pose(*params)
+            try:
+                return aimed_pose(regressed.position, target)
+            except InvalidPoseError:  # the camera on the centroid: nothing to aim
+                return regressed
         sensor = sensor or SensorModel()
         radii = radius_range or (0.0, float(LABEL_BOX.high[2]))
         search = self.search
@@ -164,11 +167,3 @@ class SLPolicy(Policy):
         poses = self.plan_rois(xyz - centre, masks, start, request.sensor,
                                (float(box.low[2]), float(box.high[2])))
         return [CameraPose(p.position + centre, p.rotation) for p in poses]
-
-
-def _aimed(position: np.ndarray, target: np.ndarray) -> CameraPose | None:
-    """``position`` aimed at ``target``; None where they coincide."""
-    try:
-        return aimed_pose(position, target)
-    except ValueError:
-        return None
