@@ -238,3 +238,21 @@ def test_unstamped_capture_requests_are_counted_when_superseded(make_graph, sphe
         time.sleep(0.01)
     wait_until(lambda: len(clouds.items) + scanner.dropped_requests == 30, TIMEOUT,
                "every unstamped request captured or counted as dropped")
+
+
+def test_default_planner_names_a_v1_state_and_keeps_serving(make_graph, sphere_path) -> None:
+    """The default policy (nbv) needs the V2 state: a tracker publishing V1 fails the
+    inspection with that reason, and the planner serves the next one once the tracker
+    publishes V2."""
+    from viewplan_ros.core.policies import DEFAULT_POLICY
+
+    graph = make_graph({"mesh": sphere_path, "state": "v1", **FAST_TRACKER},
+                       TrackerNode, PlannerNode, InspectorNode, ScannerNode)
+    planner = graph.nodes[1]
+    assert planner.get_parameter("policy").value == DEFAULT_POLICY
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
+    assert not ok and "V2" in message, message
+    tracker = graph.nodes[0]
+    assert tracker.set_parameters([Parameter("state", value="v2")])[0].successful
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
+    assert ok, message
