@@ -96,6 +96,14 @@ def test_missing_and_broken_files(tmp_path):
     broken.write_text("robot: [unclosed\n")
     with pytest.raises(CellError, match="YAML"):
         Cell.load(broken)
+    binary = tmp_path / "motor.stl"  # a mesh given where a cell belongs
+    binary.write_bytes(b"solid\x00\xd7\xff" * 40)
+    with pytest.raises(CellError, match=r"motor\.stl is not a cell YAML \(not UTF-8"):
+        Cell.load(binary)
+    folder = tmp_path / "cells"
+    folder.mkdir()
+    with pytest.raises(CellError, match="not found"):  # a folder is not a cell file
+        Cell.load(folder)
 
 
 def test_ik_solution_reaches_the_view(cell):

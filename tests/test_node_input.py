@@ -2,6 +2,7 @@
 them; the scanner's capture-request contract; inputs that must never stall a node."""
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -15,7 +16,7 @@ from rclpy.exceptions import InvalidParameterValueException
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 from visualization_msgs.msg import MarkerArray
 
 from test_nodes_inprocess import FAST_TRACKER, TIMEOUT, scan_points, view_pose, wait_until
@@ -53,6 +54,15 @@ REFUSED = [
     (ScannerNode, "width", 100_000),
     (ScannerNode, "far", 1e6),
     (ScannerNode, "max_pose_distance", math.inf),
+    # frame ids tf2 and RViz refuse, and a camera frame that is the world frame (a cloud in
+    # it would be moved by the capture pose twice)
+    (ScannerNode, "world_frame", ""),
+    (ScannerNode, "camera_frame", ifc.WORLD_FRAME),
+    (TrackerNode, "world_frame", " world"),
+    (TrackerNode, "camera_frame", ifc.WORLD_FRAME),
+    (TrackerNode, "world_frame", ifc.CAMERA_FRAME),
+    (PlannerNode, "world_frame", ""),
+    (InspectorNode, "world_frame", "/world"),
 ]
 
 
@@ -80,6 +90,18 @@ def test_start_up_values_outside_their_range_fail_with_the_reason(ros_domain) ->
                 InspectorNode(context=context)
         finally:
             rclpy.try_shutdown(context=context)
+
+
+def test_a_tracker_started_with_the_world_as_camera_frame_fails_with_the_reason(
+        ros_domain) -> None:
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain,
+               args=["--ros-args", "-p", f"camera_frame:={ifc.WORLD_FRAME}"])
+    try:
+        with pytest.raises(InvalidParameterValueException, match="must differ from world"):
+            TrackerNode(context=context)
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 def test_parameter_ranges_are_declared_for_ros2_param_describe(make_graph, sphere_path) -> None:
@@ -140,6 +162,79 @@ def test_scanner_refuses_far_poses_at_once_and_keeps_capturing(make_graph, spher
     clouds.wait_stamp(good, what="the capture after the refused pose")
     assert time.monotonic() - start < 2.0
     assert [stamp_key(c.header.stamp) for c in clouds.items] == [stamp_key(good)]
+
+
+def test_scanner_answers_refused_requests_on_its_errors_topic(make_graph, sphere_path) -> None:
+    """The executive waits for a capture's stamp: a request refused on arrival (too far, in
+    another frame) is answered on scanner/errors with the reason, not only logged."""
+    graph = make_graph({"mesh": sphere_path}, ScannerNode)
+    errors = graph.subscribe(String, ifc.SCANNER_ERRORS, ifc.PROGRESS)
+    request = graph.publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE, ifc.COMMANDS)
+    far = pose_stamped(view_pose(), Header(stamp=Time(sec=7), frame_id=ifc.WORLD_FRAME))
+    far.pose.position.x = 10.0
+    request.publish(far)
+    request.publish(pose_stamped(view_pose(), Header(stamp=Time(sec=8), frame_id="map")))
+    for sec, reason in ((7, "max_pose_distance"), (8, "'map'")):
+        error = json.loads(errors.wait(lambda m, sec=sec: json.loads(m.data)["stamp"] == [sec, 0],
+                                       what=f"the refusal of request {sec}").data)
+        assert reason in error["error"], error
+
+
+def test_scanner_refuses_a_robot_camera_pose_beyond_its_limit(make_graph, sphere_path) -> None:
+    graph = make_graph({"mesh": sphere_path, "pose_source": "robot"}, ScannerNode)
+    errors = graph.subscribe(String, ifc.SCANNER_ERRORS, ifc.PROGRESS)
+    clouds = graph.subscribe(PointCloud2, ifc.SCANNER_POINTS, ifc.SENSOR_DATA)
+    robot = graph.publisher(PoseStamped, ifc.ROBOT_CAMERA_POSE, ifc.ROBOT_STATE)
+    request = graph.publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE, ifc.COMMANDS)
+    stamp = graph.now()
+    far = pose_stamped(view_pose(), Header(stamp=stamp, frame_id=ifc.WORLD_FRAME))
+    far.pose.position.x = 1e308
+    robot.publish(far)
+    request.publish(pose_stamped(view_pose(), Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    error = json.loads(errors.wait(what="the refusal of the far robot pose").data)
+    assert "robot camera pose" in error["error"] and "max_pose_distance" in error["error"]
+    assert clouds.stays_empty()  # nothing captured at 1e308 m
+
+
+def test_tracker_refuses_an_roi_cloud_with_a_label_per_point(make_graph, sphere_path) -> None:
+    """One RoI per distinct label: 5,000 labels would hold the tracker's lock for seconds."""
+    graph = make_graph({"mesh": sphere_path, "task": "roi", **FAST_TRACKER}, TrackerNode)
+    tracker = graph.nodes[0]
+    taken: list[int] = []  # the RoI count of every new inspection the tracker starts
+    reset = tracker._reset_locked
+    tracker._reset_locked = lambda rois=None, seed=None: (taken.append(len(rois or [])),
+                                                          reset(rois, seed))
+    detector = graph.publisher(PointCloud2, ifc.TRACKER_ROI_INPUT, ifc.COMMANDS)
+    points = tracker.episode.ground_truth.points[:5000]
+    msg = cloud_to_msg(points, Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME),
+                       extra={"roi": np.arange(len(points), dtype=np.float32)})
+    start = time.monotonic()
+    detector.publish(msg)
+    good = cloud_to_msg(points[:50], Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME),
+                        extra={"roi": np.zeros(50, dtype=np.float32)})
+    detector.publish(good)
+    wait_until(lambda: taken, TIMEOUT, "the one-label RoI cloud taken")
+    assert taken == [1] and time.monotonic() - start < 3.0  # the 5,000 labels never were
+
+
+def test_planner_refuses_a_free_space_view_to_realise_out_of_its_box(make_graph, sphere_path
+                                                                     ) -> None:
+    from nav_msgs.srv import GetPlan
+
+    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", **FAST_TRACKER},
+                       TrackerNode, PlannerNode)
+    for x, reason in ((1e308, "max_radius"), (1e-300, "outside"), (0.4, None)):
+        request = GetPlan.Request()
+        request.goal = pose_stamped(view_pose(), Header(frame_id=ifc.WORLD_FRAME))
+        request.goal.pose.position.x, request.goal.pose.position.y = x, 0.0
+        request.goal.pose.position.z = 0.0
+        plan = graph.call(GetPlan, ifc.PLANNER_NEXT_VIEW, request).plan
+        if reason is None:
+            assert plan.header.frame_id == ifc.WORLD_FRAME and len(plan.poses) == 1
+            assert plan.poses[0].pose.position.x == 0.4
+        else:
+            assert plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX), plan.header
+            assert reason in plan.header.frame_id and not plan.poses
 
 
 def test_frusta_are_drawn_from_the_cameras_own_camera_info(make_graph, sphere_path) -> None:
@@ -210,6 +305,12 @@ def test_inspector_survives_an_uncalibrated_camera_info(make_graph, sphere_path)
     bad.publish(CameraInfo(width=640, height=480))  # K = 0
     ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
     assert ok, message
+    inspector = graph.nodes[2]
+    tiny = CameraInfo(width=640, height=480)  # finite and > 0, but frusta of inf and NaN
+    tiny.k = [1e-310, 0.0, 320.0, 0.0, 1e-310, 240.0, 0.0, 0.0, 1.0]
+    with pytest.raises(ValueError, match="plausible focal length"):
+        inspector._on_camera_info.__wrapped__(inspector, tiny)
+    bad.publish(tiny)
     ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)  # still serving
     assert ok, message
 

@@ -578,7 +578,12 @@ class Cell:
         if not path.is_file():
             raise CellError(f"cell file not found: {path}")
         try:
-            data = yaml.safe_load(path.read_text())
+            data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except UnicodeDecodeError as exc:
+            raise CellError(f"cell file {path} is not a cell YAML (not UTF-8 text: {exc.reason} "
+                            f"at byte {exc.start})") from exc
+        except OSError as exc:
+            raise CellError(f"cell file {path} cannot be read: {exc.strerror or exc}") from exc
         except yaml.YAMLError as exc:
             raise CellError(f"cell file {path} is not valid YAML: {exc}") from exc
         return cls(_read_spec(data, str(path), path.parent), path)

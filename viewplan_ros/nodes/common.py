@@ -37,6 +37,7 @@ class ParameterRules:
     def __init__(self, node: Node) -> None:
         self.node = node
         self._checks: dict[str, Callable[[Any], str | None]] = {}
+        self._distinct: list[tuple[str, str]] = []
 
     def declare(self, name: str, default: Any, description: str,
                 range: tuple[float, float] | None = None,
@@ -68,6 +69,19 @@ class ParameterRules:
             raise InvalidParameterValueException(name, value, reason)
         return value
 
+    def declare_frame(self, name: str, default: str, description: str) -> str:
+        """A tf frame id parameter: an empty or malformed one is refused by name."""
+        return self.declare(name, default, description, check=frame_id_problem)
+
+    def distinct(self, first: str, second: str) -> None:
+        """``first`` and ``second`` (declared) must never hold the same value, e.g. the world
+        and camera frames: a cloud in one would be read as in the other."""
+        self._distinct.append((first, second))
+        value = self.node.get_parameter(first).value
+        if value == self.node.get_parameter(second).value:
+            raise InvalidParameterValueException(
+                second, value, f"must differ from {first} (both {value!r})")
+
     def refusal(self, params) -> SetParametersResult | None:
         """The refusal of a parameter change that breaks a choice or check, else None."""
         for param in params:
@@ -76,7 +90,24 @@ class ParameterRules:
             if reason:
                 self.node.get_logger().error(f"parameter {param.name} refused: {reason}")
                 return SetParametersResult(successful=False, reason=f"{param.name}: {reason}")
+        get = getter(self.node, {p.name: p.value for p in params})
+        for first, second in self._distinct:
+            if get(first) == get(second):
+                reason = f"{first} and {second} must differ (both {get(first)!r})"
+                self.node.get_logger().error(f"parameter change refused: {reason}")
+                return SetParametersResult(successful=False, reason=reason)
         return None
+
+
+def frame_id_problem(value: Any) -> str | None:
+    """Why ``value`` cannot be a tf frame id (tf2 and RViz drop such messages), or None."""
+    if not isinstance(value, str) or not value:
+        return f"needs a frame name, got {value!r}"
+    if any(c.isspace() for c in value):
+        return f"frame {value!r} holds whitespace"
+    if value.startswith("/"):
+        return f"frame {value!r} starts with '/' (tf2 frame ids do not)"
+    return None
 
 
 def _choice_check(name: str, choices: tuple[str, ...], then: Callable | None,

@@ -108,7 +108,7 @@ class InspectorNode(Node):
                       range=(0.01, 3600.0))
         rules.declare("resend_interval", 1.0, "re-send an unanswered capture request after [s]",
                       range=(0.01, 60.0))
-        rules.declare("world_frame", ifc.WORLD_FRAME, "frame of camera poses")
+        rules.declare_frame("world_frame", ifc.WORLD_FRAME, "frame of camera poses")
         rules.declare("object_name", "object", "name of the inspected object, for the summary")
         rules.declare("policy", "planner", "name of the planner's policy, for the summary")
         rules.declare("use_robot", False, "move the camera with robot_node (goal, arrival, "
@@ -183,11 +183,9 @@ class InspectorNode(Node):
     def _on_camera_info(self, msg: CameraInfo) -> None:
         """The camera's own intrinsics draw the frusta (a real camera is not our default);
         an uncalibrated one (no focal length, no size) is refused."""
-        k = list(msg.k)
-        if not (msg.width > 0 and msg.height > 0 and k[0] > 0 and k[4] > 0
-                and all(np.isfinite(k))):
-            raise ValueError(f"camera_info without a usable K or size: K={k}, "
-                             f"{msg.width} x {msg.height}")
+        problem = camera_info_problem(msg)
+        if problem:
+            raise ValueError(problem)
         self._camera_info = msg
 
     # -- service --------------------------------------------------------------------------
@@ -301,7 +299,8 @@ class InspectorNode(Node):
             if time.monotonic() >= deadline:
                 raise InspectionFailed(
                     f"view {index}: no tracker state for the capture within {timeout} s "
-                    f"(are scanner_node and tracker_node running?)")
+                    f"(are scanner_node and tracker_node running, with the same "
+                    f"world_frame? tracker_node logs why it ignored a cloud)")
         report = json.loads(self._call(self.report_client, Trigger.Request(),
                                        "tracker report", idempotent=True).message)
         if tuple(report.get("stamp", ())) < stamp:
@@ -410,12 +409,25 @@ class InspectorNode(Node):
             self.get_logger().warning(f"frusta not drawn: {exc}")
 
 
+def camera_info_problem(info: CameraInfo) -> str | None:
+    """Why ``info`` cannot open a frustum, or None: a size, finite K and focal lengths of at
+    least one pixel (below that the view would open wider than 179 degrees)."""
+    k = list(info.k)
+    if not (info.width > 0 and info.height > 0 and all(np.isfinite(k))):
+        return f"camera_info without a usable K or size: K={k}, {info.width} x {info.height}"
+    if not (k[0] >= 1.0 and k[4] >= 1.0):
+        return (f"camera_info K has no plausible focal length: fx={k[0]}, fy={k[4]} "
+                f"(at least 1 pixel)")
+    return None
+
+
 def frusta_markers(path: Path, info: CameraInfo, depth: float = 0.08) -> MarkerArray:
     """One LINE_LIST pyramid per view (apex at the camera) for RViz, opened as the camera's
     CameraInfo says (the image corners back-projected through K to ``depth``)."""
+    problem = camera_info_problem(info)
+    if problem:
+        raise ValueError(problem)
     fx, cx, fy, cy = info.k[0], info.k[2], info.k[4], info.k[5]
-    if not (fx > 0 and fy > 0):
-        raise ValueError(f"camera_info K has no focal length: fx={fx}, fy={fy}")
     us = np.array([-0.5, info.width - 0.5, info.width - 0.5, -0.5])
     vs = np.array([-0.5, -0.5, info.height - 0.5, info.height - 0.5])
     corners = np.stack([(us - cx) / fx * depth, (vs - cy) / fy * depth,

@@ -70,6 +70,9 @@ GOAL_FINAL = ("arrived", "failed", "preempted")
 #: Camera goals remembered (by stamp) to match robot_node's answers.
 MAX_GOALS = 200
 
+#: A view to realise nearer the object centre than this [m] is inside the object.
+MIN_VIEW_DISTANCE = 1e-3
+
 
 class PlanError(RuntimeError):
     """A request the planner cannot answer with poses; the text goes to the client."""
@@ -113,7 +116,7 @@ class PlannerNode(Node):
                       "empty: free space): every planned pose is one the cell reaches "
                       "(with the object of mesh/motor_seed/target_size as obstacle)",
                       check=self._cells.check)
-        rules.declare("world_frame", ifc.WORLD_FRAME, "frame of the planned poses")
+        rules.declare_frame("world_frame", ifc.WORLD_FRAME, "frame of the planned poses")
         rules.declare("tracker_timeout", 2.0, "how long to wait for the tracker's report [s]",
                       range=(0.01, 600.0))
         declare_sensor_parameters(rules)
@@ -332,6 +335,12 @@ class PlannerNode(Node):
             raise PlanError(f"view to realise: {exc}") from exc
         policy, _ = self._sync_inspection()
         if not isinstance(policy, CellPolicy):
+            limit = float(self.get_parameter("max_radius").value)
+            with np.errstate(over="ignore"):  # 1e308 m away: inf, refused below
+                distance = float(np.linalg.norm(view.position))
+            if not MIN_VIEW_DISTANCE <= distance <= limit:
+                raise PlanError(f"view to realise: {distance:.3g} m from the object centre, "
+                                f"outside [{MIN_VIEW_DISTANCE}, max_radius {limit}] m")
             return [view]
         self._wait_for_goals(float(self.get_parameter("tracker_timeout").value))
         request = PlanningRequest(

@@ -149,10 +149,11 @@ class RobotNode(Node):
         rules.declare("state_rate", 50.0, "joint_states and pose publishing rate [Hz] (at "
                       "least 5: the scanner's max_pose_age must see a fresh pose)",
                       range=(MIN_STATE_RATE, 1000.0))
-        rules.declare("world_frame", ifc.WORLD_FRAME, "the object frame of goals and "
-                      "camera poses")
-        rules.declare("cell_frame", ifc.CELL_FRAME, "the fixed frame of the cell (markers, "
-                      "flange pose)")
+        rules.declare_frame("world_frame", ifc.WORLD_FRAME, "the object frame of goals and "
+                            "camera poses")
+        rules.declare_frame("cell_frame", ifc.CELL_FRAME, "the fixed frame of the cell "
+                            "(markers, flange pose)")
+        rules.distinct("world_frame", "cell_frame")
         self._lock = threading.Lock()  # cell, configuration, active motion
         self._command = threading.Lock()  # held while a goal or trajectory is planned
         self._stopping = threading.Event()

@@ -69,8 +69,11 @@ class ScannerNode(Node):
         self.rules = rules = ParameterRules(self)
         declare_object_parameters(rules)
         declare_sensor_parameters(rules)
-        rules.declare("world_frame", ifc.WORLD_FRAME, "frame of poses and world-frame clouds")
-        rules.declare("camera_frame", ifc.CAMERA_FRAME, "optical frame (z forward, x right)")
+        rules.declare_frame("world_frame", ifc.WORLD_FRAME,
+                            "frame of poses and world-frame clouds")
+        rules.declare_frame("camera_frame", ifc.CAMERA_FRAME,
+                            "optical frame (z forward, x right)")
+        rules.distinct("world_frame", "camera_frame")
         rules.declare("cloud_frame", "world", "publish clouds in the 'world' or 'camera' frame",
                       choices=CLOUD_FRAMES)
         rules.declare("seed", 0, "seed of the depth noise", range=SEED_RANGE)
@@ -151,20 +154,24 @@ class ScannerNode(Node):
         self.get_logger().info(f"now scanning {name}")
         return SetParametersResult(successful=True)
 
-    @guarded("capture pose")
-    def _on_capture_pose(self, msg: PoseStamped) -> None:
-        try:
-            check_frame(msg.header, self.get_parameter("world_frame").value, "capture pose")
-            pose = msg_to_pose(msg.pose)
-        except InvalidPoseError as exc:
-            self.get_logger().error(f"capture pose refused: {exc}")
-            return
+    def _check_distance(self, pose: CameraPose, what: str) -> None:
+        """Raise CaptureRefused when ``pose`` lies beyond ``max_pose_distance``."""
         limit = float(self.get_parameter("max_pose_distance").value)
         with np.errstate(over="ignore"):  # 1e308 m away: inf, refused below
             distance = float(np.linalg.norm(pose.position))
-        if distance > limit:
-            self.get_logger().error(f"capture pose refused: {distance:.3g} m from the world "
-                                    f"origin, beyond max_pose_distance {limit} m")
+        if not distance <= limit:
+            raise CaptureRefused(f"{what} {distance:.3g} m from the world origin, beyond "
+                                 f"max_pose_distance {limit} m")
+
+    @guarded("capture pose")
+    def _on_capture_pose(self, msg: PoseStamped) -> None:
+        """A refused request is answered on scanner/errors at once (the executive waits
+        for the capture's stamp otherwise)."""
+        try:
+            check_frame(msg.header, self.get_parameter("world_frame").value, "capture pose")
+            self._check_distance(msg_to_pose(msg.pose), "capture pose")
+        except (InvalidPoseError, CaptureRefused) as exc:
+            self._refuse(msg.header.stamp, str(exc))
             return
         with self._request_cond:
             old = self._request
@@ -191,9 +198,8 @@ class ScannerNode(Node):
         if stamp is None:  # a Trigger call runs on the executor thread: no waiting there
             latest = self.robot_poses.latest("camera")
             oldest = now - Duration(nanoseconds=int(age * 1e9))
-            if latest is not None and latest[0] >= stamp_key(oldest.to_msg()):
-                return latest[1]
-            pose = None
+            fresh = latest is not None and latest[0] >= stamp_key(oldest.to_msg())
+            pose = latest[1] if fresh else None
         else:
             pose = self.robot_poses.wait_for("camera", stamp, age)
         if pose is None:
@@ -203,6 +209,7 @@ class ScannerNode(Node):
             raise CaptureRefused(
                 f"no camera pose from robot_node on {ifc.ROBOT_CAMERA_POSE} within "
                 f"max_pose_age {age} s of the request ({what}; is robot_node running?)")
+        self._check_distance(pose, "robot camera pose")
         return pose
 
     def _capture_requests(self) -> None:

@@ -31,6 +31,9 @@ from .interfaces import SENSOR_QOS
 #: Clouds published for display are capped: RViz does not need 10^5 points per topic.
 DISPLAY_POINTS = 20_000
 
+#: Most RoIs one inspection tracks (grown, or labelled in an RoI cloud).
+MAX_ROIS = 64
+
 
 class TrackerNode(Node):
     """Keeps ground truth, coverage and RoIs of one object; publishes after every capture.
@@ -53,14 +56,17 @@ class TrackerNode(Node):
         rules.declare("gt_points", 0, "ground-truth points sampled on the surface (0: the "
                       "task's default, 8192 coverage, 1024 roi)", range=(0, 1_000_000),
                       check=lambda v: None if v == 0 or v >= 16 else "must be 0 or >= 16")
-        rules.declare("n_rois", 1, "RoIs grown on the surface (task roi)", range=(1, 64))
+        rules.declare("n_rois", 1, "RoIs grown on the surface (task roi)",
+                      range=(1, MAX_ROIS))
         rules.declare("roi_points", 150, "ground-truth points per RoI", range=(1, 1_000_000))
         rules.declare("roi_radius", 0.0, "RoI input: ground truth within this of a given "
                       "point counts as RoI [m] (0: the seen threshold)", range=(0.0, 0.1))
         rules.declare("seed", 0, "seed of ground truth, RoIs and state subsampling",
                       range=SEED_RANGE)
-        rules.declare("world_frame", ifc.WORLD_FRAME, "frame of the ground truth")
-        rules.declare("camera_frame", ifc.CAMERA_FRAME, "optical frame of camera-frame clouds")
+        rules.declare_frame("world_frame", ifc.WORLD_FRAME, "frame of the ground truth")
+        rules.declare_frame("camera_frame", ifc.CAMERA_FRAME,
+                            "optical frame of camera-frame clouds")
+        rules.distinct("world_frame", "camera_frame")
         rules.declare("sensor_qos", "reliable", "QoS of the camera inputs (cloud, pose): "
                       "reliable (this package's scanner) or best_effort (many drivers)",
                       choices=SENSOR_QOS)
@@ -221,10 +227,16 @@ class TrackerNode(Node):
                 return
             points = np.stack([fields["x"], fields["y"], fields["z"]], axis=1)
             labels = fields.get("roi", np.zeros(len(points)))
+            distinct = np.unique(labels)
+            if len(distinct) > MAX_ROIS:
+                self.get_logger().error(
+                    f"RoI cloud ignored: its roi field holds {len(distinct)} labels, at most "
+                    f"{MAX_ROIS} RoIs are tracked (one label per RoI, not per point)")
+                return
             radius = float(self.get_parameter("roi_radius").value) or (
                 self.episode.ground_truth.seen_threshold)
             rois = [rois_from_points(self.episode.ground_truth.points, points[labels == label],
-                                     radius) for label in np.unique(labels)]
+                                     radius) for label in distinct]
             rois = [r for r in rois if len(r)]
             if not rois:
                 self.get_logger().error("RoI cloud ignored: no point lies on the object")
