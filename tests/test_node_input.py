@@ -357,3 +357,23 @@ def test_default_planner_names_a_v1_state_and_keeps_serving(make_graph, sphere_p
     assert tracker.set_parameters([Parameter("state", value="v2")])[0].successful
     ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
     assert ok, message
+
+
+def test_inspector_forgets_robot_answers_nobody_waits_for(make_graph) -> None:
+    """Another client's goals are answered on the same topics for days: the inspector keeps
+    the latest MAX_GOALS of them, not all."""
+    from viewplan_ros.nodes.common import MAX_GOALS
+
+    graph = make_graph({}, InspectorNode)
+    inspector = graph.nodes[0]
+    status = graph.publisher(String, ifc.ROBOT_STATUS, ifc.PROGRESS)
+    arrived = graph.publisher(PoseStamped, ifc.ROBOT_ARRIVED, ifc.COMMANDS)
+    for i in range(MAX_GOALS + 50):  # one at a time: a burst would overrun the queues
+        status.publish(String(data=json.dumps({"kind": "goal", "goal": [i, 0],
+                                               "state": "arrived"})))
+        arrived.publish(pose_stamped(view_pose(), Header(stamp=Time(sec=i),
+                                                         frame_id=ifc.WORLD_FRAME)))
+        wait_until(lambda i=i: (i, 0) in inspector._goal_status and (i, 0) in inspector._arrived,
+                   TIMEOUT, f"the answers to goal {i}")
+    assert len(inspector._goal_status) == len(inspector._arrived) == MAX_GOALS
+    assert (0, 0) not in inspector._goal_status  # the oldest went first

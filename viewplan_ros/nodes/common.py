@@ -272,6 +272,19 @@ def call_service(client, request, timeout: float, what: str,
             raise TimeoutError(f"{what}: no answer from {client.srv_name} within {timeout} s")
 
 
+#: Goals (by stamp) a node remembers to match another node's answers to them.
+MAX_GOALS = 200
+
+
+def remember(store: dict, key: Any, value: Any, limit: int = MAX_GOALS) -> None:
+    """``store[key] = value``, forgetting the oldest entries beyond ``limit``: answers about
+    goals nobody waits for (another client's, a lost one) must not pile up in a node that
+    runs for days."""
+    store[key] = value
+    while len(store) > limit:
+        store.pop(next(iter(store)))
+
+
 class StampWaiter:
     """Lets a service callback wait until a subscription has seen a given header stamp."""
 

@@ -40,7 +40,7 @@ from ..core.poses import INITIAL_VIEW, CameraPose, spherical_pose
 from ..core.summary import InspectionSummary, ViewRecord
 from . import interfaces as ifc
 from .common import (
-    ParameterRules, StampWaiter, call_service, finite_vector, guarded, spin_node,
+    ParameterRules, StampWaiter, call_service, finite_vector, guarded, remember, spin_node,
 )
 from .conversions import msg_to_pose, pose_stamped, stamp_key
 
@@ -168,12 +168,12 @@ class InspectorNode(Node):
         if status.get("kind") != "goal":
             return
         with self._robot:
-            self._goal_status[tuple(status["goal"])] = status
+            remember(self._goal_status, tuple(status["goal"]), status)
             self._robot.notify_all()
 
     def _on_arrived(self, msg: PoseStamped) -> None:
         with self._robot:
-            self._arrived[stamp_key(msg.header.stamp)] = msg
+            remember(self._arrived, stamp_key(msg.header.stamp), msg)
             self._robot.notify_all()
 
     def _on_joint_state(self, msg: JointState) -> None:

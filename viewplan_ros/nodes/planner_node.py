@@ -54,8 +54,7 @@ from . import interfaces as ifc
 from .common import (
     SEED_RANGE, SENSOR_PARAMETERS, CellChoice, ParameterRules, StampWaiter, call_service,
     declare_object_parameters, declare_sensor_parameters, getter, guarded,
-    object_from_parameters,
-    sensor_from_parameters, spin_node,
+    object_from_parameters, remember, sensor_from_parameters, spin_node,
 )
 from .conversions import (
     CloudFormatError, check_frame, msg_to_fields, msg_to_pose, pose_stamped, stamp_key,
@@ -67,8 +66,6 @@ ACTION_MODES = ("checkpoint",) + RL_ACTION_MODES
 MAX_INPUT_POINTS = 2_000_000
 #: Robot goal states after which a goal is settled (robot_node's status ``state``).
 GOAL_FINAL = ("arrived", "failed", "preempted")
-#: Camera goals remembered (by stamp) to match robot_node's answers.
-MAX_GOALS = 200
 
 #: A view to realise nearer the object centre than this [m] is inside the object.
 MIN_VIEW_DISTANCE = 1e-3
@@ -221,9 +218,7 @@ class PlannerNode(Node):
         view = msg_to_pose(msg.pose)
         key = stamp_key(msg.header.stamp)
         with self._goals:
-            self._goal_views[key] = view
-            while len(self._goal_views) > MAX_GOALS:
-                self._goal_views.pop(next(iter(self._goal_views)))
+            remember(self._goal_views, key, view)
             self._settle(key)
 
     @guarded("robot status")
@@ -233,9 +228,7 @@ class PlannerNode(Node):
             return
         key = tuple(int(v) for v in status["goal"])
         with self._goals:
-            self._goal_states[key] = str(status["state"])
-            while len(self._goal_states) > MAX_GOALS:
-                self._goal_states.pop(next(iter(self._goal_states)))
+            remember(self._goal_states, key, str(status["state"]))
             self._settle(key)
 
     def _settle(self, key: tuple[int, int]) -> None:
