@@ -17,6 +17,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header, String
+from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from test_nodes_inprocess import FAST_TRACKER, TIMEOUT, scan_points, view_pose, wait_until
@@ -357,6 +358,26 @@ def test_default_planner_names_a_v1_state_and_keeps_serving(make_graph, sphere_p
     assert tracker.set_parameters([Parameter("state", value="v2")])[0].successful
     ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
     assert ok, message
+
+
+def test_planner_names_a_state_whose_d_is_not_a_v2_label(make_graph, sphere_path) -> None:
+    """A tracker that is not ours may send d as a score (0.5) or NaN: the plan fails naming
+    it instead of reading 0.5 as seen; the planner serves again on the tracker's own state."""
+    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", "task": "roi",
+                        **FAST_TRACKER}, TrackerNode, PlannerNode)  # roi: a state at once
+    assert graph.next_view().header.frame_id == ifc.WORLD_FRAME
+    forged = graph.publisher(PointCloud2, ifc.TRACKER_STATE, ifc.LATCHED)
+    xyz = graph.nodes[0].episode.ground_truth.points[:512]
+    for d in (0.5, NAN):
+        forged.publish(cloud_to_msg(xyz, Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME),
+                                    extra={"d": np.full(len(xyz), d, dtype=np.float32)}))
+        wait_until(lambda: graph.next_view().header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX),
+                   TIMEOUT, "the forged state read")
+        error = graph.next_view().header.frame_id
+        assert "d = " in error and "V2 needs -1" in error, error
+    assert graph.call(Trigger, ifc.TRACKER_RESET).success  # the tracker publishes again
+    plan = graph.next_view()
+    assert plan.header.frame_id == ifc.WORLD_FRAME and len(plan.poses) == 1
 
 
 def test_inspector_forgets_robot_answers_nobody_waits_for(make_graph) -> None:
