@@ -380,6 +380,24 @@ def test_planner_names_a_state_whose_d_is_not_a_v2_label(make_graph, sphere_path
     assert plan.header.frame_id == ifc.WORLD_FRAME and len(plan.poses) == 1
 
 
+def test_planner_names_a_start_pose_it_cannot_order_from(make_graph, sphere_path) -> None:
+    from nav_msgs.srv import GetPlan
+
+    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", "task": "roi",
+                        **FAST_TRACKER}, TrackerNode, PlannerNode)
+    for frame, x, reason in (("map", 0.4, "start pose is in frame 'map'"),
+                             (ifc.WORLD_FRAME, NAN, "start_position must be finite"),
+                             (ifc.WORLD_FRAME, 0.4, None)):
+        request = GetPlan.Request()
+        request.start = pose_stamped(view_pose(), Header(frame_id=frame))
+        request.start.pose.position.x = x
+        plan = graph.call(GetPlan, ifc.PLANNER_NEXT_VIEW, request).plan
+        if reason is None:
+            assert plan.header.frame_id == ifc.WORLD_FRAME and len(plan.poses) == 1
+        else:
+            assert reason in plan.header.frame_id and not plan.poses, plan.header.frame_id
+
+
 def test_inspector_forgets_robot_answers_nobody_waits_for(make_graph) -> None:
     """Another client's goals are answered on the same topics for days: the inspector keeps
     the latest MAX_GOALS of them, not all."""

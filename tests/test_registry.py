@@ -58,6 +58,22 @@ def test_heuristic_reset_forgets_the_last_inspection() -> None:
     np.testing.assert_allclose(policy.plan(request)[0].position, first)
 
 
+def test_planning_requests_refuse_non_finite_input_by_name() -> None:
+    state = np.column_stack([np.random.default_rng(0).normal(size=(32, 3)), -np.ones(32)])
+    PlanningRequest(state=state, start_position=np.zeros(3))  # fine
+    PlanningRequest(state=np.zeros((0, 4)))  # no state yet: fine
+    broken = state.copy()
+    broken[[3, 7], 1] = [np.nan, np.inf]
+    with pytest.raises(ValueError, match="2 of 32 rows with NaN or inf"):
+        PlanningRequest(state=broken)
+    with pytest.raises(ValueError, match="start_position must be finite"):
+        PlanningRequest(state=state, start_position=np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match="centre must be finite"):
+        PlanningRequest(state=state, centre=np.array([np.inf, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="shape"):
+        PlanningRequest(state=np.zeros(4))
+
+
 def test_task_from_flat_values_has_the_task_defaults() -> None:
     roi = TaskConfig.from_flat("roi", n_rois=3, gt_points=0, max_views=0)
     assert (roi.sensor.near, roi.sensor.far) == ROI_RANGE

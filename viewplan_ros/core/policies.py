@@ -40,6 +40,21 @@ class PlanningRequest:
     start_position: np.ndarray | None = None
     joints: np.ndarray | None = None  # the robot's joint configuration, in a cell when known
 
+    def __post_init__(self) -> None:
+        """Refuse what no policy can plan from, by name (a NaN would surface as some
+        policy's numpy warning or a NaN pose)."""
+        state = np.asarray(self.state, dtype=np.float64)
+        if state.ndim != 2:
+            raise ValueError(f"planning state must be an (m, 3|4) array, got shape {state.shape}")
+        bad = ~np.all(np.isfinite(state), axis=1)
+        if bad.any():
+            raise ValueError(f"planning state has {int(bad.sum())} of {len(state)} rows with "
+                             f"NaN or inf values (e.g. {state[bad][0].tolist()})")
+        for name in ("centre", "start_position"):
+            value = getattr(self, name)
+            if value is not None and not np.all(np.isfinite(np.asarray(value, dtype=float))):
+                raise ValueError(f"planning request {name} must be finite, got {value}")
+
 
 class Policy(ABC):
     """Proposes the next camera pose(s); several where a policy plans a sequence."""

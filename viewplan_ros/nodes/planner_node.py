@@ -381,7 +381,11 @@ class PlannerNode(Node):
             labels = fields.get("roi", np.zeros(len(xyz)))
             rois = [xyz[labels == label] for label in np.unique(labels)]
         start_position = None
-        if start is not None and start.header.frame_id:
+        if start is not None and start.header.frame_id:  # where the camera is: sl orders by it
+            try:
+                check_frame(start.header, self.get_parameter("world_frame").value, "start pose")
+            except InvalidPoseError as exc:
+                raise PlanError(str(exc)) from exc
             p = start.pose.position
             start_position = np.array([p.x, p.y, p.z])
         request = PlanningRequest(
