@@ -17,6 +17,7 @@ from .poses import (
     CameraPose, ParameterBox, angles_from_direction, fibonacci_sphere, spherical_box,
     spherical_pose,
 )
+from .encodings import NOT_REQUIRED, SEEN, UNSEEN
 from .sensor import SensorModel
 
 if TYPE_CHECKING:
@@ -46,6 +47,12 @@ class PlanningRequest:
         state = np.asarray(self.state, dtype=np.float64)
         if state.ndim != 2:
             raise ValueError(f"planning state must be an (m, 3|4) array, got shape {state.shape}")
+        if state.shape[1] == 4:  # V2 (another tracker's may send d as a score): a label
+            odd = ~np.isin(state[:, 3], (NOT_REQUIRED, UNSEEN, SEEN))
+            if odd.any():
+                raise ValueError(f"planning state: {int(odd.sum())} of {len(odd)} points have "
+                                 f"d = {state[odd, 3][0]!r}; V2 needs -1 (unseen), 0 (not "
+                                 f"required) or 1 (seen)")
         bad = ~np.all(np.isfinite(state), axis=1)
         if bad.any():
             raise ValueError(f"planning state has {int(bad.sum())} of {len(state)} rows with "

@@ -44,7 +44,6 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from ..core.cell_planning import CellPolicy
-from ..core.encodings import NOT_REQUIRED, SEEN, UNSEEN
 from ..core.inspection import COVERAGE_MAX_RADIUS, TASKS
 from ..core.policies import (
     DEFAULT_POLICY, DEFAULT_SL_MODE, POLICIES, RL_ACTION_MODES, SL_MODES, PlanningRequest, Policy,
@@ -364,13 +363,6 @@ class PlannerNode(Node):
         if state is None or uncovered is None:
             raise PlanError(f"tracker state of capture {stamp} did not arrive within {timeout} s")
         columns = [state["x"], state["y"], state["z"]] + ([state["d"]] if "d" in state else [])
-        if "d" in state:  # another tracker's state: V2's d is a label, not a number
-            odd = ~np.isin(state["d"], (NOT_REQUIRED, UNSEEN, SEEN))
-            if odd.any():
-                raise PlanError(
-                    f"tracker state of capture {stamp}: {int(odd.sum())} of {len(odd)} points "
-                    f"have d = {state['d'][odd][0]!r}; V2 needs -1 (unseen), 0 (not "
-                    f"required) or 1 (seen)")
         rois = []
         fields = (self.waiter.wait_for("rois", stamp, timeout) if report.get("task") == "roi"
                   else None)  # the RoIs of this very state, not the previous inspection's
