@@ -91,6 +91,48 @@ def test_behaviour_cloning_fits_the_oracles_actions(rollout) -> None:
     assert critic["steps"] == 30 and np.isfinite(critic["loss_last"])
 
 
+def test_dagger_labels_are_near_best_views_nearest_the_learners_action(rollout) -> None:
+    objects, settings, _, oracle = rollout
+    env = InspectionEnv(objects, TINY_TASK)
+    env.reset(seed=5, options={"object_index": 0})
+    gains = oracle.gains(env)
+    best = int(np.argmax(gains))
+    # at the best view's own action the label is that view; with tolerance 0 always the best
+    assert oracle.label(env, oracle.action(best, env), 0.5) == best
+    far = -oracle.action(best, env)
+    assert oracle.label(env, far, 0.0) == best
+    # with a tolerance, the nearest of the near-best views to the action, never a poor one
+    label = oracle.label(env, far, 0.5)
+    assert gains[label] >= 0.5 * gains[best]
+    near_best = np.flatnonzero(gains >= 0.5 * gains[best])
+    distances = [np.sum((oracle.action(j, env) - far) ** 2) for j in near_best]
+    assert np.sum((oracle.action(label, env) - far) ** 2) == pytest.approx(min(distances))
+
+
+def test_dagger_rounds_label_the_learners_states_and_clone_again(rollout) -> None:
+    objects, settings, demos, _ = rollout
+    settings = _settings(Path(settings.cache_dir), dagger_rounds=2, dagger_epochs=3)
+    env = DummyVecEnv([lambda: InspectionEnv(objects, TINY_TASK)])
+    cfg = {"encoder": {"name": "pointnet", "sizes": TINY_SIZES}, "net_arch": [32, 32],
+           "share_features_extractor": False}
+    model = SAC("MlpPolicy", env, policy_kwargs=policy_kwargs(cfg), seed=0, device="cpu",
+                buffer_size=500, batch_size=16)
+    more, log = demo.dagger(model, demos, objects, TINY_TASK, settings, seed=3,
+                            rng=np.random.default_rng(0))
+    assert [entry["round"] for entry in log] == [1, 2]
+    added = slice(len(demos), len(more))
+    kinds = more.kind[added]
+    # every learner step has its label: an ORACLE row on the same state, then the step taken
+    assert np.count_nonzero(kinds == demo.LEARNER) == np.count_nonzero(kinds == demo.ORACLE)
+    np.testing.assert_array_equal(more.obs[added][kinds == demo.ORACLE],
+                                  more.obs[added][kinds == demo.LEARNER])
+    assert np.all(more.candidate[added][kinds == demo.ORACLE] >= 0)
+    assert sum(entry["labels"] for entry in log) == np.count_nonzero(kinds == demo.ORACLE)
+    assert log[-1]["behaviour_cloning"]["samples"] == int(more.expert.sum())
+    assert set(np.unique(more.episode[added])).isdisjoint(np.unique(demos.episode))
+    assert demo.fill_buffer(model, more) == len(more)
+
+
 def _tiny_config(steps: int, cache: Path) -> dict:
     cfg = load_config("sac_coverage_demo.yaml")
     cfg.pop("augment")
@@ -132,6 +174,23 @@ def test_training_with_demonstrations_writes_its_outputs_and_resumes(tmp_path) -
     assert again["demonstrations"]["read_back"] and again["resumed"]["buffer_refilled"] == moves
     assert (run / demo.DEMO_FILE).stat().st_mtime_ns == stamp
     assert json.loads((run / "training.json").read_text())["timesteps"] == 60
+
+
+def test_training_with_dagger_stores_its_rows_for_a_resumed_run(tmp_path) -> None:
+    run, cache = tmp_path / "run", tmp_path / "cache"
+    cfg = _tiny_config(20, cache)
+    cfg["demonstrations"].update(dagger_rounds=1, dagger_epochs=2)
+    train(cfg, run, device="cpu", progress=False)
+    log = json.loads((run / demo.DEMO_LOG).read_text())
+    (entry,) = log["dagger"]
+    assert entry["labels"] >= 1 and 0.0 <= entry["learner_success_rate"] <= 1.0
+    stored = demo.Demonstrations.load(run / demo.DAGGER_FILE)
+    assert log["buffer_after"] == len(stored) > log["demonstrations"]["transitions"]
+    cfg = _tiny_config(25, cache)
+    cfg["demonstrations"].update(dagger_rounds=1, dagger_epochs=2)
+    train(cfg, run, device="cpu", resume=True, progress=False)
+    again = json.loads((run / demo.DEMO_LOG_RESUMED).read_text())
+    assert again["resumed"]["dagger_rows"] and again["resumed"]["buffer_refilled"] == len(stored)
 
 
 @pytest.mark.parametrize("section, names", [

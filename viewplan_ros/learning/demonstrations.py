@@ -61,6 +61,8 @@ if TYPE_CHECKING:
 #: Bumped when the stored demonstrations change meaning: older files are rolled out again.
 DEMO_FORMAT = 1
 DEMO_FILE = "demonstrations.npz"
+#: The demonstrations with the DAgger rounds' rows, for a resumed run's buffer and cloning.
+DAGGER_FILE = "demonstrations_dagger.npz"
 DEMO_LOG = "demonstrations.json"
 DEMO_LOG_RESUMED = "demonstrations_resume.json"
 
@@ -93,6 +95,15 @@ class DemoSettings:
     :param bc_online_weight: the cloning loss's weight at the start of online SAC.
     :param learning_starts: random-action warm-up steps of online SAC, replacing the
         config's ``sac.learning_starts`` (the buffer already holds the demonstrations).
+    :param dagger_rounds: after cloning, rounds of DAgger (0: none): the cloned actor's mean
+        action plays the training objects, the oracle labels every state it visits, the
+        labels join the cloned set and the actor is cloned again.
+    :param dagger_episodes_per_object: learner episodes on each object per round.
+    :param dagger_tolerance: a DAgger label is the candidate nearest the actor's own action
+        (in the action box) among those gaining at least (1 - tolerance) x the best gain:
+        many views are about as good, and the mean of several (MSE to each in turn) is
+        none of them.
+    :param dagger_epochs: cloning epochs on all labels so far after each round.
     """
 
     enabled: bool = True
@@ -112,6 +123,10 @@ class DemoSettings:
     bc_online_steps: int = 0
     bc_online_weight: float = 1.0
     learning_starts: int = 0
+    dagger_rounds: int = 0
+    dagger_episodes_per_object: int = 1
+    dagger_tolerance: float = 0.1
+    dagger_epochs: int = 10
 
     def candidates(self, max_radius: float) -> CandidateSpec:
         """The oracle's candidate views (look-at only: an action has no aim offset)."""
@@ -132,12 +147,16 @@ DEMO_RANGES: dict[str, tuple[float | None, float | None]] = {
     "objects": (0, None), "directions": (1, None), "bc_epochs": (0, None),
     "bc_batch_size": (1, None),
     "bc_learning_rate": (0.0, None), "bc_nll_weight": (0.0, None), "critic_steps": (0, None),
-    "bc_online_steps": (0, None), "bc_online_weight": (0.0, None), "learning_starts": (0, None)}
+    "bc_online_steps": (0, None), "bc_online_weight": (0.0, None), "learning_starts": (0, None),
+    "dagger_rounds": (0, None), "dagger_episodes_per_object": (1, None),
+    "dagger_tolerance": (0.0, 1.0), "dagger_epochs": (0, None)}
 _INTEGER_KEYS = frozenset({"episodes_per_object", "counterfactuals", "objects", "directions",
                            "bc_epochs", "bc_batch_size", "critic_steps", "bc_online_steps",
-                           "learning_starts"})
-#: Transition kinds: the oracle's action (cloned), a random one, a cache-labelled branch.
-ORACLE, RANDOM, COUNTERFACTUAL = 0, 1, 2
+                           "learning_starts", "dagger_rounds", "dagger_episodes_per_object",
+                           "dagger_epochs"})
+#: Transition kinds: the oracle's action (cloned), a random one, a cache-labelled branch, the
+#: learner's own action in a DAgger rollout (not cloned; its state's label is an ORACLE row).
+ORACLE, RANDOM, COUNTERFACTUAL, LEARNER = 0, 1, 2, 3
 
 
 def demonstration_problems(cfg: dict) -> list[str]:
@@ -229,12 +248,29 @@ class CacheOracle:
         """The env's normalised action that takes candidate ``candidate``'s view."""
         return env.box.to_unit(self.cache.views[candidate, :3]).astype(np.float32)
 
-    def ranked(self, env: InspectionEnv) -> np.ndarray:
-        """Every candidate, the largest gain on the episode's unseen points first."""
+    def gains(self, env: InspectionEnv) -> np.ndarray:
+        """Every candidate's gain on the episode's unseen required points."""
         tracker = env.episode.tracker
         wanted = np.zeros(self.cache.num_points, dtype=bool)
         wanted[self.index[tracker.required & ~tracker.seen]] = True
-        return np.argsort(-self.cache.gains(wanted), kind="stable")
+        return self.cache.gains(wanted)
+
+    def ranked(self, env: InspectionEnv) -> np.ndarray:
+        """Every candidate, the largest gain on the episode's unseen points first."""
+        return np.argsort(-self.gains(env), kind="stable")
+
+    def label(self, env: InspectionEnv, action: np.ndarray, tolerance: float) -> int:
+        """DAgger's label for the learner's ``action`` (normalised) on the env's state: the
+        candidate nearest it in the action box among those gaining at least (1 -
+        ``tolerance``) x the best gain (all of them where none gains anything)."""
+        gains = self.gains(env).astype(np.float64)
+        best = float(gains.max())
+        good = np.flatnonzero(gains >= (1.0 - tolerance) * best) if best > 0 else \
+            np.arange(len(gains))
+        low, high = np.asarray(env.box.low), np.asarray(env.box.high)
+        units = 2.0 * (self.cache.views[good, :3] - low) / (high - low) - 1.0
+        distance = np.sum((units - np.asarray(action, dtype=np.float64)) ** 2, axis=1)
+        return int(good[np.argmin(distance)])
 
     def branch(self, candidate: int, env: InspectionEnv) -> tuple[np.ndarray, float, bool, bool]:
         """(next obs, reward, terminated, truncated) had the env taken ``candidate`` now,
@@ -298,6 +334,13 @@ class Demonstrations:
                             meta=np.array(json.dumps(self.meta)))
         tmp.replace(path)
 
+    def extended(self, arrays: dict[str, np.ndarray], meta: dict) -> "Demonstrations":
+        """These transitions followed by ``arrays`` (the columns of more), with ``meta``."""
+        if not len(arrays["actions"]):
+            return Demonstrations(**{k: getattr(self, k) for k in _COLUMNS}, meta=meta)
+        return Demonstrations(**{k: np.concatenate([getattr(self, k), arrays[k]])
+                                 for k in _COLUMNS}, meta=meta)
+
     @classmethod
     def load(cls, path: Path) -> "Demonstrations":
         with np.load(path, allow_pickle=False) as data:
@@ -334,25 +377,12 @@ def collect_demonstrations(objects: list[ObjectSpec], config: TaskConfig,
         raise ValueError("demonstrations come from the coverage task's caches; "
                          f"task {config.task!r} has none yet")
     start = time.perf_counter()
-    candidates = settings.candidates(config.max_radius)
-    bar = tqdm(total=len(objects), desc="oracle caches", unit="object", disable=not progress)
-    oracles = []
-    for spec in objects:
-        oracles.append(CacheOracle.for_object(spec, config, candidates, settings.cache_dir))
-        bar.update(1)
-    bar.close()
+    oracles = object_oracles(objects, config, settings, progress)
     cache_seconds = time.perf_counter() - start
     env = InspectionEnv(objects, config)
     rng = np.random.default_rng([int(seed), DEMO_FORMAT])
-    rows: dict[str, list] = {k: [] for k in _COLUMNS}
-
-    def keep(obs, action, next_obs, reward, terminated, truncated, candidate, kind, e) -> None:
-        for key, value in (("obs", obs), ("actions", action), ("rewards", reward),
-                           ("next_obs", next_obs), ("dones", terminated or truncated),
-                           ("timeouts", truncated and not terminated), ("candidate", candidate),
-                           ("kind", kind), ("episode", e)):
-            rows[key].append(value)
-
+    rows = _Rows()
+    keep = rows.keep
     episodes: list[dict] = []
     total = len(objects) * settings.episodes_per_object
     branches = settings.counterfactuals if config.state == "v2" else 0
@@ -380,10 +410,7 @@ def collect_demonstrations(objects: list[ObjectSpec], config: TaskConfig,
                          "success": bool(info["is_success"])})
         bar.update(1)
     bar.close()
-    dtypes = {"obs": np.float32, "actions": np.float32, "rewards": np.float32,
-              "next_obs": np.float32, "dones": bool, "timeouts": bool, "candidate": np.int32,
-              "kind": np.int8, "episode": np.int32}
-    arrays = {k: np.asarray(v, dtype=dtypes[k]) for k, v in rows.items()}
+    arrays = rows.arrays()
     meta = {"episodes": total, "objects": [o.name for o in objects],
             "transitions": len(arrays["actions"]),
             "oracle_transitions": int(np.count_nonzero(arrays["kind"] == ORACLE)),
@@ -394,6 +421,42 @@ def collect_demonstrations(objects: list[ObjectSpec], config: TaskConfig,
             "cache_seconds": round(cache_seconds, 1),
             "seconds": round(time.perf_counter() - start, 1)}
     return Demonstrations(**arrays, meta=meta)
+
+
+def object_oracles(objects: list[ObjectSpec], config: TaskConfig, settings: DemoSettings,
+                   progress: bool = False) -> list[CacheOracle]:
+    """One cache oracle per object (caches read, or built the first time)."""
+    candidates = settings.candidates(config.max_radius)
+    bar = tqdm(total=len(objects), desc="oracle caches", unit="object", disable=not progress)
+    oracles = []
+    for spec in objects:
+        oracles.append(CacheOracle.for_object(spec, config, candidates, settings.cache_dir))
+        bar.update(1)
+    bar.close()
+    return oracles
+
+
+_DTYPES = {"obs": np.float32, "actions": np.float32, "rewards": np.float32,
+           "next_obs": np.float32, "dones": bool, "timeouts": bool, "candidate": np.int32,
+           "kind": np.int8, "episode": np.int32}
+
+
+class _Rows:
+    """Transitions gathered one at a time, as the columns of :class:`Demonstrations`."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list] = {k: [] for k in _COLUMNS}
+
+    def keep(self, obs, action, next_obs, reward, terminated, truncated, candidate, kind,
+             episode) -> None:
+        for key, value in (("obs", obs), ("actions", action), ("rewards", reward),
+                           ("next_obs", next_obs), ("dones", terminated or truncated),
+                           ("timeouts", truncated and not terminated), ("candidate", candidate),
+                           ("kind", kind), ("episode", episode)):
+            self.rows[key].append(value)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v, dtype=_DTYPES[k]) for k, v in self.rows.items()}
 
 
 def _branch_candidates(ranked: np.ndarray, count: int, rng: np.random.Generator
@@ -474,18 +537,21 @@ def _bc_step(model: "SAC", optimiser: torch.optim.Optimizer, obs: np.ndarray,
 
 
 def behaviour_clone(model: "SAC", demos: Demonstrations, settings: DemoSettings,
-                    rng: np.random.Generator, progress: bool = False) -> dict:
-    """Fit the actor to the oracle's actions (``bc_epochs`` epochs of Adam on MSE +
-    ``bc_nll_weight`` x NLL); returns both losses before and after, and the seconds."""
+                    rng: np.random.Generator, progress: bool = False,
+                    epochs: int | None = None) -> dict:
+    """Fit the actor to the oracle's actions (``epochs``, default ``bc_epochs``, epochs of
+    Adam on MSE + ``bc_nll_weight`` x NLL); returns both losses before and after, and the
+    seconds."""
     start = time.perf_counter()
+    epochs = settings.bc_epochs if epochs is None else int(epochs)
     obs, actions = demos.obs[demos.expert], demos.actions[demos.expert]
     before = bc_losses(model, obs, actions)
     actor = model.actor
     optimiser = torch.optim.Adam(actor.parameters(), lr=settings.bc_learning_rate)
     steps = int(np.ceil(len(actions) / settings.bc_batch_size))
-    bar = tqdm(total=settings.bc_epochs * steps, desc="behaviour cloning", unit="step",
-               disable=not progress or settings.bc_epochs == 0)
-    for _ in range(settings.bc_epochs):
+    bar = tqdm(total=epochs * steps, desc="behaviour cloning", unit="step",
+               disable=not progress or epochs == 0)
+    for _ in range(epochs):
         actor.set_training_mode(True)
         order = rng.permutation(len(actions))
         for b in range(steps):
@@ -496,10 +562,85 @@ def behaviour_clone(model: "SAC", demos: Demonstrations, settings: DemoSettings,
             bar.update(1)
     bar.close()
     after = bc_losses(model, obs, actions)
-    return {"samples": int(len(actions)), "epochs": settings.bc_epochs,
+    return {"samples": int(len(actions)), "epochs": epochs,
             "mse_before": round(before[0], 5), "mse_after": round(after[0], 5),
             "nll_before": round(before[1], 4), "nll_after": round(after[1], 4),
             "seconds": round(time.perf_counter() - start, 1)}
+
+
+def dagger(model: "SAC", demos: Demonstrations, objects: list[ObjectSpec],
+           config: TaskConfig, settings: DemoSettings, seed: int, rng: np.random.Generator,
+           val_objects: list[ObjectSpec] | None = None, progress: bool = False
+           ) -> tuple[Demonstrations, list[dict]]:
+    """``settings.dagger_rounds`` rounds of DAgger on ``objects`` after cloning: the actor's
+    mean action (as validation judges it) plays the real env; every state it visits gets the
+    oracle's label (``CacheOracle.label``), kept as an ORACLE row with its cache-labelled
+    outcome, and the learner's own step as a LEARNER row (the replay buffer's, not cloned);
+    then ``dagger_epochs`` cloning epochs on every label so far. Returns the demonstrations
+    with all rounds' rows, and per round the learner's success and views on the training
+    objects (before that round's cloning), the cloning losses and, with ``val_objects``,
+    the mean action's validation after it."""
+    from .training import acting
+
+    if settings.dagger_rounds <= 0:
+        return demos, []
+    oracles = object_oracles(objects, config, settings)
+    env = InspectionEnv(objects, config)
+    first = int(demos.episode.max()) + 1 if len(demos) else 0
+    per_round = len(objects) * settings.dagger_episodes_per_object
+    log = []
+    bar = tqdm(total=settings.dagger_rounds * per_round, desc="DAgger episodes",
+               unit="episode", disable=not progress)
+    for r in range(settings.dagger_rounds):
+        start = time.perf_counter()
+        policy = acting(model, "mean")
+        rows, results = _Rows(), []
+        for e in range(per_round):
+            k, episode = e % len(objects), first + r * per_round + e
+            oracle = oracles[k]
+            obs, info = env.reset(seed=int(seed) * 100_003 + 50_000 + episode,
+                                  options={"object_index": k})
+            done = False
+            while not done:
+                action = np.asarray(policy(obs), dtype=np.float32)
+                label = oracle.label(env, action, settings.dagger_tolerance)
+                rows.keep(obs, oracle.action(label, env), *oracle.branch(label, env), label,
+                          ORACLE, episode)
+                next_obs, reward, terminated, truncated, info = env.step(action)
+                rows.keep(obs, action, next_obs, reward, terminated, truncated, -1, LEARNER,
+                          episode)
+                done = terminated or truncated
+                obs = next_obs
+            results.append((bool(info["is_success"]), info["views"]))
+            bar.update(1)
+        arrays = rows.arrays()
+        labels = int(np.count_nonzero(arrays["kind"] == ORACLE))
+        demos = demos.extended(arrays, {**demos.meta, "dagger_rounds": r + 1,
+                                        "transitions": len(demos) + len(arrays["actions"])})
+        entry = {"round": r + 1, "episodes": per_round, "labels": labels,
+                 "learner_success_rate": round(float(np.mean([s for s, _ in results])), 4),
+                 "learner_mean_views": round(float(np.mean([v for _, v in results])), 3),
+                 "rollout_seconds": round(time.perf_counter() - start, 1),
+                 "behaviour_cloning": behaviour_clone(model, demos, settings, rng,
+                                                      epochs=settings.dagger_epochs)}
+        if val_objects:
+            entry["validation"] = _validate(model, val_objects, config)
+        log.append(entry)
+        if progress:
+            tqdm.write(f"DAgger round {r + 1}: learner {entry['learner_success_rate']:.0%}, "
+                       f"{entry['learner_mean_views']} views on the training objects; "
+                       f"{labels} labels; validation {entry.get('validation')}")
+    bar.close()
+    return demos, log
+
+
+def dagger_key(demos_key: str, settings: DemoSettings) -> str:
+    """Content hash of what the stored DAgger demonstrations depend on besides the actor."""
+    keys = ("bc_epochs", "bc_batch_size", "bc_learning_rate", "bc_nll_weight",
+            "dagger_rounds", "dagger_episodes_per_object", "dagger_tolerance", "dagger_epochs")
+    text = json.dumps({"demonstrations": demos_key,
+                       "settings": {k: getattr(settings, k) for k in keys}}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 class OnlineCloning(BaseCallback):
@@ -622,14 +763,23 @@ def start_from_demonstrations(model: "SAC", cfg: dict, run_dir: str | Path,
     log: dict = {"settings": {**asdict(settings),
                               "range_fractions": list(settings.range_fractions)},
                  "demonstrations": {**demos.meta, "read_back": reused}}
+    key = dagger_key(demos.meta["key"], settings) if settings.dagger_rounds else ""
     if resumed:
-        log["resumed"] = {"buffer_refilled": fill_buffer(model, demos) if refill else 0}
+        if key:  # the rows of the run's own DAgger rounds, where they were stored
+            demos = _read_dagger(run / DAGGER_FILE, key) or demos
+        log["resumed"] = {"buffer_refilled": fill_buffer(model, demos) if refill else 0,
+                          "dagger_rows": bool(demos.meta.get("dagger_rounds"))}
     else:
         rng = np.random.default_rng([seed, DEMO_FORMAT, 1])
         torch.manual_seed(seed)
         log["behaviour_cloning"] = behaviour_clone(model, demos, settings, rng, progress)
         if val_objects:
             log["behaviour_cloning"]["validation"] = _validate(model, val_objects, config)
+        if key:
+            demos, log["dagger"] = dagger(model, demos, demo_objects(objects, settings.objects),
+                                          config, settings, seed, rng, val_objects, progress)
+            demos.meta["dagger_key"] = key
+            demos.save(run / DAGGER_FILE)
         if settings.critic_steps or settings.keep_in_buffer:
             fill_buffer(model, demos)
         if settings.critic_steps:
@@ -649,6 +799,17 @@ def start_from_demonstrations(model: "SAC", cfg: dict, run_dir: str | Path,
         print(f"demonstrations: {demos.meta['transitions']} transitions ({how}); {cloned}"
               f"{log['seconds']} s in all", flush=True)
     return [OnlineCloning(demos, settings, seed)] if cloning else []
+
+
+def _read_dagger(path: Path, key: str) -> Demonstrations | None:
+    """The stored DAgger demonstrations when they match ``key``, else None."""
+    if not path.is_file():
+        return None
+    try:
+        demos = Demonstrations.load(path)
+    except (OSError, ValueError, KeyError):
+        return None
+    return demos if demos.meta.get("dagger_key") == key else None
 
 
 def _validate(model: "SAC", objects: list[ObjectSpec], config: TaskConfig) -> dict:
