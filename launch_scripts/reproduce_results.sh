@@ -46,6 +46,9 @@ if [[ $STEP == all || $STEP == demo ]]; then
   # caches), its ablation without them; the checkpoint chosen by critic serving, as served.
   viewplan train --overwrite --config sac_coverage_demo.yaml --run-dir runs/sac_coverage_demo --threads 1
   viewplan train --overwrite --config sac_coverage_demo_off.yaml --run-dir runs/sac_coverage_demo_off --threads 1
+  # the DAgger arm of the ablation (README: not shipped)
+  viewplan train --overwrite --config sac_coverage_dagger.yaml --run-dir runs/sac_coverage_dagger --threads 1
+  viewplan validate --run-dir runs/sac_coverage_dagger --action-mode critic --episodes 24
   viewplan validate --run-dir runs/sac_coverage_demo --action-mode critic --episodes 24
   mkdir -p "$CK/sac_coverage_demo"
   cp runs/sac_coverage_demo/best_critic/{policy.pt,policy.yaml} "$CK/sac_coverage_demo/"
