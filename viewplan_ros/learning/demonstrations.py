@@ -17,7 +17,9 @@ a popcount away, so a training run can begin where a good policy already is:
    repeated run reads it back instead of rolling out again.
 2. **Behaviour cloning** of the actor on the oracle's own actions (not the random ones):
    MSE of the squashed mean action plus ``bc_nll_weight`` x the negative log-likelihood
-   through SB3's actor distribution, ``bc_epochs`` epochs.
+   through SB3's actor distribution, ``bc_epochs`` epochs. Optionally ``dagger_rounds``
+   of DAgger (:func:`dagger`): the cloned actor plays, the oracle labels the states it
+   reaches, the actor is cloned again on all labels (README: measured, not shipped).
 3. **Critic pre-training**: the demonstrations fill SAC's replay buffer and the twin
    critics take ``critic_steps`` soft Bellman steps on it, SAC's own critic loss with the
    cloned actor for the next actions. The actor is left as cloned: a critic fitted on the
