@@ -269,8 +269,7 @@ class CacheOracle:
         best = float(gains.max())
         good = np.flatnonzero(gains >= (1.0 - tolerance) * best) if best > 0 else \
             np.arange(len(gains))
-        low, high = np.asarray(env.box.low), np.asarray(env.box.high)
-        units = 2.0 * (self.cache.views[good, :3] - low) / (high - low) - 1.0
+        units = np.array([env.box.to_unit(view) for view in self.cache.views[good, :3]])
         distance = np.sum((units - np.asarray(action, dtype=np.float64)) ** 2, axis=1)
         return int(good[np.argmin(distance)])
 
