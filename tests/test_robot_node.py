@@ -324,11 +324,13 @@ def test_motion_runs_on_its_time_law_no_step_time_lost(make_graph, cell) -> None
     io = RobotIO(graph)
     status = io.goal(spherical_pose(*REACHABLE[1]))
     assert status["state"] == "arrived"
-    time.sleep(0.1)
+    final = np.array(status["joints"])
+    # the status follows the first state at the goal; the inbox may not have it yet
+    wait_until(lambda: any(np.max(np.abs(np.array(m.position) - final)) < 1e-5
+                           for m in list(io.states.items)[-20:]), TIMEOUT, "a state at the goal")
     states = list(io.states.items)
     q = np.array([m.position for m in states])
     t = stamps(states)
-    final = np.array(status["joints"])
     at_home = np.flatnonzero(np.max(np.abs(q - cell.home), axis=1) < 1e-12)
     at_goal = np.flatnonzero(np.max(np.abs(q - final), axis=1) < 1e-5)  # joints: 6 digits
     span = (t[at_goal[0]] - t[at_home[at_home < at_goal[0]][-1]]) * speedup

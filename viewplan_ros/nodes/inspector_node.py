@@ -147,7 +147,7 @@ class InspectorNode(Node):
         self.create_subscription(PoseStamped, ifc.ROBOT_ARRIVED, self._on_arrived,
                                  ifc.COMMANDS, callback_group=io)
         self.create_subscription(JointState, ifc.ROBOT_JOINT_STATES, self._on_joint_state,
-                                 ifc.ROBOT_STATE, callback_group=io)
+                                 ifc.ROBOT_STATE_LATEST, callback_group=io)
         self.reset_client = self.create_client(Trigger, ifc.TRACKER_RESET, callback_group=io)
         self.report_client = self.create_client(Trigger, ifc.TRACKER_REPORT, callback_group=io)
         self.plan_client = self.create_client(GetPlan, ifc.PLANNER_NEXT_VIEW, callback_group=io)

@@ -14,6 +14,10 @@ QoS choices (the README's interface table repeats them):
   The executed path is the sequence of joint states (a re-check needs every one of them),
   so a short burst at a waypoint must not overwrite states a reader has not taken yet.
   Reliable writers match best-effort readers too (robot_state_publisher, RViz).
+  Readers that need only the newest state (the scanner's camera pose, the planner's joints,
+  the executive's liveness watch) read it best effort, keep last 1 (``ROBOT_STATE_LATEST``):
+  a deep queue is worked through in order, so on a loaded machine its newest sample falls
+  behind (seen: 2.4 s at 50 Hz in one process), and the scanner refused fresh captures.
 - robot_description and the cell's markers: latched, as robot_state_publisher publishes
   robot_description and as controller_manager and RViz expect it.
 """
@@ -35,6 +39,10 @@ COMMANDS = QoSProfile(
 )
 ROBOT_STATE = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST, depth=100,
+    durability=DurabilityPolicy.VOLATILE,
+)
+ROBOT_STATE_LATEST = QoSProfile(
+    reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST, depth=1,
     durability=DurabilityPolicy.VOLATILE,
 )
 PROGRESS = QoSProfile(

@@ -144,7 +144,7 @@ class PlannerNode(Node):
                                  lambda m: self._store("rois", m), ifc.LATCHED,
                                  callback_group=inputs)
         self.create_subscription(JointState, ifc.ROBOT_JOINT_STATES, self._on_joints,
-                                 ifc.ROBOT_STATE, callback_group=inputs)
+                                 ifc.ROBOT_STATE_LATEST, callback_group=inputs)
         self.create_subscription(PoseStamped, ifc.ROBOT_CAMERA_GOAL, self._on_camera_goal,
                                  ifc.COMMANDS, callback_group=inputs)
         self.create_subscription(String, ifc.ROBOT_STATUS, self._on_robot_status,

@@ -475,11 +475,14 @@ class RobotNode(Node):
             header=Header(stamp=stamp, frame_id=self.get_parameter("cell_frame").value),
             pose=matrix_pose(cell.flange_pose_cell(q))))
         if finished is not None:
+            # the turntable and the camera moved. Markers first: converting the object's
+            # triangles holds the interpreter 0.1-0.4 s, which must not delay the poses a
+            # capture waits for once the arrival is announced
+            self._publish_markers(cell, q)
             self._arrive(finished, camera)
-            self._publish_markers(cell, q)  # the turntable and the camera moved
 
     def _arrive(self, active: _Active, camera: CameraPose) -> None:
-        """The pose reached (goal stamp echoed) and the final status; markers follow."""
+        """The pose reached (goal stamp echoed) and the final status; the markers are out."""
         arrived = pose_stamped(camera, Header(
             stamp=Time(sec=active.stamp[0], nanosec=active.stamp[1]),
             frame_id=self.get_parameter("world_frame").value))

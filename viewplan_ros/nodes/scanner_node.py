@@ -107,7 +107,7 @@ class ScannerNode(Node):
         self.pose_pub = self.create_publisher(PoseStamped, ifc.SCANNER_POSE, ifc.COMMANDS)
         self.errors_pub = self.create_publisher(String, ifc.SCANNER_ERRORS, ifc.PROGRESS)
         self.create_subscription(PoseStamped, ifc.ROBOT_CAMERA_POSE, self._on_robot_pose,
-                                 ifc.ROBOT_STATE)
+                                 ifc.ROBOT_STATE_LATEST)
         self.create_subscription(PoseStamped, ifc.SCANNER_CAPTURE_POSE, self._on_capture_pose,
                                  ifc.COMMANDS)
         self.create_service(Trigger, ifc.SCANNER_CAPTURE, self._on_capture)
