@@ -7,6 +7,7 @@ import math
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -303,3 +304,57 @@ def test_under_a_cell_nbv_takes_its_best_reachable_slot(sphere) -> None:
     chosen = policy.plan(request)[0]
     assert free.position[2] < 0.0 <= chosen.position[2]
     assert 1 < NotBelow.asked < 512
+
+
+def test_cavity_axis_is_the_axis_the_wall_normals_are_perpendicular_to() -> None:
+    rng = np.random.default_rng(0)
+    angle = rng.uniform(0.0, 2.0 * math.pi, 200)
+    walls = np.column_stack([np.cos(angle), np.sin(angle), 0.1 * rng.normal(size=200)])
+    walls /= np.linalg.norm(walls, axis=1, keepdims=True)  # a bore along z, a little noise
+    axis = nbv.cavity_axis(walls)
+    assert axis is not None and abs(axis[2]) > 0.99
+    sphere = rng.normal(size=(200, 3))
+    assert nbv.cavity_axis(sphere / np.linalg.norm(sphere, axis=1, keepdims=True)) is None
+    assert nbv.cavity_axis(walls[:nbv.CAVITY_MIN_POINTS - 1]) is None  # too few to tell
+    directions = np.array([[0.0, 0.0, 1.0], [0.0, 0.2, -0.98], [1.0, 0.0, 0.0],
+                           [0.0, 0.1, 0.995]])
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    z = np.array([0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(nbv.cavity_slots(directions, z, np.zeros((0, 3))), [0, 1, 3])
+    # a direction within CAVITY_NEW_DIRECTION_DEG of one taken is not a new one
+    np.testing.assert_array_equal(nbv.cavity_slots(directions, z, directions[:1]), [1])
+
+
+def test_after_a_stall_nbv_looks_along_the_bore(sphere) -> None:
+    """A tube whose bore walls are the unseen points: a view that gains nothing of what the
+    model expected is a stall, and from then on the views lie along the bore's axis; a view
+    that gains is no stall, nor is a plan asked again without a view taken, and reset()
+    forgets them."""
+    tube = trimesh.creation.annulus(r_min=0.02, r_max=0.05, height=0.06)
+    truth = GroundTruth.from_mesh(tube, CoverageConfig(gt_points=4096))
+    xyz = truth.points[np.random.default_rng(0).choice(len(truth), 512, replace=False)]
+    bore = (np.linalg.norm(xyz[:, :2], axis=1) < 0.021) & (np.abs(xyz[:, 2]) < 0.029)
+
+    def after(views: int, seen: np.ndarray) -> PlanningRequest:
+        return replace(_request(xyz, seen), views_taken=views)
+
+    policy = nbv.NBVPolicy()
+    first = policy.plan(after(1, ~bore))[0]
+    half = ~bore | (xyz[:, 2] > 0.0)  # half of the bore seen: no stall
+    plain = nbv.NBVPolicy(cavity=False)
+    plain.plan(after(1, ~bore))
+    for _ in range(2):  # asked again without a view taken (a refused view): no stall either
+        np.testing.assert_allclose(policy.plan(after(2, half))[0].position,
+                                   plain.plan(after(2, half))[0].position)
+    assert policy.stalls == 0
+    unseen = ~half
+    estimated = nbv.cavity_axis(nbv.state_normals(xyz)[0][unseen])
+    assert estimated is not None and abs(estimated[2]) > math.cos(math.radians(20.0))
+    for views in (3, 4):  # a view taken and nothing gained
+        pose = policy.plan(after(views, half))[0]
+        assert policy.stalls >= 1
+        along = pose.position / np.linalg.norm(pose.position) @ estimated
+        assert abs(along) >= math.cos(math.radians(nbv.CAVITY_CONE_DEG)), along
+    policy.reset()
+    assert policy.stalls == 0
+    np.testing.assert_allclose(policy.plan(after(1, ~bore))[0].position, first.position)

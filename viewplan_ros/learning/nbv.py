@@ -56,7 +56,7 @@ from torch import nn
 from tqdm import tqdm
 
 from ..core.coverage import CoverageConfig, seen_mask
-from ..core.encodings import NOT_REQUIRED, exact_count_indices, state_indices
+from ..core.encodings import NOT_REQUIRED, UNSEEN, exact_count_indices, state_indices
 from ..core.inspection import COVERAGE_MAX_RADIUS, INITIAL_VIEW
 from ..core.policies import PlanningRequest, Policy
 from ..core.poses import (
@@ -465,6 +465,40 @@ def choose_slot(scores: np.ndarray, tried: set[int]) -> int:
 #: slot (``NBVPolicy.refine``).
 ROI_REFINE_OFFSETS_DEG = (-20.0, -10.0, 0.0, 10.0, 20.0)
 ROI_REFINE_RADIUS_SCALES = (0.85, 1.0, 1.15)
+#: Coverage stall rule (``NBVPolicy.cavity``): a view that gained less than this share of
+#: the unseen state points the model expected of it is a stall.
+STALL_SHARE = 0.25
+#: After a stall the next slot lies within this angle [deg] of the unseen points' cavity
+#: axis (either way) and this far [deg] from every slot taken.
+CAVITY_CONE_DEG = 25.0
+CAVITY_NEW_DIRECTION_DEG = 10.0
+#: The axis counts only where the unseen points' normals are this anisotropic (least /
+#: middle eigenvalue of their scatter), and only from this many unseen points.
+CAVITY_ANISOTROPY = 0.6
+CAVITY_MIN_POINTS = 8
+
+
+def cavity_axis(normals: np.ndarray) -> np.ndarray | None:
+    """The direction the normals of a cavity's walls are perpendicular to (a bore's axis:
+    the least eigenvector of their scatter), or None where the normals do not single one
+    out. Walls seen from nowhere yet are seen along that axis."""
+    n = np.asarray(normals, dtype=np.float64)
+    if len(n) < CAVITY_MIN_POINTS:
+        return None
+    values, vectors = np.linalg.eigh(n.T @ n / len(n))
+    if values[0] > CAVITY_ANISOTROPY * values[1]:
+        return None
+    return vectors[:, 0]
+
+
+def cavity_slots(directions: np.ndarray, axis: np.ndarray, taken: np.ndarray) -> np.ndarray:
+    """Indices of the slots (unit ``directions``, (N, 3)) within CAVITY_CONE_DEG of
+    ``axis`` either way and at least CAVITY_NEW_DIRECTION_DEG from every ``taken`` one."""
+    along = np.abs(directions @ axis) >= math.cos(math.radians(CAVITY_CONE_DEG))
+    if len(taken):
+        near = (directions @ np.asarray(taken, dtype=np.float64).T).max(axis=1)
+        along &= near < math.cos(math.radians(CAVITY_NEW_DIRECTION_DEG))
+    return np.flatnonzero(along)
 
 
 class NBVPolicy(Policy):
@@ -474,19 +508,29 @@ class NBVPolicy(Policy):
     the unseen RoI points' centroid, are scored by the same visibility model (expected
     unseen RoI points); the best is taken. A RoI is small against the slots' spacing
     (128 directions, about 18 degrees apart) and the slots look at the object's centre.
+
+    Coverage task, ``cavity`` on: a view that gained less than STALL_SHARE of the unseen
+    points the model expected of it is a stall (the model takes the walls of a bore for
+    visible from the side; seen: a test part stuck at 79 %, each later view gaining nothing).
+    From then on each slot is the best-scored one along the unseen points' cavity axis
+    (``cavity_axis``, ``cavity_slots``), where there is one: back on the model's choice the
+    next view stalled again.
     """
 
     name = "nbv"
 
     def __init__(self, checkpoint: str | Path = DEFAULT_NBV_CHECKPOINT,
-                 refine: bool = True) -> None:
-        self.refine = bool(refine)
+                 refine: bool = True, cavity: bool = True) -> None:
+        self.refine, self.cavity = bool(refine), bool(cavity)
         self.net, self.meta = load_nbv(checkpoint)
         self.spec = candidate_spec(self.meta)
         self.points = int(self.meta.get("state_points", 512))
         self.options = geometry_options(self.meta)
         self._tried: set[int] = set()
         self._geometry: tuple[bytes, SlotGeometry, torch.Tensor] | None = None
+        # the last slot's expected gain, the unseen points and the views taken then
+        self._expected: tuple[float, int, int] | None = None
+        self.stalls = 0  # stalls met in this inspection (the cavity rule's trigger)
         self.candidates = None  # a robot cell's FeasibleCandidates (restrict)
 
     def restrict(self, candidates) -> bool:
@@ -498,6 +542,8 @@ class NBVPolicy(Policy):
     def reset(self) -> None:
         self._tried = set()
         self._geometry = None
+        self._expected = None
+        self.stalls = 0
 
     def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float
                  ) -> tuple[SlotGeometry, torch.Tensor]:
@@ -536,9 +582,17 @@ class NBVPolicy(Policy):
             scores = (self.net.expected(tensor, visibility[None]) if roi_state
                       else self.net(tensor, visibility[None]))[0]
         scores = scores.numpy()
+        unseen = state[:, 3] == UNSEEN
+        base = scores
+        if not roi_state and self.cavity:
+            scores = self.after_stall(scores, xyz, unseen, geometry, request.views_taken)
         while len(self._tried) < len(scores):
             best = choose_slot(scores, self._tried)
+            if scores[best] == -np.inf:  # the cavity's slots are spent (a cell refused them)
+                scores, best = base, choose_slot(base, self._tried)
             self._tried.add(best)
+            self._expected = (float(visibility[best].numpy()[unseen].sum()),
+                              int(unseen.sum()), int(request.views_taken))
             view = [float(v) for v in geometry.views[best]]
             slot = five_parameter_pose(*view)
             options = [slot]
@@ -552,6 +606,34 @@ class NBVPolicy(Policy):
                     return [pose]
         raise ValueError("nbv policy: every candidate slot has been taken or is out of the "
                          "cell's reach")
+
+    def after_stall(self, scores: np.ndarray, xyz: np.ndarray, unseen: np.ndarray,
+                    geometry: SlotGeometry, views_taken: int) -> np.ndarray:
+        """``scores`` as they are, or, from the first stall of the inspection on, with every
+        slot off the cavity axis (or too near a slot taken) set to -inf, where any slot
+        stays on it. Only a plan one view after the last is judged: a plan asked again
+        without a view taken (a view the robot refused) is no stall."""
+        if self._expected is None:
+            return scores
+        expected, unseen_before, views_before = self._expected
+        if (views_taken == views_before + 1
+                and unseen_before - int(unseen.sum()) < STALL_SHARE * expected):
+            self.stalls += 1
+        if not self.stalls:  # after one, the model's view of the walls is not to be trusted
+            return scores
+        axis = cavity_axis(state_normals(xyz)[0][unseen])
+        if axis is None:
+            return scores
+        positions = np.array([five_parameter_pose(*(float(v) for v in view)).position
+                              for view in geometry.views])
+        directions = positions / np.linalg.norm(positions, axis=1, keepdims=True)
+        allowed = cavity_slots(directions, axis, directions[sorted(self._tried)])
+        allowed = allowed[~np.isin(allowed, list(self._tried))]
+        if not len(allowed):
+            return scores
+        out = np.full_like(scores, -np.inf)
+        out[allowed] = scores[allowed]
+        return out
 
     def refined(self, slot: CameraPose, around: list[float], xyz: np.ndarray, d: np.ndarray,
                 request: PlanningRequest, geometry: SlotGeometry) -> CameraPose:
