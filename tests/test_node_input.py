@@ -416,3 +416,36 @@ def test_inspector_forgets_robot_answers_nobody_waits_for(make_graph) -> None:
                    TIMEOUT, f"the answers to goal {i}")
     assert len(inspector._goal_status) == len(inspector._arrived) == MAX_GOALS
     assert (0, 0) not in inspector._goal_status  # the oldest went first
+
+
+def test_a_node_process_stops_cleanly_when_its_executor_raises_while_shut_down(
+        monkeypatch, ros_domain, capsys) -> None:
+    """rclpy's executor can raise a plain RuntimeError while SIGINT shuts its context down
+    (ros2/rclpy#1279; a scanner_node exited 1 so under load): exit code 0, saying so. The
+    same error with the context still up is a fault: exit code 1, named."""
+    from rclpy.node import Node
+
+    from viewplan_ros.nodes import common
+
+    class Racing:  # the executor as it fails under a signal
+        def __init__(self, *args, **kwargs) -> None:
+            pass
+
+        def add_node(self, node) -> None:
+            pass
+
+        def spin(self) -> None:
+            rclpy.shutdown()  # what the SIGINT handler does
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+
+    class Faulty(Racing):
+        def spin(self) -> None:
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain))
+    monkeypatch.setattr(common, "SingleThreadedExecutor", Racing)
+    assert common.spin_node(lambda: Node("racing_node"), args=[]) == 0
+    assert "stopped: the executor raised while shutting down" in capsys.readouterr().err
+    monkeypatch.setattr(common, "SingleThreadedExecutor", Faulty)
+    assert common.spin_node(lambda: Node("faulty_node"), args=[]) == 1
+    assert "fatal: RuntimeError: Unable to convert" in capsys.readouterr().err

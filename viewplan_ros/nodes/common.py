@@ -327,8 +327,15 @@ def spin_node(factory: Callable[[], Node], threads: int = 1, args: list[str] | N
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:  # a node that cannot start says why and exits non-zero
-        print(f"fatal: {type(exc).__name__}: {exc}", file=sys.stderr)
-        code = 1
+        if node is not None and not rclpy.ok():
+            # SIGINT/SIGTERM shut the context down under a spinning executor, which can
+            # then raise a plain RuntimeError instead of ExternalShutdownException
+            # (ros2/rclpy#1279; seen here under load): a clean stop all the same
+            print(f"stopped: the executor raised while shutting down: "
+                  f"{type(exc).__name__}: {exc}", file=sys.stderr)
+        else:
+            print(f"fatal: {type(exc).__name__}: {exc}", file=sys.stderr)
+            code = 1
     finally:
         if node is not None:
             node.destroy_node()
