@@ -222,6 +222,8 @@ class SlotGeometry:
     in_range: np.ndarray    # (N, m) bool
     features: np.ndarray    # (N, m, F) uint8, value x 255
     openness: np.ndarray | None = None  # (m,) share of the views that see each point
+    normals: np.ndarray | None = None  # (m, 3) the points' estimated normals (sign unknown)
+    directions: np.ndarray | None = None  # (N, 3) unit directions of the views' positions
 
     @classmethod
     def of_state(cls, state_xyz: np.ndarray, sensor: SensorModel, spec: CandidateSpec,
@@ -281,9 +283,11 @@ class SlotGeometry:
             openness = np.mean(feats[:, :, 0] * in_range, axis=0)
         feats[:, :, 7] = np.asarray(openness, dtype=np.float32)[None, :]
         feats *= in_range[:, :, None]
+        positions = np.array([p.position for p in poses], dtype=np.float64).reshape(-1, 3)
         return cls(views, in_range,
                    np.round(255.0 * np.clip(feats, 0.0, 1.0)).astype(np.uint8),
-                   np.asarray(openness, dtype=np.float32))
+                   np.asarray(openness, dtype=np.float32), normals,
+                   positions / np.linalg.norm(positions, axis=1, keepdims=True))
 
     def tensors(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(features (N, m, F) float32 in [0, 1], in_range (N, m) bool) for the network."""
@@ -585,7 +589,7 @@ class NBVPolicy(Policy):
         unseen = state[:, 3] == UNSEEN
         base = scores
         if not roi_state and self.cavity:
-            scores = self.after_stall(scores, xyz, unseen, geometry, request.views_taken)
+            scores = self.after_stall(scores, unseen, geometry, request.views_taken)
         while len(self._tried) < len(scores):
             best = choose_slot(scores, self._tried)
             if scores[best] == -np.inf:  # the cavity's slots are spent (a cell refused them)
@@ -607,8 +611,8 @@ class NBVPolicy(Policy):
         raise ValueError("nbv policy: every candidate slot has been taken or is out of the "
                          "cell's reach")
 
-    def after_stall(self, scores: np.ndarray, xyz: np.ndarray, unseen: np.ndarray,
-                    geometry: SlotGeometry, views_taken: int) -> np.ndarray:
+    def after_stall(self, scores: np.ndarray, unseen: np.ndarray, geometry: SlotGeometry,
+                    views_taken: int) -> np.ndarray:
         """``scores`` as they are, or, from the first stall of the inspection on, with every
         slot off the cavity axis (or too near a slot taken) set to -inf, where any slot
         stays on it. Only a plan one view after the last is judged: a plan asked again
@@ -621,12 +625,10 @@ class NBVPolicy(Policy):
             self.stalls += 1
         if not self.stalls:  # after one, the model's view of the walls is not to be trusted
             return scores
-        axis = cavity_axis(state_normals(xyz)[0][unseen])
+        axis = cavity_axis(geometry.normals[unseen])
         if axis is None:
             return scores
-        positions = np.array([five_parameter_pose(*(float(v) for v in view)).position
-                              for view in geometry.views])
-        directions = positions / np.linalg.norm(positions, axis=1, keepdims=True)
+        directions = geometry.directions
         allowed = cavity_slots(directions, axis, directions[sorted(self._tried)])
         allowed = allowed[~np.isin(allowed, list(self._tried))]
         if not len(allowed):
