@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from viewplan_ros.core import optimum as opt
+from viewplan_ros.core import visibility
 from viewplan_ros.core.coverage import CoverageConfig, GroundTruth
 from viewplan_ros.core.inspection import InspectionEpisode, TaskConfig
 from viewplan_ros.core.motors import generate_motor
@@ -154,6 +155,27 @@ def test_an_interrupted_build_resumes_from_its_finished_chunks(motor, tmp_path) 
     assert starts[0] == CHUNK  # the first chunk was not scanned again
     whole = build_cache(motor, SENSOR, COVERAGE, spec, cache_dir=tmp_path / "b")
     np.testing.assert_array_equal(resumed.bits, whole.bits)
+
+
+def test_a_build_that_another_builder_finishes_first_reads_its_cache(motor, tmp_path,
+                                                                     monkeypatch) -> None:
+    """Two processes building one cache (two evaluations, a training beside `cache build`):
+    the one that finishes second finds the chunk folder gone and reads the finished file."""
+    spec = CandidateSpec(2 * CHUNK, (0.5,))
+    whole = build_cache(motor, SENSOR, COVERAGE, spec, cache_dir=tmp_path / "b")
+    chunks = visibility._run_chunks
+
+    def other_builder_finishes_meanwhile(*args, **kwargs):
+        for i, item in enumerate(chunks(*args, **kwargs)):
+            if i == 1:  # this one has saved its first chunk
+                monkeypatch.setattr(visibility, "_run_chunks", chunks)
+                build_cache(motor, SENSOR, COVERAGE, spec, cache_dir=tmp_path / "a")
+            yield item
+
+    monkeypatch.setattr(visibility, "_run_chunks", other_builder_finishes_meanwhile)
+    second = build_cache(motor, SENSOR, COVERAGE, spec, cache_dir=tmp_path / "a")
+    np.testing.assert_array_equal(second.bits, whole.bits)
+    assert not list((tmp_path / "a").glob("*.partial"))
 
 
 def test_parallel_build_gives_the_same_cache(motor, tmp_path) -> None:

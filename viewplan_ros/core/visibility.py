@@ -357,7 +357,11 @@ def build_cache(mesh: trimesh.Trimesh, sensor: SensorModel | None = None,
         done += len(rows)
         if progress:
             progress(done, len(views))
-    bits = np.concatenate([np.load(_chunk_file(partial, k)) for k, _ in chunks])
+    try:
+        bits = np.concatenate([np.load(_chunk_file(partial, k)) for k, _ in chunks])
+    except FileNotFoundError:  # another builder of the same cache finished and tidied up
+        shutil.rmtree(partial, ignore_errors=True)
+        return VisibilityCache.load(path, key)
     cache = VisibilityCache(key, views, bits, truth.points, truth.seen_threshold,
                             round(time.perf_counter() - start, 2))
     cache.save(path)
@@ -381,6 +385,7 @@ def _chunk_file(folder: Path, start: int) -> Path:
 
 
 def _save_chunk(folder: Path, start: int, rows: np.ndarray) -> None:
+    folder.mkdir(parents=True, exist_ok=True)  # gone if another builder finished meanwhile
     tmp = folder / f"chunk_{start:06d}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp.npy"
     np.save(tmp, rows)
     os.replace(tmp, _chunk_file(folder, start))
