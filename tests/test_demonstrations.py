@@ -74,6 +74,39 @@ def test_oracle_actions_lie_in_the_box_and_take_the_oracles_view(rollout) -> Non
     assert np.all(demos.dones[ends])  # every episode ends in its last taken step
 
 
+def test_roi_demonstrations_are_greedy_on_the_unseen_roi_points(rollout, tmp_path) -> None:
+    """RoI task: each episode draws its number of RoIs (and budget); the oracle takes the
+    candidate that sees most unseen RoI points, and its branches are the env's steps."""
+    objects, settings, _, oracle = rollout
+    task = TaskConfig.roi_task(1, 60, state_points=64, sensor=TINY_TASK.sensor,
+                               coverage=TINY_TASK.coverage)
+    settings = _settings(Path(settings.cache_dir), episodes_per_object=6)
+    demos = demo.collect_demonstrations(objects, task, settings, seed=5, roi_counts=(1, 2))
+    assert demos.meta["episodes"] == 6 and demos.meta["oracle_success_rate"] > 0.5
+    assert demo.demo_key(objects, task, settings, 5, (1, 2)) != demo.demo_key(
+        objects, task, settings, 5)
+    env = InspectionEnv(objects, task, roi_counts=(1, 2))
+    counts = set()
+    for e in range(demos.meta["episodes"]):
+        env.reset(seed=5 * 100_003 + e, options={"object_index": 0})
+        counts.add(len(env.episode.rois))
+        assert env.episode.config.reward.max_views == 4 + 2 * (len(env.episode.rois) - 1)
+        mine = (demos.episode == e) & (demos.kind == demo.ORACLE)
+        for obs, action, candidate in zip(demos.obs[mine], demos.actions[mine],
+                                          demos.candidate[mine]):
+            np.testing.assert_array_equal(obs, env._obs())
+            tracker = env.episode.tracker
+            wanted = tracker.required & ~tracker.seen
+            gains = [np.count_nonzero(oracle.cache.seen(j)[oracle.index] & wanted)
+                     for j in range(oracle.cache.views.shape[0])]
+            assert gains[int(candidate)] == max(gains) > 0
+            assert not np.all(tracker.required)   # RoI points, not the whole surface
+            branch = oracle.branch(int(candidate), env)
+            step = env.step(action)
+            assert step[2:4] == branch[2:4] and step[1] == pytest.approx(branch[1], abs=0.05)
+    assert counts == {1, 2}
+
+
 def test_behaviour_cloning_fits_the_oracles_actions(rollout) -> None:
     objects, settings, demos, _ = rollout
     env = DummyVecEnv([lambda: InspectionEnv(objects, TINY_TASK)])

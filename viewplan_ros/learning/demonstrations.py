@@ -43,7 +43,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Optional, Sequence
 
 import numpy as np
 import torch
@@ -62,6 +62,8 @@ if TYPE_CHECKING:
 
 #: Bumped when the stored demonstrations change meaning: older files are rolled out again.
 DEMO_FORMAT = 1
+#: The RoI task's numbers of RoIs, one drawn per episode (None: coverage, or one fixed n).
+RoiCounts = Optional[Sequence[int]]
 DEMO_FILE = "demonstrations.npz"
 #: The demonstrations with the DAgger rounds' rows, for a resumed run's buffer and cloning.
 DAGGER_FILE = "demonstrations_dagger.npz"
@@ -360,27 +362,29 @@ def demo_objects(objects: list[ObjectSpec], count: int) -> list[ObjectSpec]:
 
 
 def demo_key(objects: list[ObjectSpec], config: TaskConfig, settings: DemoSettings,
-             seed: int) -> str:
+             seed: int, roi_counts: RoiCounts = None) -> str:
     """Content hash of everything the stored demonstrations depend on."""
-    text = json.dumps({"format": DEMO_FORMAT, "objects": [repr(o) for o in objects],
-                       "task": repr(config), "settings": settings.rollout_part(),
-                       "seed": int(seed)}, sort_keys=True)
+    fields_ = {"format": DEMO_FORMAT, "objects": [repr(o) for o in objects],
+               "task": repr(config), "settings": settings.rollout_part(), "seed": int(seed)}
+    if roi_counts:  # coverage keys stay those of the files already stored
+        fields_["roi_counts"] = [int(n) for n in roi_counts]
+    text = json.dumps(fields_, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def collect_demonstrations(objects: list[ObjectSpec], config: TaskConfig,
                            settings: DemoSettings, seed: int = 0,
-                           progress: bool = False) -> Demonstrations:
+                           progress: bool = False, roi_counts: RoiCounts = None
+                           ) -> Demonstrations:
     """Roll out the cache oracle (epsilon-random) in the real env on every one of
     ``objects``, ``settings.episodes_per_object`` episodes each; returns the transitions
-    with the oracle's success rate, mean views and the seconds it took in ``meta``."""
-    if config.task != "coverage":
-        raise ValueError("demonstrations come from the coverage task's caches; "
-                         f"task {config.task!r} has none yet")
+    with the oracle's success rate, mean views and the seconds it took in ``meta``. RoI
+    task: the env draws each episode's RoIs (and their number from ``roi_counts``) and the
+    oracle's gains are those on the unseen RoI points."""
     start = time.perf_counter()
     oracles = object_oracles(objects, config, settings, progress)
     cache_seconds = time.perf_counter() - start
-    env = InspectionEnv(objects, config)
+    env = InspectionEnv(objects, config, roi_counts)
     rng = np.random.default_rng([int(seed), DEMO_FORMAT])
     rows = _Rows()
     keep = rows.keep
@@ -473,11 +477,11 @@ def _branch_candidates(ranked: np.ndarray, count: int, rng: np.random.Generator
 
 
 def load_or_collect(run: Path, objects: list[ObjectSpec], config: TaskConfig,
-                    settings: DemoSettings, seed: int, progress: bool = False
-                    ) -> tuple[Demonstrations, bool]:
+                    settings: DemoSettings, seed: int, progress: bool = False,
+                    roi_counts: RoiCounts = None) -> tuple[Demonstrations, bool]:
     """(demonstrations, read back) from ``run/demonstrations.npz`` when its key matches,
     else rolled out and stored there."""
-    key = demo_key(objects, config, settings, seed)
+    key = demo_key(objects, config, settings, seed, roi_counts)
     path = run / DEMO_FILE
     if path.is_file():
         try:
@@ -486,7 +490,7 @@ def load_or_collect(run: Path, objects: list[ObjectSpec], config: TaskConfig,
                 return demos, True
         except (OSError, ValueError, KeyError):  # unreadable: roll out again
             pass
-    demos = collect_demonstrations(objects, config, settings, seed, progress)
+    demos = collect_demonstrations(objects, config, settings, seed, progress, roi_counts)
     demos.meta["key"] = key
     run.mkdir(parents=True, exist_ok=True)
     demos.save(path)
@@ -571,8 +575,8 @@ def behaviour_clone(model: "SAC", demos: Demonstrations, settings: DemoSettings,
 
 def dagger(model: "SAC", demos: Demonstrations, objects: list[ObjectSpec],
            config: TaskConfig, settings: DemoSettings, seed: int, rng: np.random.Generator,
-           val_objects: list[ObjectSpec] | None = None, progress: bool = False
-           ) -> tuple[Demonstrations, list[dict]]:
+           val_objects: list[ObjectSpec] | None = None, progress: bool = False,
+           roi_counts: RoiCounts = None) -> tuple[Demonstrations, list[dict]]:
     """``settings.dagger_rounds`` rounds of DAgger on ``objects`` after cloning: the actor's
     mean action (as validation judges it) plays the real env; every state it visits gets the
     oracle's label (``CacheOracle.label``), kept as an ORACLE row with its cache-labelled
@@ -586,7 +590,7 @@ def dagger(model: "SAC", demos: Demonstrations, objects: list[ObjectSpec],
     if settings.dagger_rounds <= 0:
         return demos, []
     oracles = object_oracles(objects, config, settings)
-    env = InspectionEnv(objects, config)
+    env = InspectionEnv(objects, config, roi_counts)
     first = int(demos.episode.max()) + 1 if len(demos) else 0
     per_round = len(objects) * settings.dagger_episodes_per_object
     log = []
@@ -625,7 +629,7 @@ def dagger(model: "SAC", demos: Demonstrations, objects: list[ObjectSpec],
                  "behaviour_cloning": behaviour_clone(model, demos, settings, rng,
                                                       epochs=settings.dagger_epochs)}
         if val_objects:
-            entry["validation"] = _validate(model, val_objects, config)
+            entry["validation"] = _validate(model, val_objects, config, roi_counts)
         log.append(entry)
         if progress:
             tqdm.write(f"DAgger round {r + 1}: learner {entry['learner_success_rate']:.0%}, "
@@ -741,7 +745,8 @@ def _polyak(params, targets, tau: float) -> None:
 def start_from_demonstrations(model: "SAC", cfg: dict, run_dir: str | Path,
                               objects: list[ObjectSpec], config: TaskConfig,
                               resumed: bool = False, val_objects: list[ObjectSpec] | None = None,
-                              progress: bool = False) -> list[BaseCallback]:
+                              progress: bool = False, roi_counts: RoiCounts = None
+                              ) -> list[BaseCallback]:
     """What ``training.train`` calls before ``model.learn``; returns the callbacks to add to
     it (online cloning, while it lasts). A fresh run gets demonstrations (rolled out or read
     back), behaviour cloning, critic pre-training, the buffer prefilled and
@@ -760,7 +765,7 @@ def start_from_demonstrations(model: "SAC", cfg: dict, run_dir: str | Path,
     seed = int(cfg.get("seed", 0))
     start = time.perf_counter()
     demos, reused = load_or_collect(run, demo_objects(objects, settings.objects), config,
-                                    settings, seed, progress)
+                                    settings, seed, progress, roi_counts)
     log: dict = {"settings": {**asdict(settings),
                               "range_fractions": list(settings.range_fractions)},
                  "demonstrations": {**demos.meta, "read_back": reused}}
@@ -775,10 +780,12 @@ def start_from_demonstrations(model: "SAC", cfg: dict, run_dir: str | Path,
         torch.manual_seed(seed)
         log["behaviour_cloning"] = behaviour_clone(model, demos, settings, rng, progress)
         if val_objects:
-            log["behaviour_cloning"]["validation"] = _validate(model, val_objects, config)
+            log["behaviour_cloning"]["validation"] = _validate(model, val_objects, config,
+                                                                  roi_counts)
         if key:
             demos, log["dagger"] = dagger(model, demos, demo_objects(objects, settings.objects),
-                                          config, settings, seed, rng, val_objects, progress)
+                                          config, settings, seed, rng, val_objects, progress,
+                                          roi_counts)
             demos.meta["dagger_key"] = key
             demos.save(run / DAGGER_FILE)
         if settings.critic_steps or settings.keep_in_buffer:
@@ -813,12 +820,13 @@ def _read_dagger(path: Path, key: str) -> Demonstrations | None:
     return demos if demos.meta.get("dagger_key") == key else None
 
 
-def _validate(model: "SAC", objects: list[ObjectSpec], config: TaskConfig) -> dict:
+def _validate(model: "SAC", objects: list[ObjectSpec], config: TaskConfig,
+              roi_counts: RoiCounts = None) -> dict:
     """The cloned actor's mean action on the validation objects (as ValidationCallback
     judges it at every evaluation), one episode per object at least 8."""
     from .training import acting, run_episodes, validation_summary
 
-    env = InspectionEnv(objects, config)
+    env = InspectionEnv(objects, config, roi_counts)
     summary = validation_summary(run_episodes(acting(model, "mean"), env,
                                               max(8, len(objects)), seed=10_000))
     digits = {"success_rate": 4, "mean_views": 3, "final_coverage": 2}

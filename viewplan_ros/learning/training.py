@@ -537,7 +537,8 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
     if algo == "sac":
         callbacks += start_from_demonstrations(model, cfg, run, train_objects, config,
                                                resumed=latest is not None,
-                                               val_objects=val_objects, progress=progress)
+                                               val_objects=val_objects, progress=progress,
+                                               roi_counts=roi_counts)
     start = time.time()
     try:
         model.learn(total_timesteps=max(0, total - model.num_timesteps),
