@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Remake the shipped policies and their evaluation reports (about 4.7 h on 2 CPU cores; less
+# Remake the shipped policies and their evaluation reports (about 6 h on 2 CPU cores; less
 # on a GPU with --device cuda). Each step can also be run alone; see README "Shipped
 # policies". Outputs: runs/ (training), viewplan_ros/checkpoints/ (what ships).
 set -euo pipefail
@@ -54,6 +54,26 @@ if [[ $STEP == all || $STEP == demo ]]; then
   cp runs/sac_coverage_demo/best_critic/{policy.pt,policy.yaml} "$CK/sac_coverage_demo/"
   cp runs/sac_coverage_demo/{config.yaml,training.json,validation_critic.csv} "$CK/sac_coverage_demo/"
   cp runs/sac_coverage_demo/eval.csv "$CK/sac_coverage_demo/validation.csv"
+  # RoIs from the same oracle (greedy on the unseen RoI points; README: not shipped); its
+  # caches at the RoI task's 1024 ground-truth points are built by the run the first time
+  # (40 objects, about 35 min), then 45 min of training on a slow machine
+  viewplan train --overwrite --config sac_roi_demo.yaml --run-dir runs/sac_roi_demo --threads 1
+  viewplan validate --run-dir runs/sac_roi_demo --action-mode critic --episodes 24
+  RD="$REP/rl_roi_demo"; mkdir -p "$RD"
+  cp runs/sac_roi_demo/{config.yaml,demonstrations.json,training.json,validation_critic.csv} "$RD/"
+  cp runs/sac_roi_demo/eval.csv "$RD/validation.csv"
+  MESHES="--mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
+    --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl"
+  RDE="viewplan evaluate --task roi --roi-points 150 --policy rl --action-mode critic \
+    --checkpoint runs/sac_roi_demo/best_critic/policy.pt --policy heuristic"
+  for n in 1 2 3; do  # the limits' episodes, the validation pick
+    $RDE --gt-points 2048 --n-rois $n --motors 20 --episodes 20 --out "$RD/test_paper_n${n}_motors.json"
+    $RDE --gt-points 2048 --n-rois $n --motors 0 --parts 10 --episodes 10 \
+      --out "$RD/test_paper_n${n}_parts.json"
+    $RDE --gt-points 2048 --n-rois $n --motors 0 $MESHES --episodes 8 \
+      --out "$RD/test_paper_n${n}_meshes.json"
+    $RDE --n-rois $n --motors 20 --episodes 20 --out "$RD/test_150_n${n}_motors.json"
+  done
 fi
 
 if [[ $STEP == all || $STEP == sl ]]; then
