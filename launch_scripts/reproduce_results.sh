@@ -10,6 +10,9 @@ source launch_scripts/env.sh
 CK=viewplan_ros/checkpoints
 REP=$CK/reports
 STEP="${1:-all}"  # all, train, nbv, demo, sl, evaluate (= coverage + roi + limits), coverage, roi, limits
+# the shared real meshes (validation only, never trained on), for every step that evaluates
+MESHES="--mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
+  --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl"
 
 ship() {  # ship RUN NAME WHICH MODE: a run's best/ or final/ policy and its serving mode
   mkdir -p "$CK/$2"
@@ -62,8 +65,6 @@ if [[ $STEP == all || $STEP == demo ]]; then
   RD="$REP/rl_roi_demo"; mkdir -p "$RD"
   cp runs/sac_roi_demo/{config.yaml,demonstrations.json,training.json,validation_critic.csv} "$RD/"
   cp runs/sac_roi_demo/eval.csv "$RD/validation.csv"
-  MESHES="--mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
-    --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl"
   RDE="viewplan evaluate --task roi --roi-points 150 --policy rl --action-mode critic \
     --checkpoint runs/sac_roi_demo/best_critic/policy.pt --policy heuristic"
   for n in 1 2 3; do  # the limits' episodes, the validation pick
@@ -108,9 +109,7 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == coverage ]]; then
   $EV --task coverage --state v1 --policy rl --checkpoint "$CK/sac_coverage_v1/policy.pt" \
     --out "$REP/coverage_v1.json"
   viewplan evaluate --task coverage --policy rl $V2 --policy greedy --policy heuristic \
-    --policy random --motors 0 --mesh ../shared/meshes/featuretype.STL \
-    --mesh ../shared/meshes/idler_riser.STL --mesh ../shared/meshes/plate_holes.STL \
-    --mesh ../shared/meshes/teapot.stl --episodes 8 --out "$REP/coverage_real_meshes.json"
+    --policy random --motors 0 $MESHES --episodes 8 --out "$REP/coverage_real_meshes.json"
   viewplan plot --evals "$REP/coverage_v2.json" "$REP/coverage_v2_plain.json" \
     "$REP/coverage_v1.json" --out "$REP/coverage.png"
   viewplan plot --evals "$REP/coverage_real_meshes.json" --out "$REP/coverage_real_meshes.png"
@@ -137,8 +136,6 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   # sl as served (search around the regression) per family, on the limits' episodes, and
   # what each sl_mode gives on the test motors (4 min)
   SLS="$REP/sl_search"; mkdir -p "$SLS"
-  MESHES="--mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
-    --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl"
   SL="viewplan evaluate --task roi --roi-points 150 --policy sl"
   for size in paper 150; do
     GT=$([[ $size == paper ]] && echo "--gt-points 2048" || true)
@@ -177,8 +174,6 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
 fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
-  MESHES="--mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
-    --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl"
   viewplan limits --motors 20 --parts 10 $MESHES --out "$REP/limits.json"
   viewplan limits --motors 20 --parts 10 $MESHES --policy nbv --out "$REP/limits_nbv.json"
   for n in 1 2 3; do  # RoIs at the paper's size against each object's optimum, per family

@@ -364,11 +364,11 @@ def demo_objects(objects: list[ObjectSpec], count: int) -> list[ObjectSpec]:
 def demo_key(objects: list[ObjectSpec], config: TaskConfig, settings: DemoSettings,
              seed: int, roi_counts: RoiCounts = None) -> str:
     """Content hash of everything the stored demonstrations depend on."""
-    fields_ = {"format": DEMO_FORMAT, "objects": [repr(o) for o in objects],
+    content = {"format": DEMO_FORMAT, "objects": [repr(o) for o in objects],
                "task": repr(config), "settings": settings.rollout_part(), "seed": int(seed)}
     if roi_counts:  # coverage keys stay those of the files already stored
-        fields_["roi_counts"] = [int(n) for n in roi_counts]
-    text = json.dumps(fields_, sort_keys=True)
+        content["roi_counts"] = [int(n) for n in roi_counts]
+    text = json.dumps(content, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -629,8 +629,7 @@ class NBVPolicy(Policy):
         if axis is None:
             return scores
         directions = geometry.directions
-        allowed = cavity_slots(directions, axis, directions[sorted(self._tried)])
-        allowed = allowed[~np.isin(allowed, list(self._tried))]
+        allowed = cavity_slots(directions, axis, directions[sorted(self._tried)])  # untried
         if not len(allowed):
             return scores
         out = np.full_like(scores, -np.inf)
