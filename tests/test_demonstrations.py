@@ -105,6 +105,9 @@ def test_roi_demonstrations_are_greedy_on_the_unseen_roi_points(rollout, tmp_pat
             step = env.step(action)
             assert step[2:4] == branch[2:4] and step[1] == pytest.approx(branch[1], abs=0.05)
     assert counts == {1, 2}
+    for bad in ([0, 2], [], [1.5], "1-3"):  # refused with the key before anything is written
+        with pytest.raises(ConfigError, match="task.roi_counts"):
+            validate_config({"task": {"task": "roi", "roi_counts": bad}})
 
 
 def test_behaviour_cloning_fits_the_oracles_actions(rollout) -> None:

@@ -129,6 +129,7 @@ def validate_config(cfg: dict, source: str | Path = "training config") -> None:
     if algo not in ALGOS:
         problems.append(f"unknown algo {algo!r}; choose one of {sorted(ALGOS)}")
     problems += _cell_problems(cfg)
+    problems += _roi_count_problems(cfg)
     problems += demonstration_problems(cfg)
     mode = (cfg.get("eval") or {}).get("action_mode", "mean") if isinstance(
         cfg.get("eval"), dict) else "mean"
@@ -137,6 +138,20 @@ def validate_config(cfg: dict, source: str | Path = "training config") -> None:
                         "(critic: SAC only)")
     if problems:
         raise ConfigError(f"training config {source}: " + "; ".join(problems))
+
+
+def _roi_count_problems(cfg: dict) -> list[str]:
+    """``task.roi_counts`` (the numbers of RoIs episodes draw from) must be integers >= 1:
+    said before a run folder is written or a cache built, not at the first episode."""
+    counts = (cfg.get("task") or {}).get("roi_counts") if isinstance(cfg.get("task"), dict) \
+        else None
+    if counts is None:
+        return []
+    if (not isinstance(counts, (list, tuple)) or not counts
+            or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 1
+                       for n in counts)):
+        return [f"'task.roi_counts' must be a list of integers >= 1, got {counts!r}"]
+    return []
 
 
 def _cell_problems(cfg: dict) -> list[str]:
