@@ -110,6 +110,12 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == coverage ]]; then
     --out "$REP/coverage_v1.json"
   viewplan evaluate --task coverage --policy rl $V2 --policy greedy --policy heuristic \
     --policy random --motors 0 $MESHES --episodes 8 --out "$REP/coverage_real_meshes.json"
+  RS="$REP/rl_stall"; mkdir -p "$RS"  # sac_coverage_v2 on the limits' episodes (2 min)
+  $EV --task coverage --policy rl $V2 --out "$RS/coverage_v2_motors.json"
+  viewplan evaluate --task coverage --policy rl $V2 --motors 0 --parts 10 --episodes 10 \
+    --out "$RS/coverage_v2_parts.json"
+  viewplan evaluate --task coverage --policy rl $V2 --motors 0 $MESHES --episodes 8 \
+    --out "$RS/coverage_v2_meshes.json"
   viewplan plot --evals "$REP/coverage_v2.json" "$REP/coverage_v2_plain.json" \
     "$REP/coverage_v1.json" --out "$REP/coverage.png"
   viewplan plot --evals "$REP/coverage_real_meshes.json" --out "$REP/coverage_real_meshes.png"
@@ -162,6 +168,16 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
       $NBV --parts 10 --episodes 10 --out "$NB/${size}_n${n}_parts.json"
       $NBV $MESHES --episodes 8 --out "$NB/${size}_n${n}_meshes.json"
     done
+  done
+  # rl as served (with its stall rule) per family, on the same episodes (README: the rl
+  # stall rule; 4 min)
+  RS="$REP/rl_stall"; mkdir -p "$RS"
+  for n in 1 2 3; do
+    R="viewplan evaluate --task roi --roi-points 150 --policy rl --n-rois $n"
+    $R --gt-points 2048 --motors 20 --episodes 20 --out "$RS/paper_n${n}_motors.json"
+    $R --gt-points 2048 --motors 0 --parts 10 --episodes 10 --out "$RS/paper_n${n}_parts.json"
+    $R --gt-points 2048 --motors 0 $MESHES --episodes 8 --out "$RS/paper_n${n}_meshes.json"
+    $R --motors 20 --episodes 20 --out "$RS/150_n${n}_motors.json"
   done
   for n in 1 2 3; do  # coverage-per-view curves of sl and nbv as served, per family
     for fam in motors parts meshes; do

@@ -25,6 +25,7 @@ from viewplan_ros.learning.envs import InspectionEnv
 from viewplan_ros.learning.extractors import PointCloudExtractor, summarise_unseen
 from viewplan_ros.learning.evaluation import evaluate_policy
 from viewplan_ros.learning.objects import ObjectSpec, motor_split, split_of
+from viewplan_ros.core.policies import RL_STALL_CONE_DEG, PlanningRequest
 from viewplan_ros.learning.policy_io import CheckpointError, RLPolicy, draw_actions, load_policy
 from viewplan_ros.learning.training import (
     ConfigError, ValidationCallback, acting, export_policy, load_config, train,
@@ -280,6 +281,56 @@ def test_critic_mode_picks_a_valued_candidate_reproducibly(trained) -> None:
         RLPolicy(checkpoint, mode="greedy")
 
 
+def _view_direction(policy: RLPolicy, state: np.ndarray) -> np.ndarray:
+    pose = policy.plan(PlanningRequest(state=state))[0]
+    return pose.position / np.linalg.norm(pose.position)
+
+
+@pytest.mark.parametrize("mode", ["mean", "critic"])
+def test_a_view_that_gained_nothing_is_not_planned_again(trained, mode) -> None:
+    """The state does not record the views taken: after a view that saw nothing new the
+    policy meets the state it planned that view from. The stall rule keeps the next view
+    out of that view's cone; a view that gained keeps nothing out; reset() forgets."""
+    checkpoint = trained / "final" / "policy.pt"
+    state = np.random.default_rng(1).uniform(-0.1, 0.1, (64, 4)).astype(np.float32)
+    state[:, 3] = np.where(state[:, 0] > 0, -1, 1)
+    policy = RLPolicy(checkpoint, seed=3, mode=mode)
+    first = _view_direction(policy, state)
+    again = _view_direction(policy, state)  # the same state: the first view gained nothing
+    assert len(policy.stalled) == 1 and np.allclose(policy.stalled[0], first)
+    assert float(first @ again) <= np.cos(np.radians(RL_STALL_CONE_DEG)) + 1e-9
+    gained = state.copy()
+    gained[:, 3] = 1.0  # every point seen since: that view gained
+    _view_direction(policy, gained)
+    assert len(policy.stalled) == 1  # the view planned from `state` again gained
+    policy.reset()
+    after = _view_direction(policy, state)
+    assert policy.stalled == [] and (mode != "mean" or np.allclose(after, first))
+    off = RLPolicy(checkpoint, seed=3, mode=mode, stall_cone_deg=0.0)
+    off_first = _view_direction(off, state)
+    if mode == "mean":  # without the rule the same state gives the same view again
+        assert np.allclose(_view_direction(off, state), off_first) and off.stalled == []
+    with pytest.raises(ValueError, match="stall rule"):
+        RLPolicy(checkpoint, stall_cone_deg=95.0)
+
+
+def test_critic_serving_keeps_to_the_allowed_actions(trained) -> None:
+    """Critic serving with an ``allowed`` test: the best valued allowed candidate (redrawn
+    and then uniform where the actor's draws are all refused); where nothing is allowed,
+    still a valid action."""
+    policy = RLPolicy(trained / "final" / "policy.pt", seed=3, mode="critic")
+    state = np.random.default_rng(1).uniform(-0.1, 0.1, (64, 4)).astype(np.float32)
+    state[:, 3] = np.where(state[:, 0] > 0, -1, 1)
+    free = policy.action(state)
+    side = float(np.sign(free[0]) or 1.0)
+    other = policy.action(state, allowed=lambda a: np.sign(a[:, 0]) == -side)
+    assert np.sign(other[0]) == -side
+    narrow = policy.action(state, allowed=lambda a: np.abs(a[:, 2] + 0.9) < 0.1)
+    assert abs(narrow[2] + 0.9) < 0.1
+    none = policy.action(state, allowed=lambda a: np.zeros(len(a), dtype=bool))
+    assert np.all(np.isfinite(none)) and np.all(np.abs(none) <= 1)
+
+
 def test_evaluate_command_json_shape() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "viewplan_ros.cli", "evaluate", "--policy", "random", "--policy",
@@ -343,6 +394,14 @@ def test_planner_refuses_an_unknown_action_mode_and_keeps_serving(make_graph, tr
     assert planner.policy is served and planner.policy.mode == "mean"
     assert planner.set_parameters([Parameter("action_mode", value="critic")])[0].successful
     assert planner.policy.mode == "critic"
+    # the stall rule's parameters rebuild the policy with them (0 degrees: no rule)
+    assert planner.policy.cos_stall == pytest.approx(np.cos(np.radians(RL_STALL_CONE_DEG)))
+    assert planner.set_parameters([Parameter("rl_stall_cone_deg", value=30.0),
+                                   Parameter("rl_stall_gain", value=0.05)])[0].successful
+    assert planner.policy.cos_stall == pytest.approx(np.cos(np.radians(30.0)))
+    assert planner.policy.stall_gain == 0.05
+    assert planner.set_parameters([Parameter("rl_stall_cone_deg", value=0.0)])[0].successful
+    assert planner.policy.cos_stall is None
 
 
 def test_planner_reports_a_missing_checkpoint(make_graph, tmp_path) -> None:

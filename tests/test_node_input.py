@@ -46,6 +46,8 @@ REFUSED = [
     (PlannerNode, "target_coverage", 120.0),
     (PlannerNode, "action_mode", "greedy"),
     (PlannerNode, "sl_mode", "critic"),
+    (PlannerNode, "rl_stall_cone_deg", 95.0),
+    (PlannerNode, "rl_stall_gain", -0.1),
     (TrackerNode, "roi_radius", NAN),
     (TrackerNode, "roi_points", 0),
     (TrackerNode, "state", "v3"),

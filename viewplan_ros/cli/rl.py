@@ -6,7 +6,9 @@ import json
 from pathlib import Path
 
 from ..core.inspection import STATES
-from ..core.policies import POLICY_NAMES, RL_ACTION_MODES, SL_MODES
+from ..core.policies import (
+    POLICY_NAMES, RL_ACTION_MODES, RL_STALL_CONE_DEG, RL_STALL_GAIN, SL_MODES,
+)
 from .common import (
     add_object_set_args, add_task_args, object_set, positive_float, positive_int,
     preload_tcmalloc, task_from_args,
@@ -61,6 +63,11 @@ def register(sub) -> None:
     ev.add_argument("--sl-mode", choices=SL_MODES, default=None,
                     help="sl: the regressed pose (the paper), aimed at the RoI, or the best "
                     "aimed view around it by the cloud's visibility (default search)")
+    ev.add_argument("--rl-stall", type=float, nargs=2, metavar=("CONE_DEG", "GAIN"),
+                    default=(RL_STALL_CONE_DEG, RL_STALL_GAIN),
+                    help="rl: the stall rule, no view within CONE_DEG of a view after which "
+                    "fewer than the share GAIN of the required state points turned seen "
+                    f"(default {RL_STALL_CONE_DEG:g} {RL_STALL_GAIN:g}; 0 0: off)")
     add_object_set_args(ev)
     add_task_args(ev)
     ev.add_argument("--state", choices=STATES, default="v2")
@@ -182,7 +189,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         checkpoint = args.checkpoint_sl if name == "sl" else args.checkpoint
         result = evaluate_policy(name, objects, config, args.episodes, seed=args.seed,
                                  checkpoint=checkpoint, action_mode=args.action_mode,
-                                 sl_mode=args.sl_mode,
+                                 sl_mode=args.sl_mode, rl_stall=tuple(args.rl_stall),
                                  progress=(lambda k, n: bar.update(1)) if bar else None,
                                  limits=limits, cache_dir=args.cache_dir, cell=cell)
         if bar:

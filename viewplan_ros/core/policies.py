@@ -251,6 +251,11 @@ class HeuristicPolicy(Policy):
 
 #: How the learned (rl) policy turns a state into an action; see learning.policy_io.RLPolicy.
 RL_ACTION_MODES = ("mean", "sample", "critic")
+#: The rl stall rule (learning.policy_io.RLPolicy; chosen on validation objects, README): a
+#: view that turned fewer than this share of the required state points seen stalled, and no
+#: later view of the inspection looks from within this cone of its direction (0: no rule).
+RL_STALL_GAIN = 0.01
+RL_STALL_CONE_DEG = 75.0
 #: What the sl policy takes of its regressed pose; see learning.sl_policy.
 SL_MODES = ("regress", "aim", "search")
 DEFAULT_SL_MODE = "search"
@@ -266,6 +271,7 @@ class PolicyOptions:
     :param checkpoint: weights to serve (empty/None: the shipped one for the task).
     :param action_mode: rl only: ``mean``, ``sample``, ``critic`` or None (as shipped).
     :param sl_mode: sl only: ``regress``, ``aim``, ``search`` or None (search).
+    :param rl_stall: rl only: the stall rule's (cone in degrees, gain share); 0 degrees: off.
     :param cell: a robot cell with the object's collision body (``Cell.with_object``): the
         policy is wrapped so every proposal is feasible there (core.cell_planning).
     :param feasible: that cell's feasible candidates: greedy plans among them only.
@@ -278,6 +284,7 @@ class PolicyOptions:
     checkpoint: str | None = None
     action_mode: str | None = None
     sl_mode: str | None = None
+    rl_stall: tuple[float, float] = (RL_STALL_CONE_DEG, RL_STALL_GAIN)
     target_coverage: float = 90.0
     cell: Cell | None = None
     feasible: FeasibleCandidates | None = None
@@ -298,7 +305,8 @@ def _rl(options: PolicyOptions) -> Policy:
     from ..learning.policy_io import DEFAULT_CHECKPOINTS, RLPolicy  # torch: only when asked
 
     return RLPolicy(options.checkpoint or DEFAULT_CHECKPOINTS[options.task], seed=options.seed,
-                    mode=options.action_mode)
+                    mode=options.action_mode, stall_cone_deg=options.rl_stall[0],
+                    stall_gain=options.rl_stall[1])
 
 
 def _sl(options: PolicyOptions) -> Policy:

@@ -6,17 +6,21 @@ task), written by :func:`viewplan_ros.learning.training.export_policy`.
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
+from typing import Callable
 
 import gymnasium as gym
 import numpy as np
 import torch
 import yaml
 
-from ..core.encodings import exact_count_indices
+from ..core.encodings import NOT_REQUIRED, UNSEEN, exact_count_indices
 from ..core.inspection import COVERAGE_MAX_RADIUS, ROI_MAX_RADIUS
-from ..core.policies import RL_ACTION_MODES, PlanningRequest, Policy
-from ..core.poses import CameraPose, spherical_box, spherical_pose
+from ..core.policies import (
+    RL_ACTION_MODES, RL_STALL_CONE_DEG, RL_STALL_GAIN, PlanningRequest, Policy,
+)
+from ..core.poses import CameraPose, direction_from_angles, spherical_box, spherical_pose
 from .extractors import PointCloudExtractor
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
@@ -24,6 +28,14 @@ DEFAULT_CHECKPOINTS = {
     "coverage": CHECKPOINT_DIR / "sac_coverage_demo" / "policy.pt",  # SAC from demonstrations
     "roi": CHECKPOINT_DIR / "sac_roi" / "policy.pt",
 }
+
+
+#: Actions (k, 3) in [-1, 1] -> (k,) bool: which of them a policy may take now.
+Allowed = Callable[[np.ndarray], np.ndarray]
+#: More actions drawn where every one offered was refused (see :func:`act`).
+REDRAWS = 64
+#: How an action's first two entries map onto (phi, theta) whatever the radius bound.
+SPHERE = spherical_box()
 
 
 class CheckpointError(ValueError):
@@ -112,20 +124,35 @@ def check_action_mode(policy, mode: str, what: str = "this policy") -> str:
 
 
 def act(policy, state: np.ndarray, mode: str, generator: torch.Generator,
-        candidates: int = 16) -> np.ndarray:
+        candidates: int = 16, allowed: Allowed | None = None) -> np.ndarray:
     """One action of an SB3 policy (a loaded one or a training model's ``.policy``) acting
     in ``mode`` (checked by :func:`check_action_mode`): the actor's ``mean``, a ``sample``
     (drawn from ``generator`` where the actor allows, so a seed fixes the views), or the
-    ``critic``'s choice. Serving and validation both act through here."""
+    ``critic``'s choice. Serving and validation both act through here. ``allowed`` ((k, 3)
+    actions -> (k,) bool): where the action it gives is refused, the first allowed of
+    :data:`REDRAWS` draws of the actor, then of as many uniform actions (``sample``,
+    ``mean``), or the critic's best allowed candidate (:func:`critic_choice`)."""
     policy.set_training_mode(False)  # as predict() does
     with torch.no_grad():
         if mode == "critic":
-            return critic_choice(policy, state, candidates, generator)
+            return critic_choice(policy, state, candidates, generator, allowed)
         if mode == "sample" and own_draws(policy):
             obs, _ = policy.obs_to_tensor(state)
-            return draw_actions(policy, obs, 1, generator)[0].numpy().astype(np.float64)
-        action, _ = policy.predict(state, deterministic=mode == "mean")
-    return np.asarray(action, dtype=np.float64)
+            action = draw_actions(policy, obs, 1, generator)[0].numpy().astype(np.float64)
+        else:
+            action, _ = policy.predict(state, deterministic=mode == "mean")
+            action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if allowed is None or allowed(action[None])[0]:
+            return action
+        obs, _ = policy.obs_to_tensor(state)
+        for draws in (draw_actions(policy, obs, REDRAWS, generator) if own_draws(policy) else
+                      policy.actor(obs.repeat(REDRAWS, 1, 1), deterministic=False),
+                      uniform_actions(REDRAWS, len(action), generator)):
+            draws = draws.cpu().numpy().astype(np.float64)
+            ok = np.flatnonzero(allowed(draws))
+            if len(ok):
+                return draws[ok[0]]
+        return action
 
 
 def own_draws(policy) -> bool:
@@ -142,23 +169,51 @@ def draw_actions(policy, obs: torch.Tensor, count: int,
     return torch.tanh(mean + log_std.exp() * noise)
 
 
+def uniform_actions(count: int, dim: int, generator: torch.Generator | None) -> torch.Tensor:
+    """``count`` actions uniform over [-1, 1]^dim (the whole view box)."""
+    return 2.0 * torch.rand((count, dim), generator=generator) - 1.0
+
+
 def critic_choice(policy, state: np.ndarray, candidates: int = 16,
-                  generator: torch.Generator | None = None) -> np.ndarray:
+                  generator: torch.Generator | None = None, allowed: Allowed | None = None
+                  ) -> np.ndarray:
     """Critic serving of a SAC policy (a loaded one or a training model's ``.policy``): the
-    actor's mean and ``candidates`` draws; the one whose min twin-Q is highest."""
+    actor's mean and ``candidates`` draws; the one whose min twin-Q is highest. With
+    ``allowed``, the highest of the allowed ones; where none is, :data:`REDRAWS` more draws
+    of the actor, then as many uniform actions over the box, are offered to the critic
+    (and where even these are all refused, the best of everything drawn)."""
     with torch.no_grad():
         obs, _ = policy.obs_to_tensor(state)
         mean = policy.actor(obs, deterministic=True)
         own = not getattr(policy, "use_sde", False)
-        samples = (draw_actions(policy, obs, candidates, generator) if own else
-                   policy.actor(obs.repeat(candidates, 1, 1), deterministic=False))
-        actions = torch.cat([mean, samples])
+
+        def draws(count: int) -> torch.Tensor:
+            return (draw_actions(policy, obs, count, generator) if own else
+                    policy.actor(obs.repeat(count, 1, 1), deterministic=False))
+
+        actions = torch.cat([mean, draws(candidates)])
         critic = policy.critic  # features once, not once per candidate
-        features = critic.extract_features(obs, critic.features_extractor).expand(
-            len(actions), -1)
-        q_values = torch.cat([q(torch.cat([features, actions], dim=1))
+        features = critic.extract_features(obs, critic.features_extractor)
+
+        def values(batch: torch.Tensor) -> torch.Tensor:
+            both = torch.cat([q(torch.cat([features.expand(len(batch), -1), batch], dim=1))
                               for q in critic.q_networks], dim=1)
-        best = int(q_values.min(dim=1).values.argmax())
+            return both.min(dim=1).values
+
+        q_values = values(actions)
+        if allowed is not None:
+            ok = torch.as_tensor(allowed(actions.cpu().numpy()))
+            for more in (lambda: draws(REDRAWS),
+                         lambda: uniform_actions(REDRAWS, actions.shape[1], generator)):
+                if ok.any():
+                    break
+                extra = more().to(actions.dtype)
+                actions, q_values = torch.cat([actions, extra]), torch.cat([q_values,
+                                                                          values(extra)])
+                ok = torch.cat([ok, torch.as_tensor(allowed(extra.cpu().numpy()))])
+            if ok.any():
+                q_values = torch.where(ok, q_values, torch.full_like(q_values, -torch.inf))
+        best = int(q_values.argmax())
     return actions[best].cpu().numpy().astype(np.float64)
 
 
@@ -168,13 +223,28 @@ class RLPolicy(Policy):
     name = "rl"
 
     def __init__(self, checkpoint: str | Path, seed: int = 0, mode: str | None = None,
-                 candidates: int = 16) -> None:
+                 candidates: int = 16, stall_cone_deg: float = RL_STALL_CONE_DEG,
+                 stall_gain: float = RL_STALL_GAIN) -> None:
         """``mode``: ``mean`` takes the actor's mean action; ``sample`` draws from its
         distribution as in training; ``critic`` draws ``candidates`` actions, adds the mean
         and keeps the one SAC's critics value most (min of the twin Q estimates). The mean
         of a briefly trained actor can repeat a view that gains nothing; the critic has
         learned that such a view is worth little. None: the checkpoint's ``action_mode``
-        (chosen on validation when it was shipped; default mean)."""
+        (chosen on validation when it was shipped; default mean).
+
+        The stall rule (V2 states; ``stall_cone_deg`` 0 turns it off): a view after which
+        fewer than ``stall_gain`` of the required state points turned seen is a stall, and
+        no later view of this inspection looks from within ``stall_cone_deg`` of its
+        direction. The state does not record the views taken, so after a view that saw
+        nothing new the policy meets the very state it planned that view from and,
+        without this memory, plans it again (on the test parts up to 6 times running)."""
+        if not 0.0 <= stall_cone_deg < 90.0 or not 0.0 <= stall_gain < 1.0:
+            raise ValueError(f"stall rule: cone {stall_cone_deg} deg must lie in [0, 90) and "
+                             f"gain {stall_gain} in [0, 1)")
+        self.cos_stall = math.cos(math.radians(stall_cone_deg)) if stall_cone_deg else None
+        self.stall_gain = float(stall_gain)
+        self.stalled: list[np.ndarray] = []  # directions of this inspection's stalled views
+        self._last: tuple[float, np.ndarray] | None = None  # (unseen share, direction)
         self.generator = torch.Generator().manual_seed(seed)  # this policy's own draws
         self.policy, self.meta = load_policy(checkpoint)
         self.mode = mode or self.meta.get("action_mode") or (
@@ -191,8 +261,33 @@ class RLPolicy(Policy):
         """``rl-<mode>``: how it acts is part of what is evaluated."""
         return f"rl-{self.mode}"
 
-    def action(self, state: np.ndarray) -> np.ndarray:
-        """Action for a state, resampled to the trained point count."""
+    def reset(self) -> None:
+        self.stalled, self._last = [], None
+
+    def allowed(self, actions: np.ndarray) -> np.ndarray:
+        """(k,) bool: which actions (k, 3) look from outside every stalled view's cone."""
+        actions = np.asarray(actions, dtype=np.float64).reshape(-1, 3)
+        if not self.stalled or self.cos_stall is None:
+            return np.ones(len(actions), dtype=bool)
+        dirs = np.array([direction_from_angles(*SPHERE.to_params(a)[:2]) for a in actions])
+        return np.all(dirs @ np.array(self.stalled).T <= self.cos_stall, axis=1)
+
+    def note_state(self, state: np.ndarray) -> None:
+        """Mark the last planned view as stalled when this state shows it gained too little
+        (V2: the share of required points still unseen fell by less than ``stall_gain``)."""
+        state = np.asarray(state)
+        if self.cos_stall is None or state.ndim != 2 or state.shape[1] < 4:
+            return
+        required = state[:, 3] != NOT_REQUIRED
+        unseen = float(np.mean(state[required, 3] == UNSEEN)) if required.any() else 0.0
+        last = self._last
+        if last is not None and last[1] is not None and last[0] - unseen < self.stall_gain:
+            self.stalled.append(last[1])
+        self._last = (unseen, None)
+
+    def action(self, state: np.ndarray, allowed: Allowed | None = None) -> np.ndarray:
+        """Action for a state, resampled to the trained point count (``allowed``: see
+        :func:`act`)."""
         state = np.asarray(state, dtype=np.float32)
         if state.ndim != 2 or state.shape[1] != self.shape[1]:
             raise ValueError(f"rl policy expects a state of {self.shape[1]} columns "
@@ -201,9 +296,12 @@ class RLPolicy(Policy):
             state = state[exact_count_indices(len(state), self.shape[0],
                                               np.random.default_rng(0))]
         state = np.clip(state, -2, 2)
-        return act(self.policy, state, self.mode, self.generator, self.candidates)
+        return act(self.policy, state, self.mode, self.generator, self.candidates, allowed)
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         box = spherical_box(min(self.max_radius, request.box.high[2]))
-        phi, theta, r = box.to_params(self.action(request.state))
+        self.note_state(request.state)
+        phi, theta, r = box.to_params(self.action(request.state, self.allowed))
+        if self._last is not None:
+            self._last = (self._last[0], direction_from_angles(phi, theta))
         return [spherical_pose(phi, theta, r, request.centre)]

@@ -46,8 +46,8 @@ from std_srvs.srv import Trigger
 from ..core.cell_planning import CellPolicy
 from ..core.inspection import COVERAGE_MAX_RADIUS, TASKS
 from ..core.policies import (
-    DEFAULT_POLICY, DEFAULT_SL_MODE, POLICIES, RL_ACTION_MODES, SL_MODES, PlanningRequest, Policy,
-    PolicyOptions, make_policy, policy_entry,
+    DEFAULT_POLICY, DEFAULT_SL_MODE, POLICIES, RL_ACTION_MODES, RL_STALL_CONE_DEG, RL_STALL_GAIN,
+    SL_MODES, PlanningRequest, Policy, PolicyOptions, make_policy, policy_entry,
 )
 from ..core.poses import CameraPose, InvalidPoseError, spherical_box
 from . import interfaces as ifc
@@ -79,7 +79,8 @@ class PlannerNode(Node):
     """Thin ROS adapter over the policy registry (:mod:`viewplan_ros.core.policies`)."""
 
     #: Parameters that (re)build the policy when they change.
-    _REBUILD = {"policy", "checkpoint", "task", "action_mode", "sl_mode", "mesh", "motor_seed",
+    _REBUILD = {"policy", "checkpoint", "task", "action_mode", "sl_mode", "rl_stall_cone_deg",
+                "rl_stall_gain", "mesh", "motor_seed",
                 "target_size", "seed", "cache_dir", "target_coverage", "cell",
                 *SENSOR_PARAMETERS}
 
@@ -99,6 +100,10 @@ class PlannerNode(Node):
         rules.declare("sl_mode", DEFAULT_SL_MODE, "sl: the pose as regressed ('regress', the "
                       "paper's), aimed at the RoI ('aim'), or the best aimed view around it "
                       "by the state cloud's visibility ('search')", choices=SL_MODES)
+        rules.declare("rl_stall_cone_deg", RL_STALL_CONE_DEG, "rl: no view within this angle "
+                      "[deg] of a view that stalled (0: no stall rule)", range=(0.0, 89.0))
+        rules.declare("rl_stall_gain", RL_STALL_GAIN, "rl: a view stalled when fewer than this "
+                      "share of the required state points turned seen", range=(0.0, 0.99))
         rules.declare("target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once "
                       "reached", range=(0.1, 100.0))
         rules.declare("max_views", 10, "view budget, the initial view included",
@@ -178,6 +183,7 @@ class PlannerNode(Node):
             cache_dir=get("cache_dir") or None,
             checkpoint=get("checkpoint") or None,
             action_mode=None if mode == "checkpoint" else mode, sl_mode=get("sl_mode"),
+            rl_stall=(float(get("rl_stall_cone_deg")), float(get("rl_stall_gain"))),
             target_coverage=float(get("target_coverage")), cell=cell, feasible=feasible)
         policy = make_policy(name, options)
         with self._policy_lock:
