@@ -145,8 +145,7 @@ def act(policy, state: np.ndarray, mode: str, generator: torch.Generator,
         if allowed is None or allowed(action[None])[0]:
             return action
         obs, _ = policy.obs_to_tensor(state)
-        for draws in (draw_actions(policy, obs, REDRAWS, generator) if own_draws(policy) else
-                      policy.actor(obs.repeat(REDRAWS, 1, 1), deterministic=False),
+        for draws in (actor_draws(policy, obs, REDRAWS, generator),
                       uniform_actions(REDRAWS, len(action), generator)):
             draws = draws.cpu().numpy().astype(np.float64)
             ok = np.flatnonzero(allowed(draws))
@@ -169,6 +168,15 @@ def draw_actions(policy, obs: torch.Tensor, count: int,
     return torch.tanh(mean + log_std.exp() * noise)
 
 
+def actor_draws(policy, obs: torch.Tensor, count: int,
+                generator: torch.Generator | None) -> torch.Tensor:
+    """``count`` draws of the actor for one observation: our own seeded ones where the
+    actor allows (:func:`own_draws`), else the actor's own sampling (gSDE)."""
+    if own_draws(policy):
+        return draw_actions(policy, obs, count, generator)
+    return policy.actor(obs.repeat(count, 1, 1), deterministic=False)
+
+
 def uniform_actions(count: int, dim: int, generator: torch.Generator | None) -> torch.Tensor:
     """``count`` actions uniform over [-1, 1]^dim (the whole view box)."""
     return 2.0 * torch.rand((count, dim), generator=generator) - 1.0
@@ -185,13 +193,7 @@ def critic_choice(policy, state: np.ndarray, candidates: int = 16,
     with torch.no_grad():
         obs, _ = policy.obs_to_tensor(state)
         mean = policy.actor(obs, deterministic=True)
-        own = not getattr(policy, "use_sde", False)
-
-        def draws(count: int) -> torch.Tensor:
-            return (draw_actions(policy, obs, count, generator) if own else
-                    policy.actor(obs.repeat(count, 1, 1), deterministic=False))
-
-        actions = torch.cat([mean, draws(candidates)])
+        actions = torch.cat([mean, actor_draws(policy, obs, candidates, generator)])
         critic = policy.critic  # features once, not once per candidate
         features = critic.extract_features(obs, critic.features_extractor)
 
@@ -203,7 +205,7 @@ def critic_choice(policy, state: np.ndarray, candidates: int = 16,
         q_values = values(actions)
         if allowed is not None:
             ok = torch.as_tensor(allowed(actions.cpu().numpy()))
-            for more in (lambda: draws(REDRAWS),
+            for more in (lambda: actor_draws(policy, obs, REDRAWS, generator),
                          lambda: uniform_actions(REDRAWS, actions.shape[1], generator)):
                 if ok.any():
                     break
