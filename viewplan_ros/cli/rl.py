@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..core.inspection import STATES
 from ..core.policies import (
-    POLICY_NAMES, RL_ACTION_MODES, RL_STALL_CONE_DEG, RL_STALL_GAIN, SL_MODES,
+    POLICY_NAMES, RL_ACTION_MODES, RL_STALL, SL_MODES,
 )
 from .common import (
     add_object_set_args, add_task_args, object_set, positive_float, positive_int,
@@ -64,10 +64,10 @@ def register(sub) -> None:
                     help="sl: the regressed pose (the paper), aimed at the RoI, or the best "
                     "aimed view around it by the cloud's visibility (default search)")
     ev.add_argument("--rl-stall", type=float, nargs=2, metavar=("CONE_DEG", "GAIN"),
-                    default=(RL_STALL_CONE_DEG, RL_STALL_GAIN),
+                    default=RL_STALL,
                     help="rl: the stall rule, no view within CONE_DEG of a view after which "
                     "fewer than the share GAIN of the required state points turned seen "
-                    f"(default {RL_STALL_CONE_DEG:g} {RL_STALL_GAIN:g}; 0 0: off)")
+                    f"(default {RL_STALL[0]:g} {RL_STALL[1]:g}; 0 0: off)")
     add_object_set_args(ev)
     add_task_args(ev)
     ev.add_argument("--state", choices=STATES, default="v2")

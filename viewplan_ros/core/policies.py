@@ -256,6 +256,7 @@ RL_ACTION_MODES = ("mean", "sample", "critic")
 #: later view of the inspection looks from within this cone of its direction (0: no rule).
 RL_STALL_GAIN = 0.01
 RL_STALL_CONE_DEG = 75.0
+RL_STALL = (RL_STALL_CONE_DEG, RL_STALL_GAIN)  # (cone, gain), as options take them
 #: What the sl policy takes of its regressed pose; see learning.sl_policy.
 SL_MODES = ("regress", "aim", "search")
 DEFAULT_SL_MODE = "search"
@@ -284,7 +285,7 @@ class PolicyOptions:
     checkpoint: str | None = None
     action_mode: str | None = None
     sl_mode: str | None = None
-    rl_stall: tuple[float, float] = (RL_STALL_CONE_DEG, RL_STALL_GAIN)
+    rl_stall: tuple[float, float] = RL_STALL
     target_coverage: float = 90.0
     cell: Cell | None = None
     feasible: FeasibleCandidates | None = None

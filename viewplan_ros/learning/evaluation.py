@@ -21,9 +21,7 @@ import numpy as np
 from ..core.cell_planning import CellObjects, CellPolicy, FeasibleCandidates, cycle_time
 from ..core.coverage import chamfer, seen_mask
 from ..core.inspection import TaskConfig
-from ..core.policies import (
-    RL_STALL_CONE_DEG, RL_STALL_GAIN, PolicyOptions, make_policy, policy_entry,
-)
+from ..core.policies import RL_STALL, PolicyOptions, make_policy, policy_entry
 from ..core.poses import pose_to_five_parameters
 from ..core.runner import planning_request
 from .envs import InspectionEnv
@@ -130,14 +128,14 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                     action_mode: str | None = None, limits: Limits | None = None,
                     cache_dir: str | None = None, cell=None, audit_cell=None,
                     sl_mode: str | None = None,
-                    rl_stall: tuple[float, float] = (RL_STALL_CONE_DEG, RL_STALL_GAIN)) -> dict:
+                    rl_stall: tuple[float, float] = RL_STALL) -> dict:
     """Run ``episodes`` episodes (objects in turn) and summarise them.
 
     Every policy comes from the registry and plans poses from the same planning request
     the planner node builds; ``action_mode`` (rl only): mean, sample or critic (see
     RLPolicy), None: as the checkpoint says; ``sl_mode`` (sl only): regress, aim or search
-    (see SLPolicy); ``rl_stall`` (rl only): the stall rule's cone [deg] and gain. The result's policy name is the policy's label (``rl-critic``). With
-    ``limits`` every episode also gets its optimum, and the summary the views over optimum
+    (see SLPolicy); ``rl_stall`` (rl only): the stall rule's cone [deg] and gain. The
+    result's policy name is the policy's label (``rl-critic``). With ``limits`` every episode also gets its optimum, and the summary the views over optimum
     and the episodes whose target no plan reaches (reported apart, not hidden in the
     success rate). ``cache_dir``: where greedy finds visibility caches.
     ``cell``: run under this robot cell (module docstring; ``limits`` must be of the same

@@ -246,7 +246,7 @@ class RLPolicy(Policy):
         self.cos_stall = math.cos(math.radians(stall_cone_deg)) if stall_cone_deg else None
         self.stall_gain = float(stall_gain)
         self.stalled: list[np.ndarray] = []  # directions of this inspection's stalled views
-        self._last: tuple[float, np.ndarray] | None = None  # (unseen share, direction)
+        self._last: tuple[float, np.ndarray] | None = None  # last plan: (unseen share, direction)
         self.generator = torch.Generator().manual_seed(seed)  # this policy's own draws
         self.policy, self.meta = load_policy(checkpoint)
         self.mode = mode or self.meta.get("action_mode") or (
@@ -274,18 +274,18 @@ class RLPolicy(Policy):
         dirs = np.array([direction_from_angles(*SPHERE.to_params(a)[:2]) for a in actions])
         return np.all(dirs @ np.array(self.stalled).T <= self.cos_stall, axis=1)
 
-    def note_state(self, state: np.ndarray) -> None:
+    def note_state(self, state: np.ndarray) -> float | None:
         """Mark the last planned view as stalled when this state shows it gained too little
-        (V2: the share of required points still unseen fell by less than ``stall_gain``)."""
+        (the share of required points still unseen fell by less than ``stall_gain``);
+        returns that share (None: no rule, or a V1 state without seen flags)."""
         state = np.asarray(state)
         if self.cos_stall is None or state.ndim != 2 or state.shape[1] < 4:
-            return
+            return None
         required = state[:, 3] != NOT_REQUIRED
         unseen = float(np.mean(state[required, 3] == UNSEEN)) if required.any() else 0.0
-        last = self._last
-        if last is not None and last[1] is not None and last[0] - unseen < self.stall_gain:
-            self.stalled.append(last[1])
-        self._last = (unseen, None)
+        if self._last is not None and self._last[0] - unseen < self.stall_gain:
+            self.stalled.append(self._last[1])
+        return unseen
 
     def action(self, state: np.ndarray, allowed: Allowed | None = None) -> np.ndarray:
         """Action for a state, resampled to the trained point count (``allowed``: see
@@ -302,8 +302,8 @@ class RLPolicy(Policy):
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         box = spherical_box(min(self.max_radius, request.box.high[2]))
-        self.note_state(request.state)
+        unseen = self.note_state(request.state)
         phi, theta, r = box.to_params(self.action(request.state, self.allowed))
-        if self._last is not None:
-            self._last = (self._last[0], direction_from_angles(phi, theta))
+        if unseen is not None:
+            self._last = (unseen, direction_from_angles(phi, theta))
         return [spherical_pose(phi, theta, r, request.centre)]
