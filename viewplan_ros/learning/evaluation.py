@@ -135,8 +135,9 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     the planner node builds; ``action_mode`` (rl only): mean, sample or critic (see
     RLPolicy), None: as the checkpoint says; ``sl_mode`` (sl only): regress, aim or search
     (see SLPolicy); ``rl_stall`` (rl only): the stall rule's cone [deg] and gain. The
-    result's policy name is the policy's label (``rl-critic``). With ``limits`` every episode also gets its optimum, and the summary the views over optimum
-    and the episodes whose target no plan reaches (reported apart, not hidden in the
+    result's policy name is the policy's label (``rl-critic``). With ``limits`` every
+    episode also gets its optimum, and the summary the views over optimum and the
+    episodes whose target no plan reaches (reported apart, not hidden in the
     success rate). ``cache_dir``: where greedy finds visibility caches.
     ``cell``: run under this robot cell (module docstring; ``limits`` must be of the same
     cell). ``audit_cell``: run in free space, but count the views this cell could take as
