@@ -145,9 +145,11 @@ def test_dagger_labels_are_near_best_views_nearest_the_learners_action(rollout) 
     assert np.sum((oracle.action(label, env) - far) ** 2) == pytest.approx(min(distances))
 
 
-def test_dagger_rounds_label_the_learners_states_and_clone_again(rollout) -> None:
-    objects, settings, demos, _ = rollout
-    settings = _settings(Path(settings.cache_dir), dagger_rounds=2, dagger_epochs=3)
+@pytest.mark.parametrize("branches", [0, 3])
+def test_dagger_rounds_label_the_learners_states_and_clone_again(rollout, branches) -> None:
+    objects, settings, demos, oracle = rollout
+    settings = _settings(Path(settings.cache_dir), dagger_rounds=2, dagger_epochs=3,
+                         dagger_counterfactuals=branches)
     env = DummyVecEnv([lambda: InspectionEnv(objects, TINY_TASK)])
     cfg = {"encoder": {"name": "pointnet", "sizes": TINY_SIZES}, "net_arch": [32, 32],
            "share_features_extractor": False}
@@ -167,6 +169,28 @@ def test_dagger_rounds_label_the_learners_states_and_clone_again(rollout) -> Non
     assert log[-1]["behaviour_cloning"]["samples"] == int(more.expert.sum())
     assert set(np.unique(more.episode[added])).isdisjoint(np.unique(demos.episode))
     assert demo.fill_buffer(model, more) == len(more)
+    # with branches, each learner state also has that many cache-labelled other views: on
+    # the learner's own states, none the state's best view, each outcome the cache's
+    learner = kinds == demo.LEARNER
+    branch = kinds == demo.COUNTERFACTUAL
+    assert np.count_nonzero(branch) == branches * np.count_nonzero(learner)
+    assert sum(entry["branches"] for entry in log) == np.count_nonzero(branch)
+    if branches:
+        states = more.obs[added][learner]
+        np.testing.assert_array_equal(more.obs[added][branch],
+                                      np.repeat(states, branches, axis=0))
+        cand = more.candidate[added][branch]
+        assert np.all(cand >= 0) and len(set(cand[:branches])) == branches
+        env = InspectionEnv(objects, TINY_TASK)
+        first = int(more.episode[added][0])
+        env.reset(seed=3 * 100_003 + 50_000 + first, options={"object_index": 0})
+        np.testing.assert_array_equal(env._obs(), states[0])
+        assert int(oracle.ranked(env)[0]) not in set(cand[:branches].tolist())
+        for j, next_obs in zip(cand[:branches], more.next_obs[added][branch][:branches]):
+            np.testing.assert_array_equal(oracle.branch(int(j), env)[0], next_obs)
+    assert demo.dagger_key("k", settings) != demo.dagger_key(
+        "k", _settings(Path(settings.cache_dir), dagger_rounds=2, dagger_epochs=3,
+                       dagger_counterfactuals=branches + 1))
 
 
 def _tiny_config(steps: int, cache: Path) -> dict:

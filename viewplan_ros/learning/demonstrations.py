@@ -108,6 +108,9 @@ class DemoSettings:
         many views are about as good, and the mean of several (MSE to each in turn) is
         none of them.
     :param dagger_epochs: cloning epochs on all labels so far after each round.
+    :param dagger_counterfactuals: per state the learner visits in a DAgger round, this many
+        cache-labelled branches (as ``counterfactuals``) for the critics: critic serving
+        ranks actions on the learner's states, which the oracle's branches do not reach.
     """
 
     enabled: bool = True
@@ -131,6 +134,7 @@ class DemoSettings:
     dagger_episodes_per_object: int = 1
     dagger_tolerance: float = 0.1
     dagger_epochs: int = 10
+    dagger_counterfactuals: int = 0
 
     def candidates(self, max_radius: float) -> CandidateSpec:
         """The oracle's candidate views (look-at only: an action has no aim offset)."""
@@ -153,11 +157,12 @@ DEMO_RANGES: dict[str, tuple[float | None, float | None]] = {
     "bc_learning_rate": (0.0, None), "bc_nll_weight": (0.0, None), "critic_steps": (0, None),
     "bc_online_steps": (0, None), "bc_online_weight": (0.0, None), "learning_starts": (0, None),
     "dagger_rounds": (0, None), "dagger_episodes_per_object": (1, None),
-    "dagger_tolerance": (0.0, 1.0), "dagger_epochs": (0, None)}
+    "dagger_tolerance": (0.0, 1.0), "dagger_epochs": (0, None),
+    "dagger_counterfactuals": (0, None)}
 _INTEGER_KEYS = frozenset({"episodes_per_object", "counterfactuals", "objects", "directions",
                            "bc_epochs", "bc_batch_size", "critic_steps", "bc_online_steps",
                            "learning_starts", "dagger_rounds", "dagger_episodes_per_object",
-                           "dagger_epochs"})
+                           "dagger_epochs", "dagger_counterfactuals"})
 #: Transition kinds: the oracle's action (cloned), a random one, a cache-labelled branch, the
 #: learner's own action in a DAgger rollout (not cloned; its state's label is an ORACLE row).
 ORACLE, RANDOM, COUNTERFACTUAL, LEARNER = 0, 1, 2, 3
@@ -593,6 +598,7 @@ def dagger(model: "SAC", demos: Demonstrations, objects: list[ObjectSpec],
     env = InspectionEnv(objects, config, roi_counts)
     first = int(demos.episode.max()) + 1 if len(demos) else 0
     per_round = len(objects) * settings.dagger_episodes_per_object
+    branches = settings.dagger_counterfactuals if config.state == "v2" else 0
     log = []
     bar = tqdm(total=settings.dagger_rounds * per_round, desc="DAgger episodes",
                unit="episode", disable=not progress)
@@ -608,6 +614,9 @@ def dagger(model: "SAC", demos: Demonstrations, objects: list[ObjectSpec],
             done = False
             while not done:
                 action = np.asarray(policy(obs), dtype=np.float32)
+                for j in _branch_candidates(oracle.ranked(env), branches, rng):
+                    rows.keep(obs, oracle.action(j, env), *oracle.branch(j, env), j,
+                              COUNTERFACTUAL, episode)
                 label = oracle.label(env, action, settings.dagger_tolerance)
                 rows.keep(obs, oracle.action(label, env), *oracle.branch(label, env), label,
                           ORACLE, episode)
@@ -623,6 +632,7 @@ def dagger(model: "SAC", demos: Demonstrations, objects: list[ObjectSpec],
         demos = demos.extended(arrays, {**demos.meta, "dagger_rounds": r + 1,
                                         "transitions": len(demos) + len(arrays["actions"])})
         entry = {"round": r + 1, "episodes": per_round, "labels": labels,
+                 "branches": int(np.count_nonzero(arrays["kind"] == COUNTERFACTUAL)),
                  "learner_success_rate": round(float(np.mean([s for s, _ in results])), 4),
                  "learner_mean_views": round(float(np.mean([v for _, v in results])), 3),
                  "rollout_seconds": round(time.perf_counter() - start, 1),
@@ -643,8 +653,10 @@ def dagger_key(demos_key: str, settings: DemoSettings) -> str:
     """Content hash of what the stored DAgger demonstrations depend on besides the actor."""
     keys = ("bc_epochs", "bc_batch_size", "bc_learning_rate", "bc_nll_weight",
             "dagger_rounds", "dagger_episodes_per_object", "dagger_tolerance", "dagger_epochs")
-    text = json.dumps({"demonstrations": demos_key,
-                       "settings": {k: getattr(settings, k) for k in keys}}, sort_keys=True)
+    chosen = {k: getattr(settings, k) for k in keys}
+    if settings.dagger_counterfactuals:  # keys of the files already stored stay as they were
+        chosen["dagger_counterfactuals"] = settings.dagger_counterfactuals
+    text = json.dumps({"demonstrations": demos_key, "settings": chosen}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
