@@ -25,7 +25,9 @@ from viewplan_ros.learning.envs import InspectionEnv
 from viewplan_ros.learning.extractors import PointCloudExtractor, summarise_unseen
 from viewplan_ros.learning.evaluation import evaluate_policy
 from viewplan_ros.learning.objects import ObjectSpec, motor_split, split_of
-from viewplan_ros.core.policies import RL_STALL_CONE_DEG, PlanningRequest
+from viewplan_ros.core.policies import (
+    CRITIC_DRAWS, MAX_CRITIC_DRAWS, RL_STALL_CONE_DEG, PlanningRequest, PolicyOptions, make_policy,
+)
 from viewplan_ros.learning.policy_io import CheckpointError, RLPolicy, draw_actions, load_policy
 from viewplan_ros.learning.training import (
     ConfigError, ValidationCallback, acting, export_policy, load_config, train,
@@ -281,6 +283,41 @@ def test_critic_mode_picks_a_valued_candidate_reproducibly(trained) -> None:
         RLPolicy(checkpoint, mode="greedy")
 
 
+def test_critic_draws_come_from_the_caller_the_checkpoint_or_the_default(trained, tmp_path
+                                                                         ) -> None:
+    """How many actor draws critic serving ranks: the caller's number, else policy.yaml's
+    ``critic_draws``, else CRITIC_DRAWS; the choice is the best valued of exactly that many
+    seeded draws and the mean. A bad number in either place is refused, named."""
+    checkpoint = trained / "final" / "policy.pt"
+    assert RLPolicy(checkpoint, mode="critic").candidates == CRITIC_DRAWS
+    assert make_policy("rl", PolicyOptions(checkpoint=str(checkpoint), action_mode="critic",
+                                           critic_draws=5)).candidates == 5
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    (shipped / "policy.pt").write_bytes(checkpoint.read_bytes())
+    meta = yaml.safe_load((trained / "final" / "policy.yaml").read_text())
+    (shipped / "policy.yaml").write_text(yaml.safe_dump({**meta, "critic_draws": 48}))
+    many = RLPolicy(shipped / "policy.pt", seed=3, mode="critic")
+    assert many.candidates == 48 and RLPolicy(shipped / "policy.pt", candidates=7).candidates == 7
+    state = np.random.default_rng(1).uniform(-0.1, 0.1, (64, 4)).astype(np.float32)
+    state[:, 3] = np.where(state[:, 0] > 0, -1, 1)
+    chosen = many.action(state)
+    replay = RLPolicy(shipped / "policy.pt", seed=3, mode="critic")
+    obs, _ = replay.policy.obs_to_tensor(state)
+    with torch.no_grad():
+        mean = replay.policy.actor(obs, deterministic=True)
+        offered = torch.cat([mean, draw_actions(replay.policy, obs, 48, replay.generator)])
+        q = torch.cat(replay.policy.critic(obs.expand(len(offered), -1, -1), offered), dim=1)
+    np.testing.assert_allclose(chosen, offered[int(q.min(dim=1).values.argmax())].numpy(),
+                               atol=1e-5)
+    for bad in (0, -3, 4096, 2.5, "many", True):
+        (shipped / "policy.yaml").write_text(yaml.safe_dump({**meta, "critic_draws": bad}))
+        with pytest.raises(ValueError, match="policy.yaml.*critic_draws|critic_draws"):
+            RLPolicy(shipped / "policy.pt", mode="critic")
+    with pytest.raises(ValueError, match="critic draws"):
+        RLPolicy(checkpoint, candidates=MAX_CRITIC_DRAWS + 1)
+
+
 def _view_direction(policy: RLPolicy, state: np.ndarray) -> np.ndarray:
     pose = policy.plan(PlanningRequest(state=state))[0]
     return pose.position / np.linalg.norm(pose.position)
@@ -402,6 +439,12 @@ def test_planner_refuses_an_unknown_action_mode_and_keeps_serving(make_graph, tr
     assert planner.policy.stall_gain == 0.05
     assert planner.set_parameters([Parameter("rl_stall_cone_deg", value=0.0)])[0].successful
     assert planner.policy.cos_stall is None
+    # critic_draws rebuilds it with that many draws; 0 is the checkpoint's (here the default)
+    assert planner.policy.candidates == CRITIC_DRAWS
+    assert planner.set_parameters([Parameter("critic_draws", value=40)])[0].successful
+    assert planner.policy.candidates == 40
+    assert planner.set_parameters([Parameter("critic_draws", value=0)])[0].successful
+    assert planner.policy.candidates == CRITIC_DRAWS
 
 
 def test_planner_reports_a_missing_checkpoint(make_graph, tmp_path) -> None:

@@ -48,6 +48,7 @@ REFUSED = [
     (PlannerNode, "sl_mode", "critic"),
     (PlannerNode, "rl_stall_cone_deg", 95.0),
     (PlannerNode, "rl_stall_gain", -0.1),
+    (PlannerNode, "critic_draws", 5000),
     (TrackerNode, "roi_radius", NAN),
     (TrackerNode, "roi_points", 0),
     (TrackerNode, "state", "v3"),

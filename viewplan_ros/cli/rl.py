@@ -68,6 +68,9 @@ def register(sub) -> None:
                     help="rl: the stall rule, no view within CONE_DEG of a view after which "
                     "fewer than the share GAIN of the required state points turned seen "
                     f"(default {RL_STALL[0]:g} {RL_STALL[1]:g}; 0 0: off)")
+    ev.add_argument("--critic-draws", type=positive_int, default=None, metavar="N",
+                    help="rl, critic serving: actor draws the critics rank besides the mean "
+                    "(default: as the checkpoint's policy.yaml says, else 16)")
     add_object_set_args(ev)
     add_task_args(ev)
     ev.add_argument("--state", choices=STATES, default="v2")
@@ -190,6 +193,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         result = evaluate_policy(name, objects, config, args.episodes, seed=args.seed,
                                  checkpoint=checkpoint, action_mode=args.action_mode,
                                  sl_mode=args.sl_mode, rl_stall=tuple(args.rl_stall),
+                                 critic_draws=args.critic_draws or 0,
                                  progress=(lambda k, n: bar.update(1)) if bar else None,
                                  limits=limits, cache_dir=args.cache_dir, cell=cell)
         if bar:

@@ -257,6 +257,11 @@ RL_ACTION_MODES = ("mean", "sample", "critic")
 RL_STALL_GAIN = 0.01
 RL_STALL_CONE_DEG = 75.0
 RL_STALL = (RL_STALL_CONE_DEG, RL_STALL_GAIN)  # (cone, gain), as options take them
+#: Actor draws that rl's critic serving ranks beside the mean, where neither the caller nor
+#: the checkpoint's ``policy.yaml`` (``critic_draws``, chosen on validation) says otherwise;
+#: and the most a caller or a checkpoint may ask for (one critic batch each plan).
+CRITIC_DRAWS = 16
+MAX_CRITIC_DRAWS = 1024
 #: What the sl policy takes of its regressed pose; see learning.sl_policy.
 SL_MODES = ("regress", "aim", "search")
 DEFAULT_SL_MODE = "search"
@@ -273,6 +278,8 @@ class PolicyOptions:
     :param action_mode: rl only: ``mean``, ``sample``, ``critic`` or None (as shipped).
     :param sl_mode: sl only: ``regress``, ``aim``, ``search`` or None (search).
     :param rl_stall: rl only: the stall rule's (cone in degrees, gain share); 0 degrees: off.
+    :param critic_draws: rl, critic serving only: actor draws the critics rank (0: as the
+        checkpoint's policy.yaml says, else 16).
     :param cell: a robot cell with the object's collision body (``Cell.with_object``): the
         policy is wrapped so every proposal is feasible there (core.cell_planning).
     :param feasible: that cell's feasible candidates: greedy plans among them only.
@@ -286,6 +293,7 @@ class PolicyOptions:
     action_mode: str | None = None
     sl_mode: str | None = None
     rl_stall: tuple[float, float] = RL_STALL
+    critic_draws: int = 0
     target_coverage: float = 90.0
     cell: Cell | None = None
     feasible: FeasibleCandidates | None = None
@@ -307,7 +315,7 @@ def _rl(options: PolicyOptions) -> Policy:
 
     return RLPolicy(options.checkpoint or DEFAULT_CHECKPOINTS[options.task], seed=options.seed,
                     mode=options.action_mode, stall_cone_deg=options.rl_stall[0],
-                    stall_gain=options.rl_stall[1])
+                    stall_gain=options.rl_stall[1], candidates=options.critic_draws or None)
 
 
 def _sl(options: PolicyOptions) -> Policy:

@@ -128,13 +128,14 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                     action_mode: str | None = None, limits: Limits | None = None,
                     cache_dir: str | None = None, cell=None, audit_cell=None,
                     sl_mode: str | None = None,
-                    rl_stall: tuple[float, float] = RL_STALL) -> dict:
+                    rl_stall: tuple[float, float] = RL_STALL, critic_draws: int = 0) -> dict:
     """Run ``episodes`` episodes (objects in turn) and summarise them.
 
     Every policy comes from the registry and plans poses from the same planning request
     the planner node builds; ``action_mode`` (rl only): mean, sample or critic (see
     RLPolicy), None: as the checkpoint says; ``sl_mode`` (sl only): regress, aim or search
-    (see SLPolicy); ``rl_stall`` (rl only): the stall rule's cone [deg] and gain. The
+    (see SLPolicy); ``rl_stall`` (rl only): the stall rule's cone [deg] and gain;
+    ``critic_draws`` (rl, critic serving): the actor draws ranked (0: as shipped). The
     result's policy name is the policy's label (``rl-critic``). With ``limits`` every
     episode also gets its optimum, and the summary the views over optimum and the
     episodes whose target no plan reaches (reported apart, not hidden in the
@@ -158,6 +159,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     options = PolicyOptions(task=config.task, seed=seed, checkpoint=checkpoint,
                             cache_dir=limits.cache_dir if limits else cache_dir,
                             action_mode=action_mode, sl_mode=sl_mode, rl_stall=rl_stall,
+                            critic_draws=critic_draws,
                             target_coverage=config.reward.target_coverage)
     policy, built_for = None, None
     budget = config.reward.max_views

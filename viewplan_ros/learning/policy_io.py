@@ -18,7 +18,8 @@ import yaml
 from ..core.encodings import NOT_REQUIRED, UNSEEN, exact_count_indices
 from ..core.inspection import COVERAGE_MAX_RADIUS, ROI_MAX_RADIUS
 from ..core.policies import (
-    RL_ACTION_MODES, RL_STALL_CONE_DEG, RL_STALL_GAIN, PlanningRequest, Policy,
+    CRITIC_DRAWS, MAX_CRITIC_DRAWS, RL_ACTION_MODES, RL_STALL_CONE_DEG, RL_STALL_GAIN,
+    PlanningRequest, Policy,
 )
 from ..core.poses import CameraPose, direction_from_angles, spherical_box, spherical_pose
 from .extractors import PointCloudExtractor
@@ -124,7 +125,7 @@ def check_action_mode(policy, mode: str, what: str = "this policy") -> str:
 
 
 def act(policy, state: np.ndarray, mode: str, generator: torch.Generator,
-        candidates: int = 16, allowed: Allowed | None = None) -> np.ndarray:
+        candidates: int = CRITIC_DRAWS, allowed: Allowed | None = None) -> np.ndarray:
     """One action of an SB3 policy (a loaded one or a training model's ``.policy``) acting
     in ``mode`` (checked by :func:`check_action_mode`): the actor's ``mean``, a ``sample``
     (drawn from ``generator`` where the actor allows, so a seed fixes the views), or the
@@ -182,7 +183,7 @@ def uniform_actions(count: int, dim: int, generator: torch.Generator | None) -> 
     return 2.0 * torch.rand((count, dim), generator=generator) - 1.0
 
 
-def critic_choice(policy, state: np.ndarray, candidates: int = 16,
+def critic_choice(policy, state: np.ndarray, candidates: int = CRITIC_DRAWS,
                   generator: torch.Generator | None = None, allowed: Allowed | None = None
                   ) -> np.ndarray:
     """Critic serving of a SAC policy (a loaded one or a training model's ``.policy``): the
@@ -219,20 +220,33 @@ def critic_choice(policy, state: np.ndarray, candidates: int = 16,
     return actions[best].cpu().numpy().astype(np.float64)
 
 
+def critic_draws(value, what: str) -> int:
+    """``value`` as a number of critic-serving draws; a ValueError naming ``what`` where it
+    is not a whole number in [1, :data:`MAX_CRITIC_DRAWS`]."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (
+            1 <= value <= MAX_CRITIC_DRAWS):
+        raise ValueError(f"{what} must be a whole number in [1, {MAX_CRITIC_DRAWS}], "
+                         f"got {value!r}")
+    return int(value)
+
+
 class RLPolicy(Policy):
     """A trained policy behind the planner interface: state in, one look-at view out."""
 
     name = "rl"
 
     def __init__(self, checkpoint: str | Path, seed: int = 0, mode: str | None = None,
-                 candidates: int = 16, stall_cone_deg: float = RL_STALL_CONE_DEG,
+                 candidates: int | None = None, stall_cone_deg: float = RL_STALL_CONE_DEG,
                  stall_gain: float = RL_STALL_GAIN) -> None:
         """``mode``: ``mean`` takes the actor's mean action; ``sample`` draws from its
         distribution as in training; ``critic`` draws ``candidates`` actions, adds the mean
         and keeps the one SAC's critics value most (min of the twin Q estimates). The mean
         of a briefly trained actor can repeat a view that gains nothing; the critic has
         learned that such a view is worth little. None: the checkpoint's ``action_mode``
-        (chosen on validation when it was shipped; default mean).
+        (chosen on validation when it was shipped; default mean). ``candidates`` None or 0:
+        the checkpoint's ``critic_draws``, else :data:`CRITIC_DRAWS` (more draws put more
+        of the actor's spread before the critics: 64 instead of 16 took 1.05 fewer views
+        on the validation motors for ``sac_coverage_demo``).
 
         The stall rule (V2 states; ``stall_cone_deg`` 0 turns it off): a view after which
         fewer than ``stall_gain`` of the required state points turned seen is a stall, and
@@ -253,7 +267,9 @@ class RLPolicy(Policy):
             "mean" if self.meta.get("deterministic", True) else "sample")
         check_action_mode(self.policy, self.mode,
                           f"{checkpoint}, {self.meta.get('algo', 'sac')},")
-        self.candidates = int(candidates)
+        self.candidates = critic_draws(candidates or self.meta.get("critic_draws", CRITIC_DRAWS),
+                                       f"{checkpoint}: critic_draws" if not candidates
+                                       else "critic draws")
         self.shape = tuple(self.meta["observation_shape"])
         task = self.meta.get("task", {})
         self.max_radius = ROI_MAX_RADIUS if task.get("task") == "roi" else COVERAGE_MAX_RADIUS

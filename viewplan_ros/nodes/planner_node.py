@@ -46,8 +46,9 @@ from std_srvs.srv import Trigger
 from ..core.cell_planning import CellPolicy
 from ..core.inspection import COVERAGE_MAX_RADIUS, TASKS
 from ..core.policies import (
-    DEFAULT_POLICY, DEFAULT_SL_MODE, POLICIES, RL_ACTION_MODES, RL_STALL_CONE_DEG, RL_STALL_GAIN,
-    SL_MODES, PlanningRequest, Policy, PolicyOptions, make_policy, policy_entry,
+    DEFAULT_POLICY, DEFAULT_SL_MODE, MAX_CRITIC_DRAWS, POLICIES, RL_ACTION_MODES,
+    RL_STALL_CONE_DEG, RL_STALL_GAIN, SL_MODES, PlanningRequest, Policy, PolicyOptions,
+    make_policy, policy_entry,
 )
 from ..core.poses import CameraPose, InvalidPoseError, spherical_box
 from . import interfaces as ifc
@@ -80,7 +81,7 @@ class PlannerNode(Node):
 
     #: Parameters that (re)build the policy when they change.
     _REBUILD = {"policy", "checkpoint", "task", "action_mode", "sl_mode", "rl_stall_cone_deg",
-                "rl_stall_gain", "mesh", "motor_seed",
+                "rl_stall_gain", "critic_draws", "mesh", "motor_seed",
                 "target_size", "seed", "cache_dir", "target_coverage", "cell",
                 *SENSOR_PARAMETERS}
 
@@ -104,6 +105,9 @@ class PlannerNode(Node):
                       "[deg] of a view that stalled (0: no stall rule)", range=(0.0, 89.0))
         rules.declare("rl_stall_gain", RL_STALL_GAIN, "rl: a view stalled when fewer than this "
                       "share of the required state points turned seen", range=(0.0, 0.99))
+        rules.declare("critic_draws", 0, "rl, critic serving: actor draws the critics rank "
+                      "besides the mean (0: as the checkpoint's policy.yaml says, else 16)",
+                      range=(0, MAX_CRITIC_DRAWS))
         rules.declare("target_coverage", 90.0, "inspection target Ψ* [%]: empty plan once "
                       "reached", range=(0.1, 100.0))
         rules.declare("max_views", 10, "view budget, the initial view included",
@@ -184,6 +188,7 @@ class PlannerNode(Node):
             checkpoint=get("checkpoint") or None,
             action_mode=None if mode == "checkpoint" else mode, sl_mode=get("sl_mode"),
             rl_stall=(float(get("rl_stall_cone_deg")), float(get("rl_stall_gain"))),
+            critic_draws=int(get("critic_draws")),
             target_coverage=float(get("target_coverage")), cell=cell, feasible=feasible)
         policy = make_policy(name, options)
         with self._policy_lock:

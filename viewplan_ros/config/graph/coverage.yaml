@@ -28,6 +28,7 @@ planner_node:
     sl_mode: search         # sl: regress (the paper), aim, or search around the regressed view
     rl_stall_cone_deg: 75.0  # rl: no view near one that stalled (0: off)
     rl_stall_gain: 0.01      # rl: stalled = fewer than this share of the points newly seen
+    critic_draws: 0          # rl, critic serving: actor draws ranked (0: the checkpoint's)
     target_coverage: 90.0
     max_views: 10
     max_radius: 1.0
