@@ -55,6 +55,41 @@ if [[ $STEP == all || $STEP == demo ]]; then
   viewplan validate --run-dir runs/sac_coverage_demo --action-mode critic --episodes 24
   mkdir -p "$CK/sac_coverage_demo"
   cp runs/sac_coverage_demo/best_critic/{policy.pt,policy.yaml} "$CK/sac_coverage_demo/"
+  echo "critic_draws: 64  # chosen on validation (README, Critic draws)" \
+    >> "$CK/sac_coverage_demo/policy.yaml"
+  # critic draws on the stall rule's validation sets (README: Critic draws; 10 min)
+  CD="$REP/critic_draws/validation"; mkdir -p "$CD"
+  for d in 16 32 64 128 256; do
+    viewplan evaluate --task coverage --policy rl --critic-draws $d --split val --motors 20 \
+      --episodes 20 --out "$CD/coverage_motors_$d.json"
+    viewplan evaluate --task coverage --policy rl --critic-draws $d --split val --motors 0 \
+      --parts 60 --episodes 60 --out "$CD/coverage_parts_$d.json"
+  done
+  for d in 16 64; do
+    for n in 1 3; do
+      RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --gt-points 2048 --policy rl"
+      $RV --critic-draws $d --split val --motors 20 --episodes 20 --out "$CD/roi_n${n}_${d}_motors.json"
+      $RV --critic-draws $d --split val --motors 0 --parts 20 --episodes 20 \
+        --out "$CD/roi_n${n}_${d}_parts.json"
+    done
+  done
+  # DAgger with branches on the learner's states (README: not shipped; about 1 h)
+  viewplan train --overwrite --config sac_coverage_dagger_branches.yaml \
+    --run-dir runs/sac_coverage_dagger_branches --threads 1
+  viewplan validate --run-dir runs/sac_coverage_dagger_branches --action-mode critic --episodes 24
+  RB="$REP/rl_dagger_branches"; mkdir -p "$RB"
+  cp runs/sac_coverage_dagger_branches/{config.yaml,demonstrations.json,training.json} "$RB/"
+  cp runs/sac_coverage_dagger_branches/{eval.csv,validation_critic.csv} "$RB/"
+  BR="viewplan evaluate --task coverage --policy rl --action-mode critic \
+    --checkpoint runs/sac_coverage_dagger_branches/best_critic/policy.pt"
+  for d in 16 64; do
+    $BR --critic-draws $d --split val --motors 20 --episodes 20 --out "$RB/val_motors_$d.json"
+    $BR --critic-draws $d --split val --motors 0 --parts 60 --episodes 60 \
+      --out "$RB/val_parts_$d.json"
+  done
+  $BR --critic-draws 64 --motors 20 --episodes 20 --out "$RB/test_motors.json"
+  $BR --critic-draws 64 --motors 0 --parts 10 --episodes 10 --out "$RB/test_parts.json"
+  $BR --critic-draws 64 --motors 0 $MESHES --episodes 8 --out "$RB/test_meshes.json"
   cp runs/sac_coverage_demo/{config.yaml,training.json,validation_critic.csv} "$CK/sac_coverage_demo/"
   cp runs/sac_coverage_demo/eval.csv "$CK/sac_coverage_demo/validation.csv"
   # RoIs from the same oracle (greedy on the unseen RoI points; README: not shipped); its

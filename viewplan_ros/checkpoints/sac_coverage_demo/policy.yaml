@@ -29,4 +29,4 @@ share_features_extractor: false
 use_sde: false
 timesteps: 5000
 action_mode: critic
-critic_draws: 64
+critic_draws: 64  # chosen on validation (README, Critic draws)
