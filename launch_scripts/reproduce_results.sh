@@ -65,7 +65,14 @@ if [[ $STEP == all || $STEP == demo ]]; then
     viewplan evaluate --task coverage --policy rl --critic-draws $d --split val --motors 0 \
       --parts 60 --episodes 60 --out "$CD/coverage_parts_$d.json"
   done
+  V2CK="--checkpoint $CK/sac_coverage_v2/policy.pt"
+  for d in 16 32 64 128; do
+    viewplan evaluate --task coverage --policy rl $V2CK --critic-draws $d --split val \
+      --motors 20 --episodes 20 --out "$CD/v2_coverage_motors_$d.json"
+  done
   for d in 16 64; do
+    viewplan evaluate --task coverage --policy rl $V2CK --critic-draws $d --split val \
+      --motors 0 --parts 60 --episodes 60 --out "$CD/v2_coverage_parts_$d.json"
     for n in 1 3; do
       RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --gt-points 2048 --policy rl"
       $RV --critic-draws $d --split val --motors 20 --episodes 20 --out "$CD/roi_n${n}_${d}_motors.json"
