@@ -227,6 +227,11 @@ def demo_settings(cfg: dict) -> DemoSettings | None:
 # ---------------------------------------------------------------- the oracle
 
 
+def ranked_by(gains: np.ndarray) -> np.ndarray:
+    """Candidate indices, the largest gain first (ties in index order)."""
+    return np.argsort(-gains, kind="stable")
+
+
 class CacheOracle:
     """Greedy from one object's visibility cache, on the state of an InspectionEnv episode.
 
@@ -266,13 +271,15 @@ class CacheOracle:
 
     def ranked(self, env: InspectionEnv) -> np.ndarray:
         """Every candidate, the largest gain on the episode's unseen points first."""
-        return np.argsort(-self.gains(env), kind="stable")
+        return ranked_by(self.gains(env))
 
-    def label(self, env: InspectionEnv, action: np.ndarray, tolerance: float) -> int:
+    def label(self, env: InspectionEnv, action: np.ndarray, tolerance: float,
+              gains: np.ndarray | None = None) -> int:
         """DAgger's label for the learner's ``action`` (normalised) on the env's state: the
         candidate nearest it in the action box among those gaining at least (1 -
-        ``tolerance``) x the best gain (all of them where none gains anything)."""
-        gains = self.gains(env).astype(np.float64)
+        ``tolerance``) x the best gain (all of them where none gains anything). ``gains``:
+        the state's :meth:`gains`, where the caller has them already."""
+        gains = (self.gains(env) if gains is None else gains).astype(np.float64)
         best = float(gains.max())
         good = np.flatnonzero(gains >= (1.0 - tolerance) * best) if best > 0 else \
             np.arange(len(gains))
@@ -614,10 +621,12 @@ def dagger(model: "SAC", demos: Demonstrations, objects: list[ObjectSpec],
             done = False
             while not done:
                 action = np.asarray(policy(obs), dtype=np.float32)
-                for j in _branch_candidates(oracle.ranked(env), branches, rng):
-                    rows.keep(obs, oracle.action(j, env), *oracle.branch(j, env), j,
-                              COUNTERFACTUAL, episode)
-                label = oracle.label(env, action, settings.dagger_tolerance)
+                gains = oracle.gains(env)  # once a state, for the branches and the label
+                if branches:
+                    for j in _branch_candidates(ranked_by(gains), branches, rng):
+                        rows.keep(obs, oracle.action(j, env), *oracle.branch(j, env), j,
+                                  COUNTERFACTUAL, episode)
+                label = oracle.label(env, action, settings.dagger_tolerance, gains)
                 rows.keep(obs, oracle.action(label, env), *oracle.branch(label, env), label,
                           ORACLE, episode)
                 next_obs, reward, terminated, truncated, info = env.step(action)

@@ -267,9 +267,9 @@ class RLPolicy(Policy):
             "mean" if self.meta.get("deterministic", True) else "sample")
         check_action_mode(self.policy, self.mode,
                           f"{checkpoint}, {self.meta.get('algo', 'sac')},")
-        self.candidates = critic_draws(candidates or self.meta.get("critic_draws", CRITIC_DRAWS),
-                                       f"{checkpoint}: critic_draws" if not candidates
-                                       else "critic draws")
+        self.candidates = (critic_draws(candidates, "critic draws") if candidates else
+                           critic_draws(self.meta.get("critic_draws", CRITIC_DRAWS),
+                                        f"{checkpoint}: critic_draws"))
         self.shape = tuple(self.meta["observation_shape"])
         task = self.meta.get("task", {})
         self.max_radius = ROI_MAX_RADIUS if task.get("task") == "roi" else COVERAGE_MAX_RADIUS
