@@ -125,6 +125,9 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
     (["inspect", "--target", "nan"], "must lie in (0, 100]"),
     (["inspect", "--task", "roi", "--n-rois", "0"], "must be >= 1"),
     (["generate-motors", "--count", "0", "--out", "x"], "must be >= 1"),
+    (["evaluate", "--seed", "-3"], "--seed: must be a whole number in [0, 2147483647]"),
+    (["evaluate", "--policy-seed", "-1"], "--policy-seed: must be a whole number in [0,"),
+    (["inspect", "--motor-seed", "-2"], "--motor-seed: must be a whole number in [0,"),
 ])
 def test_cli_refuses_counts_below_one_with_the_reason(argv, message) -> None:
     out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", *argv], cwd=REPO,

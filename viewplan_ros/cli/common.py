@@ -17,6 +17,17 @@ def positive_int(text: str) -> int:
     return value
 
 
+def seed_int(text: str) -> int:
+    """A seed in SEED_RANGE (a negative one would fail deep in numpy or gymnasium)."""
+    from ..core.inspection import SEED_RANGE
+
+    value = int(text)
+    if not SEED_RANGE[0] <= value <= SEED_RANGE[1]:
+        raise argparse.ArgumentTypeError(
+            f"must be a whole number in [{SEED_RANGE[0]}, {SEED_RANGE[1]}], got {value}")
+    return value
+
+
 def percent(text: str) -> float:
     """A coverage target in (0, 100] %."""
     value = float(text)
@@ -43,7 +54,8 @@ def add_object_args(parser: argparse.ArgumentParser) -> None:
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--mesh",
                        help="mesh file to inspect (STL, PLY, OBJ; default: bundled motor)")
-    group.add_argument("--motor-seed", type=int, help="inspect a freshly generated starter motor")
+    group.add_argument("--motor-seed", type=seed_int,
+                       help="inspect a freshly generated starter motor")
     parser.add_argument(
         "--target-size", type=positive_float, default=None,
         help="scale the object's largest extent to this many metres (real files: mm/inches)",

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..core.inspection import TASKS
 from ..core.policies import DEFAULT_POLICY, POLICIES, POLICY_NAMES, RL_ACTION_MODES, SL_MODES
-from .common import add_object_args, percent, positive_float, positive_int
+from .common import add_object_args, percent, positive_float, positive_int, seed_int
 
 
 def register(sub) -> None:
@@ -50,7 +50,8 @@ def register(sub) -> None:
                          help="robot cell YAML (viewplan_ros/config/cells/; 'default': the "
                          "shipped UR5 + turntable): every view feasible in it; reports motion, "
                          "capture and cycle time, joint path and the reachable coverage")
-    inspect.add_argument("--seed", type=int, default=0, help="seed of sampling, RoIs and policy")
+    inspect.add_argument("--seed", type=seed_int, default=0,
+                         help="seed of sampling, RoIs and policy")
     inspect.add_argument("--report-dir", default=None, help="write inspection.json/.png here")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
     inspect.set_defaults(func=run_inspect)

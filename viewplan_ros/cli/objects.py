@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from .common import positive_int
+from .common import positive_int, seed_int
 
 
 def register(sub) -> None:
     gen = sub.add_parser("generate-motors", help="write procedural starter motors as STL",
                          description="Generate starter motors (STL) and a manifest.json.")
     gen.add_argument("--count", type=positive_int, required=True, help="number of motors")
-    gen.add_argument("--seed", type=int, default=0, help="seed of the whole set")
+    gen.add_argument("--seed", type=seed_int, default=0, help="seed of the whole set")
     gen.add_argument("--out", required=True, help="output folder")
     gen.add_argument("--variant-probability", type=float, default=0.3,
                      help="share of damaged/incomplete motors (real returns)")
@@ -24,7 +24,7 @@ def register(sub) -> None:
                     "covers) as STL and a manifest.json (per-part seed, kind, parameters, "
                     "damage, triangle count, extents).")
     parts.add_argument("--count", type=positive_int, required=True, help="number of parts")
-    parts.add_argument("--seed", type=int, default=0, help="seed of the whole set")
+    parts.add_argument("--seed", type=seed_int, default=0, help="seed of the whole set")
     parts.add_argument("--out", required=True, help="output folder")
     # checked when the command runs: the kinds' table lives with the (heavy) generator
     parts.add_argument("--kind", default=None,

@@ -5,7 +5,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .common import positive_int, preload_tcmalloc
+from .common import positive_int, preload_tcmalloc, seed_int
 
 SL_ENCODERS = ("pointnet", "pcn", "pointnet2")
 
@@ -20,7 +20,7 @@ def register(sub) -> None:
     ds.add_argument("--gt-points", type=positive_int, default=None,
                     help="ground-truth points (default 1024; 2048: the paper's RoI size)")
     ds.add_argument("--split", choices=("train", "val", "test"), default="train")
-    ds.add_argument("--seed", type=int, default=0)
+    ds.add_argument("--seed", type=seed_int, default=0)
     ds.add_argument("--samples", type=positive_int, default=4000)
     ds.add_argument("--state-points", type=positive_int, default=512, help="m points per sample")
     ds.add_argument("--shard-size", type=positive_int, default=250)
@@ -37,7 +37,7 @@ def register(sub) -> None:
     tsl.add_argument("--config", default="sl_cpu.yaml", help="YAML (default sl_cpu.yaml)")
     tsl.add_argument("--data", default=None, help="dataset folder (overrides the config)")
     tsl.add_argument("--run-dir", default=None)
-    tsl.add_argument("--seed", type=int, default=None)
+    tsl.add_argument("--seed", type=seed_int, default=None)
     tsl.add_argument("--json", action="store_true")
     tsl.add_argument("--quiet", action="store_true")
     tsl.set_defaults(func=run_train_sl)

@@ -21,6 +21,9 @@ if TYPE_CHECKING:  # trimesh costs 0.7 s to import: nodes that only plan never p
     import trimesh
 
 TASKS = ("coverage", "roi")
+#: Seeds every entry point takes (ROS parameters, command line): numpy and gymnasium refuse
+#: negative ones; int32 for other tools.
+SEED_RANGE = (0, 2**31 - 1)
 STATES = ("v1", "v2")
 # The tasks' constants, here and nowhere else (the sensor's RoI range is sensor.ROI_RANGE,
 # the RoI view budget reward.roi_view_budget).

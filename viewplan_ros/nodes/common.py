@@ -20,10 +20,8 @@ from rclpy.executors import (
 )
 from rclpy.node import Node
 
+from ..core.inspection import SEED_RANGE
 from ..core.sensor import MAX_DEPTH_NOISE_STD, MAX_FAR, MAX_HEIGHT, MAX_WIDTH, SensorModel
-
-#: Seeds: numpy accepts any non-negative integer; keep them in int32 for other tools.
-SEED_RANGE = (0, 2**31 - 1)
 
 
 class ParameterRules:
