@@ -171,6 +171,23 @@ def test_short_training_beats_random(trained, motors) -> None:
     assert (trained / "progress.csv").exists() and (trained / "training.json").exists()
 
 
+def test_policy_seed_draws_again_on_the_same_episodes(trained) -> None:
+    """``policy_seed`` (``viewplan evaluate --policy-seed``): the same episodes (objects,
+    first view) with the policy's own draws from another seed; by default the episodes'."""
+    objects = motor_split("train", 1)
+    config = TINY_TASK.with_budget(3)
+
+    def run(**kwargs) -> dict:
+        return evaluate_policy("rl", objects, config, 2, seed=5, action_mode="sample",
+                               checkpoint=str(trained / "final" / "policy.pt"), **kwargs)
+
+    base, same, other = run(), run(policy_seed=5), run(policy_seed=6)
+    assert [r["actions"] for r in base["rows"]] == [r["actions"] for r in same["rows"]]
+    assert [r["actions"] for r in base["rows"]] != [r["actions"] for r in other["rows"]]
+    assert ([r["coverage_per_view"][0] for r in base["rows"]]
+            == [r["coverage_per_view"][0] for r in other["rows"]])
+
+
 def test_training_resumes_from_its_checkpoint(trained) -> None:
     before = json.loads((trained / "training.json").read_text())["timesteps"]
     train(_tiny_config(before + 50), trained, device="cpu", resume=True, progress=False)
@@ -349,6 +366,28 @@ def test_a_view_that_gained_nothing_is_not_planned_again(trained, mode) -> None:
         assert np.allclose(_view_direction(off, state), off_first) and off.stalled == []
     with pytest.raises(ValueError, match="stall rule"):
         RLPolicy(checkpoint, stall_cone_deg=95.0)
+
+
+@pytest.mark.parametrize("mode", ["sample", "critic"])
+def test_an_inspection_plans_the_same_views_whatever_came_before(trained, mode) -> None:
+    """reset() starts the policy's draws again from its seed: an object inspected after
+    another is planned as when it comes first (a planner serves many inspections; an
+    evaluation's episodes must not depend on their order). Without a reset the draws go
+    on, so the same state gets other views."""
+    rng = np.random.default_rng(4)
+    first, other = (rng.uniform(-0.1, 0.1, (64, 4)).astype(np.float32) for _ in range(2))
+    for state in (first, other):
+        state[:, 3] = np.where(state[:, 0] > 0, -1, 1)
+    policy = RLPolicy(trained / "final" / "policy.pt", seed=7, mode=mode, stall_cone_deg=0.0)
+    alone = [_view_direction(policy, first) for _ in range(3)]
+    assert not all(np.allclose(v, alone[0]) for v in alone[1:])  # the draws went on
+    policy.reset()
+    _view_direction(policy, other)
+    policy.reset()
+    np.testing.assert_allclose([_view_direction(policy, first) for _ in range(3)], alone)
+    reseeded = RLPolicy(trained / "final" / "policy.pt", seed=8, mode=mode,
+                        stall_cone_deg=0.0)
+    assert not np.allclose([_view_direction(reseeded, first) for _ in range(3)], alone)
 
 
 def test_critic_serving_keeps_to_the_allowed_actions(trained) -> None:

@@ -11,7 +11,7 @@ from ..core.policies import (
 )
 from .common import (
     add_object_set_args, add_task_args, object_set, positive_float, positive_int,
-    preload_tcmalloc, task_from_args,
+    preload_tcmalloc, seed_int, task_from_args,
 )
 
 
@@ -89,7 +89,10 @@ def register(sub) -> None:
                     "feasible candidates; adds cycle time, joint path and the coverage left "
                     "below what the cell reaches")
     ev.add_argument("--episodes", type=positive_int, default=20)
-    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--seed", type=seed_int, default=0)
+    ev.add_argument("--policy-seed", type=seed_int, default=None, metavar="SEED",
+                    help="seed of the policy's own draws (rl, random) on the same episodes "
+                    "(default: --seed): how much of a figure is the draws'")
     ev.add_argument("--out", default=None, help="also write the JSON here")
     ev.add_argument("--json", action="store_true", help="print JSON")
     ev.set_defaults(func=run_evaluate)
@@ -194,6 +197,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
                                  checkpoint=checkpoint, action_mode=args.action_mode,
                                  sl_mode=args.sl_mode, rl_stall=tuple(args.rl_stall),
                                  critic_draws=args.critic_draws or 0,
+                                 policy_seed=args.policy_seed,
                                  progress=(lambda k, n: bar.update(1)) if bar else None,
                                  limits=limits, cache_dir=args.cache_dir, cell=cell)
         if bar:

@@ -128,14 +128,17 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                     action_mode: str | None = None, limits: Limits | None = None,
                     cache_dir: str | None = None, cell=None, audit_cell=None,
                     sl_mode: str | None = None,
-                    rl_stall: tuple[float, float] = RL_STALL, critic_draws: int = 0) -> dict:
+                    rl_stall: tuple[float, float] = RL_STALL, critic_draws: int = 0,
+                    policy_seed: int | None = None) -> dict:
     """Run ``episodes`` episodes (objects in turn) and summarise them.
 
     Every policy comes from the registry and plans poses from the same planning request
     the planner node builds; ``action_mode`` (rl only): mean, sample or critic (see
     RLPolicy), None: as the checkpoint says; ``sl_mode`` (sl only): regress, aim or search
     (see SLPolicy); ``rl_stall`` (rl only): the stall rule's cone [deg] and gain;
-    ``critic_draws`` (rl, critic serving): the actor draws ranked (0: as shipped). The
+    ``critic_draws`` (rl, critic serving): the actor draws ranked (0: as shipped);
+    ``policy_seed``: the policy's own draws (rl, random; None: ``seed``), so that the same
+    episodes can be run with other draws to see how much a figure owes to them. The
     result's policy name is the policy's label (``rl-critic``). With ``limits`` every
     episode also gets its optimum, and the summary the views over optimum and the
     episodes whose target no plan reaches (reported apart, not hidden in the
@@ -156,7 +159,8 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     env.reset(seed=seed)
     feasible: dict[str, FeasibleCandidates] = {}
     audit = CellObjects(audit_cell) if audit_cell is not None else None
-    options = PolicyOptions(task=config.task, seed=seed, checkpoint=checkpoint,
+    options = PolicyOptions(task=config.task, seed=seed if policy_seed is None else policy_seed,
+                            checkpoint=checkpoint,
                             cache_dir=limits.cache_dir if limits else cache_dir,
                             action_mode=action_mode, sl_mode=sl_mode, rl_stall=rl_stall,
                             critic_draws=critic_draws,

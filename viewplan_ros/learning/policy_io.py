@@ -211,8 +211,8 @@ def critic_choice(policy, state: np.ndarray, candidates: int = CRITIC_DRAWS,
                 if ok.any():
                     break
                 extra = more().to(actions.dtype)
-                actions, q_values = torch.cat([actions, extra]), torch.cat([q_values,
-                                                                          values(extra)])
+                actions = torch.cat([actions, extra])
+                q_values = torch.cat([q_values, values(extra)])
                 ok = torch.cat([ok, torch.as_tensor(allowed(extra.cpu().numpy()))])
             if ok.any():
                 q_values = torch.where(ok, q_values, torch.full_like(q_values, -torch.inf))
@@ -261,7 +261,8 @@ class RLPolicy(Policy):
         self.stall_gain = float(stall_gain)
         self.stalled: list[np.ndarray] = []  # directions of this inspection's stalled views
         self._last: tuple[float, np.ndarray] | None = None  # last plan: (unseen share, direction)
-        self.generator = torch.Generator().manual_seed(seed)  # this policy's own draws
+        self.seed = int(seed)
+        self.generator = torch.Generator().manual_seed(self.seed)  # this policy's own draws
         self.policy, self.meta = load_policy(checkpoint)
         self.mode = mode or self.meta.get("action_mode") or (
             "mean" if self.meta.get("deterministic", True) else "sample")
@@ -280,7 +281,12 @@ class RLPolicy(Policy):
         return f"rl-{self.mode}"
 
     def reset(self) -> None:
+        """A new inspection: no stalls, and the draws start again from ``seed``, so an
+        inspection's views depend on its object and the seed, not on what was inspected
+        before (with one stream through all of them, the policy's success on 60 validation
+        parts moved between 90 and 97 % with the order of the episodes alone)."""
         self.stalled, self._last = [], None
+        self.generator.manual_seed(self.seed)
 
     def allowed(self, actions: np.ndarray) -> np.ndarray:
         """(k,) bool: which actions (k, 3) look from outside every stalled view's cone."""

@@ -114,7 +114,8 @@ class PlannerNode(Node):
                       range=(1, 1000))
         rules.declare("max_radius", COVERAGE_MAX_RADIUS, "largest view radius R around the "
                       "object centre [m]", range=(0.01, 10.0))
-        rules.declare("seed", 0, "seed of stochastic policies", range=SEED_RANGE)
+        rules.declare("seed", 0, "seed of stochastic policies (rl: its draws start again "
+                      "from it at each new inspection, whatever came before)", range=SEED_RANGE)
         rules.declare("cache_dir", "", "greedy: folder of visibility caches (empty: "
                       "$VIEWPLAN_CACHE or ~/.cache/viewplan/visibility)")
         self._cells = CellChoice()
