@@ -65,6 +65,16 @@ if [[ $STEP == all || $STEP == demo ]]; then
     viewplan evaluate --task coverage --policy rl --critic-draws $d --split val --motors 0 \
       --parts 60 --episodes 60 --out "$CD/coverage_parts_$d.json"
   done
+  # the same choice on three policy seeds, each inspection drawing from the seed (5 min)
+  CS="$REP/critic_draws/validation_seeds"; mkdir -p "$CS"
+  for d in 16 32 64 128; do
+    for s in 0 1 2; do
+      viewplan evaluate --task coverage --policy rl --critic-draws $d --policy-seed $s \
+        --split val --motors 20 --episodes 20 --out "$CS/m_${d}_$s.json"
+      viewplan evaluate --task coverage --policy rl --critic-draws $d --policy-seed $s \
+        --split val --motors 0 --parts 60 --episodes 60 --out "$CS/p_${d}_$s.json"
+    done
+  done
   V2CK="--checkpoint $CK/sac_coverage_v2/policy.pt"
   for d in 16 32 64 128; do
     viewplan evaluate --task coverage --policy rl $V2CK --critic-draws $d --split val \
@@ -233,6 +243,15 @@ fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
   viewplan limits --motors 20 --parts 10 $MESHES --out "$REP/limits.json"
+  RSD="$REP/rl_seeds"; mkdir -p "$RSD"  # the default rl's figures on other policy seeds
+  for s in 0 1 2; do
+    viewplan evaluate --policy rl --policy-seed $s --motors 20 --episodes 20 \
+      --out "$RSD/test_motors_$s.json"
+    viewplan evaluate --policy rl --policy-seed $s --motors 0 --parts 10 --episodes 10 \
+      --out "$RSD/test_parts_$s.json"
+    viewplan evaluate --policy rl --policy-seed $s --motors 0 $MESHES --episodes 8 \
+      --out "$RSD/test_meshes_$s.json"
+  done
   viewplan limits --motors 20 --parts 10 $MESHES --policy nbv --out "$REP/limits_nbv.json"
   for n in 1 2 3; do  # RoIs at the paper's size against each object's optimum, per family
     viewplan limits --task roi --n-rois $n --roi-points 150 --gt-points 2048 --motors 20 \
