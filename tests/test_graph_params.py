@@ -84,6 +84,8 @@ CASES = [
      GraphConfig(task="roi", checkpoint="/c/7.pt", action_mode="critic")),
     ({"task": "roi", "policy": "sl", "sl_mode": "regress"},
      GraphConfig(task="roi", policy="sl", sl_mode="regress")),
+    ({"policy": "rl", "critic_draws": "32", "rl_stall_cone_deg": "60", "rl_stall_gain": "0.02"},
+     GraphConfig(policy="rl", critic_draws=32, rl_stall_cone_deg=60, rl_stall_gain=0.02)),
 ]
 
 
@@ -100,6 +102,19 @@ def test_launch_file_and_launcher_give_every_node_the_same_parameters(arguments,
     assert all(launched[n]["near"] == near for n in ("scanner_node", "tracker_node",
                                                      "planner_node"))
     assert launched["planner_node"]["task"] == launched["tracker_node"]["task"] == task
+
+
+def test_rl_serving_choices_reach_the_planner_over_its_file() -> None:
+    """``viewplan inspect --critic-draws/--rl-stall`` and the launch arguments of the same
+    names replace the parameter file's values, in the planner only."""
+    shipped = load_params_file(params_file("coverage"))["planner_node"]
+    params = GraphConfig(critic_draws=32, rl_stall_cone_deg=60.0, rl_stall_gain=0.02
+                         ).parameters()
+    assert (params["planner_node"]["critic_draws"], params["planner_node"]["rl_stall_cone_deg"],
+            params["planner_node"]["rl_stall_gain"]) == (32, 60.0, 0.02)
+    assert shipped["critic_draws"] != 32 and shipped["rl_stall_cone_deg"] != 60.0
+    assert all("critic_draws" not in params[n] for n in params if n != "planner_node")
+    assert GraphConfig().parameters()["planner_node"]["critic_draws"] == shipped["critic_draws"]
 
 
 def _typed(params: dict) -> dict:

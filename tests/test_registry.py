@@ -128,6 +128,7 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
     (["evaluate", "--seed", "-3"], "--seed: must be a whole number in [0, 2147483647]"),
     (["evaluate", "--policy-seed", "-1"], "--policy-seed: must be a whole number in [0,"),
     (["inspect", "--motor-seed", "-2"], "--motor-seed: must be a whole number in [0,"),
+    (["inspect", "--critic-draws", "0"], "--critic-draws: must be >= 1"),
 ])
 def test_cli_refuses_counts_below_one_with_the_reason(argv, message) -> None:
     out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", *argv], cwd=REPO,

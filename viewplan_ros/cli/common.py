@@ -28,6 +28,21 @@ def seed_int(text: str) -> int:
     return value
 
 
+def add_rl_serving_args(parser: argparse.ArgumentParser, stall_default=None) -> None:
+    """rl serving: the stall rule and the critic's draws (``stall_default`` None: as the
+    planner's parameter file says, i.e. the shipped rule)."""
+    from ..core.policies import RL_STALL
+
+    parser.add_argument("--rl-stall", type=float, nargs=2, metavar=("CONE_DEG", "GAIN"),
+                        default=stall_default,
+                        help="rl: the stall rule, no view within CONE_DEG of a view after "
+                        "which fewer than the share GAIN of the required state points turned "
+                        f"seen (default {RL_STALL[0]:g} {RL_STALL[1]:g}; 0 0: off)")
+    parser.add_argument("--critic-draws", type=positive_int, default=None, metavar="N",
+                        help="rl, critic serving: actor draws the critics rank besides the "
+                        "mean (default: as the checkpoint's policy.yaml says, else 16)")
+
+
 def percent(text: str) -> float:
     """A coverage target in (0, 100] %."""
     value = float(text)

@@ -7,7 +7,9 @@ from pathlib import Path
 
 from ..core.inspection import TASKS
 from ..core.policies import DEFAULT_POLICY, POLICIES, POLICY_NAMES, RL_ACTION_MODES, SL_MODES
-from .common import add_object_args, percent, positive_float, positive_int, seed_int
+from .common import (
+    add_object_args, add_rl_serving_args, percent, positive_float, positive_int, seed_int,
+)
 
 
 def register(sub) -> None:
@@ -23,6 +25,7 @@ def register(sub) -> None:
     inspect.add_argument("--sl-mode", choices=SL_MODES, default=None,
                          help="sl: the regressed pose, aimed at the RoI, or the best aimed "
                          "view around it (default search)")
+    add_rl_serving_args(inspect)
     inspect.add_argument("--task", choices=TASKS, default="coverage")
     inspect.add_argument("--n-rois", type=positive_int, default=None,
                          help="RoIs for --task roi (default 1)")
@@ -160,7 +163,9 @@ def _inspect_graph(args: argparse.Namespace) -> int:
         motor_seed=args.motor_seed, target_size=args.target_size, policy=args.policy,
         checkpoint=str(Path(args.checkpoint).resolve()) if args.checkpoint else None,
         action_mode=args.action_mode, sl_mode=args.sl_mode, seed=args.seed,
-        target_coverage=args.target,
+        rl_stall_cone_deg=args.rl_stall[0] if args.rl_stall else None,
+        rl_stall_gain=args.rl_stall[1] if args.rl_stall else None,
+        critic_draws=args.critic_draws, target_coverage=args.target,
         max_views=args.budget, n_rois=args.n_rois, roi_points=args.roi_points,
         object_name=name, params_file=args.params,
         cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
@@ -234,7 +239,8 @@ def _inspect_core(args: argparse.Namespace) -> int:
     policy = make_policy(args.policy, PolicyOptions(
         task=config.task, seed=args.seed, scanner=scanner, checkpoint=args.checkpoint,
         action_mode=args.action_mode, sl_mode=args.sl_mode, target_coverage=args.target,
-        cache_dir=args.cache_dir,
+        cache_dir=args.cache_dir, critic_draws=args.critic_draws or 0,
+        **({"rl_stall": tuple(args.rl_stall)} if args.rl_stall else {}),
         cell=cell, feasible=feasible))
     show = None if args.json else (lambda view: show_view(view.__dict__))
     summary = run_inspection(episode, scanner, policy, name, on_view=show).to_dict()

@@ -10,8 +10,8 @@ from ..core.policies import (
     POLICY_NAMES, RL_ACTION_MODES, RL_STALL, SL_MODES,
 )
 from .common import (
-    add_object_set_args, add_task_args, object_set, positive_float, positive_int,
-    preload_tcmalloc, seed_int, task_from_args,
+    add_object_set_args, add_rl_serving_args, add_task_args, object_set, positive_float,
+    positive_int, preload_tcmalloc, seed_int, task_from_args,
 )
 
 
@@ -63,14 +63,7 @@ def register(sub) -> None:
     ev.add_argument("--sl-mode", choices=SL_MODES, default=None,
                     help="sl: the regressed pose (the paper), aimed at the RoI, or the best "
                     "aimed view around it by the cloud's visibility (default search)")
-    ev.add_argument("--rl-stall", type=float, nargs=2, metavar=("CONE_DEG", "GAIN"),
-                    default=RL_STALL,
-                    help="rl: the stall rule, no view within CONE_DEG of a view after which "
-                    "fewer than the share GAIN of the required state points turned seen "
-                    f"(default {RL_STALL[0]:g} {RL_STALL[1]:g}; 0 0: off)")
-    ev.add_argument("--critic-draws", type=positive_int, default=None, metavar="N",
-                    help="rl, critic serving: actor draws the critics rank besides the mean "
-                    "(default: as the checkpoint's policy.yaml says, else 16)")
+    add_rl_serving_args(ev, RL_STALL)
     add_object_set_args(ev)
     add_task_args(ev)
     ev.add_argument("--state", choices=STATES, default="v2")

@@ -61,6 +61,9 @@ class GraphConfig:
     checkpoint: str | None = None
     action_mode: str | None = None
     sl_mode: str | None = None
+    rl_stall_cone_deg: float | None = None
+    rl_stall_gain: float | None = None
+    critic_draws: int | None = None
     seed: int | None = None
     target_coverage: float | None = None
     max_views: int | None = None
