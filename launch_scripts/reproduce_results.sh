@@ -75,6 +75,17 @@ if [[ $STEP == all || $STEP == demo ]]; then
         --split val --motors 0 --parts 60 --episodes 60 --out "$CS/p_${d}_$s.json"
     done
   done
+  CR="$REP/critic_draws/validation_seeds_roi"; mkdir -p "$CR"  # sac_roi, the same (3 min)
+  for d in 16 64; do
+    for s in 0 1 2; do
+      for n in 1 3; do
+        RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --gt-points 2048 \
+          --policy rl --critic-draws $d --policy-seed $s --split val"
+        $RV --motors 20 --episodes 20 --out "$CR/n${n}_${d}_motors_$s.json"
+        $RV --motors 0 --parts 20 --episodes 20 --out "$CR/n${n}_${d}_parts_$s.json"
+      done
+    done
+  done
   V2CK="--checkpoint $CK/sac_coverage_v2/policy.pt"
   for d in 16 32 64 128; do
     viewplan evaluate --task coverage --policy rl $V2CK --critic-draws $d --split val \
