@@ -28,7 +28,8 @@ def seed_int(text: str) -> int:
     return value
 
 
-def add_rl_serving_args(parser: argparse.ArgumentParser, stall_default=None) -> None:
+def add_rl_serving_args(parser: argparse.ArgumentParser,
+                        stall_default: tuple[float, float] | None = None) -> None:
     """rl serving: the stall rule and the critic's draws (``stall_default`` None: as the
     planner's parameter file says, i.e. the shipped rule)."""
     from ..core.policies import RL_STALL

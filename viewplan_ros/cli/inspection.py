@@ -158,16 +158,15 @@ def _inspect_graph(args: argparse.Namespace) -> int:
     from ..nodes.graph import GraphConfig, NodeGraph
 
     mesh, name = load_object(args.mesh, args.motor_seed, args.target_size)  # fail early
+    cone, gain = args.rl_stall or (None, None)  # None: as the planner's parameter file says
     config = GraphConfig(
         task=args.task, mesh=str(Path(args.mesh).resolve()) if args.mesh else None,
         motor_seed=args.motor_seed, target_size=args.target_size, policy=args.policy,
         checkpoint=str(Path(args.checkpoint).resolve()) if args.checkpoint else None,
         action_mode=args.action_mode, sl_mode=args.sl_mode, seed=args.seed,
-        rl_stall_cone_deg=args.rl_stall[0] if args.rl_stall else None,
-        rl_stall_gain=args.rl_stall[1] if args.rl_stall else None,
-        critic_draws=args.critic_draws, target_coverage=args.target,
-        max_views=args.budget, n_rois=args.n_rois, roi_points=args.roi_points,
-        object_name=name, params_file=args.params,
+        rl_stall_cone_deg=cone, rl_stall_gain=gain, critic_draws=args.critic_draws,
+        target_coverage=args.target, max_views=args.budget, n_rois=args.n_rois,
+        roi_points=args.roi_points, object_name=name, params_file=args.params,
         cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
         cell=_cell_choice(args.cell))
     config.parameters()  # a bad parameter file or choice fails here, before any process
@@ -217,7 +216,7 @@ def _inspect_core(args: argparse.Namespace) -> int:
     from ..core.cell_planning import cell_scanner
     from ..core.inspection import InspectionEpisode, TaskConfig
     from ..core.objects import load_object
-    from ..core.policies import PolicyOptions, make_policy, policy_entry
+    from ..core.policies import RL_STALL, PolicyOptions, make_policy, policy_entry
     from ..core.runner import run_inspection
 
     mesh, name = load_object(args.mesh, args.motor_seed, args.target_size)
@@ -240,7 +239,7 @@ def _inspect_core(args: argparse.Namespace) -> int:
         task=config.task, seed=args.seed, scanner=scanner, checkpoint=args.checkpoint,
         action_mode=args.action_mode, sl_mode=args.sl_mode, target_coverage=args.target,
         cache_dir=args.cache_dir, critic_draws=args.critic_draws or 0,
-        **({"rl_stall": tuple(args.rl_stall)} if args.rl_stall else {}),
+        rl_stall=tuple(args.rl_stall or RL_STALL),
         cell=cell, feasible=feasible))
     show = None if args.json else (lambda view: show_view(view.__dict__))
     summary = run_inspection(episode, scanner, policy, name, on_view=show).to_dict()
