@@ -129,6 +129,10 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
     (["evaluate", "--policy-seed", "-1"], "--policy-seed: must be a whole number in [0,"),
     (["inspect", "--motor-seed", "-2"], "--motor-seed: must be a whole number in [0,"),
     (["inspect", "--critic-draws", "0"], "--critic-draws: must be >= 1"),
+    (["inspect", "--backend", "core", "--policy", "rl", "--critic-draws", "5000"],
+     "critic draws must be a whole number in [1, 1024], got 5000"),
+    (["inspect", "--backend", "core", "--policy", "rl", "--rl-stall", "95", "0.01"],
+     "stall rule: cone 95.0 deg must lie in [0, 90)"),
 ])
 def test_cli_refuses_counts_below_one_with_the_reason(argv, message) -> None:
     out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", *argv], cwd=REPO,
