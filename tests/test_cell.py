@@ -172,7 +172,7 @@ def test_feasible_mask_views_are_feasible_from_anywhere(cell):
 
     mesh, _ = load_object()
     params = CandidateSpec.for_task("coverage", COVERAGE_MAX_RADIUS).views(mesh.vertices,
-                                                                          SensorModel())
+                                                                           SensorModel())
     views = [view_pose(p) for p in params]
     mask = cell.feasible_mask(views)
     kept = np.flatnonzero(mask)

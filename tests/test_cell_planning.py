@@ -323,7 +323,7 @@ def test_inspect_under_a_cell_end_to_end(tmp_path, capsys) -> None:
     cell = summary["cell"]
     assert cell["name"] == "ur5_turntable" and cell["views"] == summary["num_views"] == 3
     assert cell["cycle_time_s"] == pytest.approx(cell["motion_time_s"] + cell["capture_time_s"],
-                                                abs=2e-3)
+                                                 abs=2e-3)
     assert cell["joint_path_length_rad"] > 0 and "reachable_coverage" in cell
     assert all(v["joints"] is not None for v in summary["views"])
     saved = json.loads((tmp_path / "inspection.json").read_text())
@@ -440,7 +440,6 @@ def test_scanner_scans_in_the_cell_it_is_given(make_graph, sphere_path, tmp_path
     assert scanner.scanner is before and scanner.get_parameter("cell").value == "default"
     assert scanner.set_parameters([Parameter("cell", value="")])[0].successful
     assert scanner.scanner.occluders is None  # free space again
-
 
 
 def test_no_feasible_view_near_a_proposal_asks_the_policy_again(cell) -> None:

@@ -70,12 +70,15 @@ def test_incremental_coverage_equals_exact_union(sphere, truth) -> None:
 
 
 def test_exact_count_indices_and_determinism() -> None:
-    rng = lambda: np.random.default_rng(7)  # noqa: E731
+    def rng() -> np.random.Generator:
+        return np.random.default_rng(7)
+
     assert len(exact_count_indices(10_000, 2048, rng())) == 2048
     assert len(set(exact_count_indices(10_000, 2048, rng()).tolist())) == 2048
     padded = exact_count_indices(100, 2048, rng())
     assert len(padded) == 2048 and set(padded.tolist()) == set(range(100))
-    assert np.array_equal(exact_count_indices(5000, 300, rng()), exact_count_indices(5000, 300, rng()))
+    assert np.array_equal(exact_count_indices(5000, 300, rng()),
+                          exact_count_indices(5000, 300, rng()))
     assert encode_v1(np.zeros((0, 3)), 64, rng()).shape == (64, 3)
 
 
@@ -139,7 +142,8 @@ def test_episode_steps_terminate_at_target_or_budget(sphere) -> None:
     assert np.all(episode.observation()[:, 3] == -1)
     axes = [(0, 1.57), (1.57, 1.57), (3.14, 1.57), (4.71, 1.57), (0, 0.01), (0, 3.13)]
     for view in axes:
-        step = episode.record(spherical_pose(*view, 0.4), scanner.scan(spherical_pose(*view, 0.4)).points)
+        pose = spherical_pose(*view, 0.4)
+        step = episode.record(pose, scanner.scan(pose).points)
         if step.terminated:
             break
     assert step.terminated and episode.coverage >= 90.0

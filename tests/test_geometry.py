@@ -108,7 +108,8 @@ def test_rotation_error_known_rotations() -> None:
     eye = np.eye(3)
     assert rotation_error(eye, eye) == pytest.approx(0.0, abs=1e-7)
     for angle in (0.1, 0.3, math.pi / 2, 2.5, math.pi):
-        rot = Rotation.from_rotvec(angle * np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1, 2, -0.5]))
+        axis = np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1, 2, -0.5])
+        rot = Rotation.from_rotvec(angle * axis)
         assert rotation_error(rot.as_matrix(), eye) == pytest.approx(angle, abs=1e-6)
     a, b = spherical_pose(0.0, 1.0, 0.4), spherical_pose(0.0, 1.0, 0.5)
     assert position_error(a, b) == pytest.approx(0.1)

@@ -460,7 +460,7 @@ def test_planner_serves_an_rl_checkpoint_through_next_view(make_graph, sphere_pa
 
 
 def test_planner_refuses_an_unknown_action_mode_and_keeps_serving(make_graph, trained
-                                                                   ) -> None:
+                                                                  ) -> None:
     checkpoint = str(trained / "final" / "policy.pt")
     graph = make_graph({"policy": "rl", "checkpoint": checkpoint}, PlannerNode)
     planner = graph.nodes[0]

@@ -23,6 +23,8 @@ from viewplan_ros.learning.sl_training import load_regressor, train_sl
 from viewplan_ros.learning.training import CONFIG_DIR, load_config, train
 
 REPO = Path(__file__).resolve().parent.parent
+
+
 def _tiny_config(steps: int = 50) -> dict:
     """test_learning's tiny run (one motor, no validation), too short for a gradient step."""
     return tiny_run_config(steps)
@@ -186,7 +188,8 @@ DATASET_SAMPLES = 80
 
 def _dataset_command(out: Path) -> list[str]:
     return [sys.executable, "-m", "viewplan_ros.cli", "dataset", "--motors", "2",
-            "--samples", str(DATASET_SAMPLES), "--shard-size", "10", "--workers", "2", "--state-points", "64",
+            "--samples", str(DATASET_SAMPLES), "--shard-size", "10", "--workers", "2",
+            "--state-points", "64",
             "--out", str(out)]
 
 

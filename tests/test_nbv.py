@@ -277,7 +277,7 @@ def test_roi_view_is_refined_around_the_best_slot_by_the_same_model(sphere) -> N
     assert np.allclose(pose.position, slot.position) or pose.optical_axis @ towards > 0.9999
     geometry = policy._geometry[1]  # noqa: SLF001
     both = nbv.SlotGeometry.of_poses(xyz, [slot, pose], request.sensor,
-                                 openness=geometry.openness, **policy.options)
+                                     openness=geometry.openness, **policy.options)
     state = torch.tensor(np.column_stack([xyz, d]), dtype=torch.float32)[None]
     with torch.no_grad():
         gains = policy.net.expected(state, policy.net.visibility(*both.tensors())[None])[0]

@@ -144,7 +144,7 @@ def test_scanner_latest_capture_request_wins_and_drops_are_counted(make_graph, s
     stamps = [Time(sec=1000 + i) for i in range(50)]
     for i, stamp in enumerate(stamps):  # 50 requests at 50 Hz
         request.publish(pose_stamped(view_pose(0.1 * i), Header(stamp=stamp,
-                                                                 frame_id=ifc.WORLD_FRAME)))
+                                                                frame_id=ifc.WORLD_FRAME)))
         time.sleep(0.02)
     clouds.wait_stamp(stamps[-1], what="the capture of the last request")
     wait_until(lambda: len(clouds.items) + scanner.dropped_requests == len(stamps), TIMEOUT,

@@ -516,7 +516,7 @@ def test_tracker_ignores_roi_input_in_coverage_task(make_graph, sphere_path) -> 
                          Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME)))
     before = graph.report()
     rois_in.publish(cloud_to_msg(_cap_points(), Header(stamp=graph.now(),
-                                                        frame_id=ifc.WORLD_FRAME)))
+                                                       frame_id=ifc.WORLD_FRAME)))
     # no reset follows: no new coverage message within the bounded wait
     published = len(io.coverage.items)
     assert io.coverage.stays_empty(lambda m: io.coverage.items.index(m) >= published)

@@ -34,7 +34,8 @@ def test_core_never_imports_ros() -> None:
     for path in files:
         assert not (_imports(path) & ROS_MODULES), f"{path} imports ROS"
     code = ("import sys, pkgutil, importlib, viewplan_ros.core as c\n"
-            "[importlib.import_module(m.name) for m in pkgutil.walk_packages(c.__path__, 'viewplan_ros.core.')]\n"
+            "[importlib.import_module(m.name)\n"
+            " for m in pkgutil.walk_packages(c.__path__, 'viewplan_ros.core.')]\n"
             "print(sorted(k for k in sys.modules if k.split('.')[0] in %r))" % sorted(ROS_MODULES))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -14,7 +14,7 @@ from manifold3d import Manifold
 
 from viewplan_ros.core import parts as P
 from viewplan_ros.core.motors import motor_seed
-from viewplan_ros.learning import objects as O
+from viewplan_ros.learning import objects as O  # noqa: E741 (as P for parts)
 
 MM = 1e-3
 UNITS = {"m", "rad", "count", "choice", "1"}
@@ -314,7 +314,7 @@ def test_families_split_by_index_without_overlap_and_stably():
     assert [o.name for o in O.motor_split("val", 2, set_seed=4)] == ["motor_4_0014",
                                                                      "motor_4_0015"]
     assert [o.name for o in O.object_split("part", "train", 2, 3)] == ["part_3_0000",
-                                                                      "part_3_0001"]
+                                                                       "part_3_0001"]
     part = O.object_split("part", "test", 1)[0].load()
     reference, _ = P.generate_part(P.part_seed(0, 17))
     assert np.array_equal(part.vertices, reference.vertices)

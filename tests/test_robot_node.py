@@ -460,7 +460,7 @@ def _cell_file(tmp_path: Path, name: str, edit) -> Path:
 
 
 def test_a_cell_that_does_not_load_is_refused_and_the_old_one_stays(make_graph, cell,
-                                                                     tmp_path) -> None:
+                                                                    tmp_path) -> None:
     graph = make_graph(FAST, RobotNode)
     robot = graph.nodes[0]
     description = graph.subscribe(String, ifc.ROBOT_DESCRIPTION, ifc.LATCHED)

@@ -95,7 +95,7 @@ def test_greedy_policy_takes_the_cache_and_plans_as_scanning(motor, cache, cache
 
 
 def test_a_cache_is_reused_only_for_the_same_object_sensor_and_candidates(motor, tmp_path
-                                                                         ) -> None:
+                                                                          ) -> None:
     first = build_cache(motor, SENSOR, COVERAGE, SPEC, cache_dir=tmp_path)
     again = build_cache(motor, SENSOR, COVERAGE, SPEC, cache_dir=tmp_path)
     assert again.key == first.key and again.build_seconds == first.build_seconds

@@ -139,7 +139,7 @@ class ViewSearch:
         e2 = np.cross(d, e1)
         step = math.radians(self.step_deg)
         rings = [k * step for k in range(int(math.floor(self.max_deg / self.step_deg + 1e-9))
-                                        + 1)]
+                                         + 1)]
         tiers = sorted(((delta + self.radius_weight * abs(dr), delta, dr)
                         for delta in rings for dr in self.radius_steps),
                        key=lambda t: t[0])

@@ -37,7 +37,8 @@ class RewardConfig:
 
     def reward(self, gain: float, coverage: float) -> float:
         """Reward of one acquisition from its ΔΨ and the Ψ after it (both in percent)."""
-        r1 = self.gain_scale * (gain / 100.0) ** self.gain_power if gain > 0 else self.no_gain_reward
+        r1 = (self.gain_scale * (gain / 100.0) ** self.gain_power if gain > 0
+              else self.no_gain_reward)
         r2 = self.completion_bonus if self.target_reached(coverage) else 0.0
         return float(r1 + r2)
 

@@ -23,7 +23,8 @@ def grow_rois(
     """
     n = len(gt_points)
     if num_rois < 0 or points_per_roi <= 0:
-        raise ValueError(f"need num_rois >= 0 and points_per_roi > 0, got {num_rois}, {points_per_roi}")
+        raise ValueError("need num_rois >= 0 and points_per_roi > 0, "
+                         f"got {num_rois}, {points_per_roi}")
     if num_rois * points_per_roi > n:
         raise ValueError(
             f"{num_rois} RoIs of {points_per_roi} points do not fit {n} ground-truth points"

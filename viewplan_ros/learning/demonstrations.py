@@ -802,7 +802,7 @@ def start_from_demonstrations(model: "SAC", cfg: dict, run_dir: str | Path,
         log["behaviour_cloning"] = behaviour_clone(model, demos, settings, rng, progress)
         if val_objects:
             log["behaviour_cloning"]["validation"] = _validate(model, val_objects, config,
-                                                                  roi_counts)
+                                                               roi_counts)
         if key:
             demos, log["dagger"] = dagger(model, demos, demo_objects(objects, settings.objects),
                                           config, settings, seed, rng, val_objects, progress,

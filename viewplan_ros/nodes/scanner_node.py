@@ -249,8 +249,8 @@ class ScannerNode(Node):
         except CaptureRefused as exc:
             self.get_logger().error(f"capture refused: {exc}")
             response.success, response.message = trigger_json(False, points=0,
-                                                               object=self.object_name,
-                                                               error=str(exc))
+                                                              object=self.object_name,
+                                                              error=str(exc))
             return response
         response.success, response.message = trigger_json(
             True, points=points, object=self.object_name, error=None)

@@ -138,7 +138,7 @@ def _bracket(p: dict[str, float], variant: PartVariant) -> Manifold:
     gusset = CrossSection.hull_points([
         lay["inner_base"] + down, lay["inner_base"] + (g, 0.0) + down,
         lay["centre"] + (p["bend_radius"] + delta) * np.array([math.cos(phi_mid),
-                                                                math.sin(phi_mid)]),
+                                                               math.sin(phi_mid)]),
         lay["inner_up"] + delta * lay["radial_end"],
         lay["inner_up"] + g * lay["up_dir"] + delta * lay["radial_end"]])
     missing = {d.index for d in variant.of("missing_gusset")}
@@ -450,7 +450,7 @@ def _shaft_sites(p: dict[str, float], variant: PartVariant) -> list[np.ndarray]:
         elif d.name == "wallowed_keyway":
             side = 1.0 if d.index == 1 else -1.0
             sites.append(np.array([0.5 * (k0 + k1), side * (0.5 * p["keyway_width"]
-                                                             + 0.5 * d.size),
+                                                            + 0.5 * d.size),
                                    sections[-1][2] - 0.35 * p["keyway_depth"]]))
     return sites
 

@@ -635,7 +635,7 @@ def _draw_gear(rng: np.random.Generator) -> dict[str, float]:
         rng, s["hub_diameter"], bore + 2 * (p["keyway_depth"] + max(3 * _MM, 0.2 * bore)),
         2 * rim_inner)
     p["hub_length"] = 0.0 if rng.random() < 0.3 else _uniform(rng, s["hub_length"],
-                                                             high=p["face_width"])
+                                                              high=p["face_width"])
     web = rim_inner - 0.5 * p["hub_diameter"]
     p["web_recess"] = (_uniform(rng, s["web_recess"], 0.1) if web >= 5 * _MM and
                        rng.random() < 0.5 else 0.0)

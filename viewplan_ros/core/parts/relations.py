@@ -40,6 +40,7 @@ def _diameters(p: dict[str, float]) -> list[float]:
     """Shaft section diameters from -x to +x (the last is the keyed drive end)."""
     return [2 * r for _, _, r in shaft_sections(p)]
 
+
 RELATIONS: dict[str, tuple[Relation, ...]] = {
     "bracket": (
         Relation("bend_radius_to_thickness", "0.5 * thickness <= bend_radius <= 2.5 * thickness",
