@@ -84,6 +84,27 @@ def test_resume_without_a_checkpoint_is_an_error(tmp_path) -> None:
     assert not (tmp_path / "new").exists()
 
 
+
+def test_train_seed_overrides_the_config_and_is_refused_with_resume(tmp_path, monkeypatch,
+                                                                    capsys) -> None:
+    """``viewplan train --seed`` trains the config with another seed (the config file
+    unchanged); with --resume it is refused before anything is touched: a resumed run keeps
+    the seed it was started with."""
+    from viewplan_ros.cli import main
+
+    monkeypatch.setenv("VIEWPLAN_NO_TCMALLOC", "1")
+    given: list[dict] = []
+    monkeypatch.setattr(training, "train", lambda cfg, run_dir, **_: given.append(cfg)
+                        or Path(run_dir) / "final" / "policy.pt")
+    argv = ["train", "--config", "sac_coverage_demo.yaml", "--run-dir", str(tmp_path / "run"),
+            "--quiet"]
+    assert main(argv + ["--seed", "7"]) == 0 and main(argv) == 0
+    assert [cfg["seed"] for cfg in given] == [7, load_config("sac_coverage_demo.yaml")["seed"]]
+    capsys.readouterr()
+    assert main(argv + ["--seed", "7", "--resume"]) == 2 and len(given) == 2
+    assert "--seed starts a new run" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
 # -- 2. configs ----------------------------------------------------------------------------
 
 @pytest.mark.parametrize("text, key, hint", [

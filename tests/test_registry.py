@@ -127,6 +127,8 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
     (["generate-motors", "--count", "0", "--out", "x"], "must be >= 1"),
     (["evaluate", "--seed", "-3"], "--seed: must be a whole number in [0, 2147483647]"),
     (["evaluate", "--policy-seed", "-1"], "--policy-seed: must be a whole number in [0,"),
+    (["train", "--config", "sac_coverage_demo.yaml", "--seed", "-1"],
+     "--seed: must be a whole number in [0,"),
     (["inspect", "--motor-seed", "-2"], "--motor-seed: must be a whole number in [0,"),
     (["inspect", "--critic-draws", "0"], "--critic-draws: must be >= 1"),
     (["inspect", "--backend", "core", "--policy", "rl", "--critic-draws", "5000"],

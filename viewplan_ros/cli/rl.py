@@ -33,6 +33,10 @@ def register(sub) -> None:
                        help="override total_timesteps")
     train.add_argument("--threads", type=positive_int, default=None,
                        help="override torch_threads")
+    train.add_argument("--seed", type=seed_int, default=None,
+                       help="override seed: the same config trained again from other random "
+                       "draws (networks, environments, demonstrations), to see how much a "
+                       "figure owes to one run; not with --resume")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(func=run_train)
 
@@ -145,9 +149,14 @@ def run_train(args: argparse.Namespace) -> int:
     preload_tcmalloc()
     from ..learning.training import load_config, train
 
+    if args.seed is not None and args.resume:
+        raise ValueError("--seed starts a new run; --resume goes on with the seed the run "
+                         "was started with")
     cfg = load_config(args.config)
     if args.threads:
         cfg["torch_threads"] = args.threads
+    if args.seed is not None:
+        cfg["seed"] = args.seed
     run_dir = args.run_dir or str(Path("runs") / Path(args.config).stem)
     out = train(cfg, run_dir, device=args.device, resume=args.resume, overwrite=args.overwrite,
                 total_timesteps=args.timesteps, progress=not args.quiet)
