@@ -146,7 +146,7 @@ def test_shipped_configs_pass(path) -> None:
     assert cfg["algo"] in ("sac", "ppo") and "base" not in cfg
 
 
-@pytest.mark.parametrize("path", [CONFIG_DIR / "nbv_coverage.yaml"]
+@pytest.mark.parametrize("path", sorted(CONFIG_DIR.glob("nbv_*.yaml"))
                          + [p for p in SHIPPED_CONFIGS if p.parent.name.startswith("nbv")],
                          ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_shipped_nbv_configs_pass(path) -> None:
@@ -154,7 +154,35 @@ def test_shipped_nbv_configs_pass(path) -> None:
     from viewplan_ros.learning.nbv import load_nbv_config
 
     cfg = load_nbv_config(path)
-    assert cfg["candidates"]["directions"] > 0
+    assert cfg["candidates"]["directions"] > 0 and "base" not in cfg
+
+
+def test_nbv_and_sl_configs_extend_a_base_as_training_configs_do(tmp_path) -> None:
+    """``base:`` works for every kind of config, checked file by file: a typo names the
+    file it is in, a bad or circular base is refused with the reason."""
+    from viewplan_ros.learning.nbv import load_nbv_config
+
+    (tmp_path / "more.yaml").write_text("base: %s\nparts: {train: 48}\n"
+                                        % (CONFIG_DIR / "nbv_coverage.yaml"))
+    cfg, shipped = load_nbv_config(tmp_path / "more.yaml"), load_nbv_config("nbv_coverage.yaml")
+    assert cfg["parts"] == {**shipped["parts"], "train": 48}
+    assert {k: v for k, v in cfg.items() if k != "parts"} == {
+        k: v for k, v in shipped.items() if k != "parts"}
+    (tmp_path / "base.yaml").write_text("epochs: 3\nbatch_sise: 8\n")
+    (tmp_path / "sl.yaml").write_text("base: base.yaml\nepochs: 5\n")
+    with pytest.raises(ValueError, match=r"base\.yaml.*'batch_sise'"):
+        sl_training.load_sl_config(tmp_path / "sl.yaml")
+    (tmp_path / "base.yaml").write_text("epochs: 3\n")
+    assert sl_training.load_sl_config(tmp_path / "sl.yaml") == {"epochs": 5}
+    (tmp_path / "loop.yaml").write_text("base: loop.yaml\nepochs: 5\n")
+    with pytest.raises(ValueError, match="comes back to itself"):
+        sl_training.load_sl_config(tmp_path / "loop.yaml")
+    (tmp_path / "odd.yaml").write_text("base: [a, b]\n")
+    with pytest.raises(ValueError, match="'base' must name a config file"):
+        load_config(tmp_path / "odd.yaml")
+    (tmp_path / "gone.yaml").write_text("base: nowhere.yaml\n")
+    with pytest.raises(FileNotFoundError, match="nowhere.yaml"):
+        load_nbv_config(tmp_path / "gone.yaml")
 
 
 def test_sl_config_keys_are_checked(tmp_path) -> None:

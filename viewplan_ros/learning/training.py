@@ -200,29 +200,33 @@ def resolve_config_path(path: str | Path, what: str = "training config") -> Path
     return file
 
 
-def load_checked_config(path: str | Path, what: str, check) -> dict:
-    """A config without ``base:`` (a file, or a name in the shipped config folder), checked
-    by ``check(cfg, file)``: broken YAML and unknown keys are errors naming the file."""
+def load_checked_config(path: str | Path, what: str, check,
+                        _chain: tuple[Path, ...] = ()) -> dict:
+    """A config (a file, or a name in the shipped config folder), checked by
+    ``check(cfg, file)``; ``base:`` names another config of the same kind (path relative to
+    this file's folder) that it extends, section by section.
+
+    Each file is checked on its own, so broken YAML or an unknown key is an error naming the
+    file it is in; the merged config is the union of valid files and so valid too."""
     file = resolve_config_path(path, what)
-    cfg = read_yaml(file, what)
-    check(cfg, file)
-    return cfg
-
-
-def load_config(path: str | Path) -> dict:
-    """A YAML training config; ``base:`` names another config (same folder) it extends.
-
-    Each file is validated on its own, so an error names the file the bad key is in; the
-    merged config is the union of valid files and so valid too."""
-    file = resolve_config_path(path)
-    data = read_yaml(file, "training config")
+    if file.resolve() in _chain:
+        raise ConfigError(f"{what} {file}: its base: chain comes back to itself")
+    data = read_yaml(file, what)
     base = data.pop("base", None)
-    validate_config(data, file)
+    if base is not None and not isinstance(base, str):
+        raise ConfigError(f"{what} {file}: 'base' must name a config file, got {base!r}")
+    check(data, file)
     if base:
-        merged = load_config(file.parent / base)
+        merged = load_checked_config(file.parent / base, what, check,
+                                     _chain + (file.resolve(),))
         _deep_update(merged, data)
         return merged
     return data
+
+
+def load_config(path: str | Path) -> dict:
+    """A YAML training config (``base:`` as :func:`load_checked_config`), validated."""
+    return load_checked_config(path, "training config", validate_config)
 
 
 def _deep_update(target: dict, update: dict) -> None:

@@ -1,0 +1,5 @@
+# As nbv_coverage.yaml with twice the training parts (48 instead of 24), tried in issue 10
+# for the test parts, where nbv is furthest from greedy; not shipped (README: More training
+# parts). `viewplan train-nbv --config nbv_coverage_parts48.yaml` (22 min, 24 more caches).
+base: nbv_coverage.yaml
+parts: {set_seed: 0, train: 48, val: 8}
