@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Remake the shipped policies and their evaluation reports (about 6 h on 2 CPU cores; less
+# Remake the shipped policies and their evaluation reports (about 8 h on 2 CPU cores; less
 # on a GPU with --device cuda). Each step can also be run alone; see README "Shipped
 # policies". Outputs: runs/ (training), viewplan_ros/checkpoints/ (what ships).
 set -euo pipefail
@@ -138,6 +138,48 @@ if [[ $STEP == all || $STEP == demo ]]; then
       --out "$RD/test_paper_n${n}_meshes.json"
     $RDE --n-rois $n --motors 20 --episodes 20 --out "$RD/test_150_n${n}_motors.json"
   done
+  # other training seeds, the same command again, twice the training parts (README: Other
+  # training seeds, more training parts; not shipped; about 20 min a run, 5 min a check)
+  val3() {  # val3 CHECKPOINT PREFIX: validation at 64 draws on policy seeds 0 1 2
+    for s in 0 1 2; do
+      viewplan evaluate --task coverage --policy rl --checkpoint "$1" --critic-draws 64 \
+        --policy-seed $s --split val --motors 20 --episodes 20 --out "${2}_motors_policyseed$s.json"
+      viewplan evaluate --task coverage --policy rl --checkpoint "$1" --critic-draws 64 \
+        --policy-seed $s --split val --motors 0 --parts 60 --episodes 60 \
+        --out "${2}_parts_policyseed$s.json"
+    done
+  }
+  RS="$REP/rl_training_seeds"; mkdir -p "$RS"
+  for t in 0 1 2; do
+    RUN=runs/sac_coverage_demo_seed$t; PRE="$RS/seed$t"
+    if [[ $t == 0 ]]; then PRE="$RS/seed0_rerun"; fi
+    viewplan train --overwrite --config sac_coverage_demo.yaml --seed $t --run-dir $RUN --threads 1
+    viewplan validate --run-dir $RUN --action-mode critic --episodes 24
+    cp $RUN/training.json "${PRE}_training.json"
+    cp $RUN/validation_critic.csv "${PRE}_validation_critic.csv"
+    val3 $RUN/final/policy.pt "${PRE}_final_val"
+    if [[ $t != 0 ]]; then val3 $RUN/best_critic/policy.pt "${PRE}_pick_val"; fi
+  done
+  MP="$REP/more_parts"; mkdir -p "$MP"
+  viewplan train --overwrite --config sac_coverage_demo_parts48.yaml --threads 1
+  viewplan validate --run-dir runs/sac_coverage_demo_parts48 --action-mode critic --episodes 24
+  cp runs/sac_coverage_demo_parts48/config.yaml "$MP/rl_config.yaml"
+  cp runs/sac_coverage_demo_parts48/training.json "$MP/rl_training.json"
+  cp runs/sac_coverage_demo_parts48/validation_critic.csv "$MP/rl_validation_critic.csv"
+  val3 runs/sac_coverage_demo_parts48/final/policy.pt "$MP/rl_val"
+  viewplan train-nbv --overwrite --config nbv_coverage_parts48.yaml --threads 1
+  for f in config.yaml training.json validation.csv; do
+    cp runs/nbv_coverage_parts48/$f "$MP/nbv_$f"
+  done
+  for ck in runs/nbv_coverage_parts48 "$CK/nbv_coverage"; do
+    NV="viewplan evaluate --task coverage --policy nbv --checkpoint $ck/policy.pt --split val"
+    tag=nbv_shipped
+    if [[ $ck == runs/* ]]; then tag=nbv; fi
+    $NV --motors 20 --episodes 20 --out "$MP/${tag}_val_motors.json"
+    $NV --motors 0 --parts 60 --episodes 60 --out "$MP/${tag}_val_parts.json"
+  done
+  viewplan evaluate --task coverage --policy greedy --split val --motors 0 --parts 60 \
+    --episodes 60 --out "$MP/greedy_val_parts.json"
 fi
 
 if [[ $STEP == all || $STEP == sl ]]; then
@@ -264,6 +306,9 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
       --out "$RSD/test_meshes_$s.json"
   done
   viewplan limits --motors 20 --parts 10 $MESHES --policy nbv --out "$REP/limits_nbv.json"
+  mkdir -p "$REP/test_parts40"  # the 10 test parts and the next 30 (README: more test parts)
+  viewplan limits --motors 0 --parts 40 --policy greedy --policy nbv --policy rl \
+    --policy heuristic --out "$REP/test_parts40/limits_parts40.json"
   for n in 1 2 3; do  # RoIs at the paper's size against each object's optimum, per family
     viewplan limits --task roi --n-rois $n --roi-points 150 --gt-points 2048 --motors 20 \
       --parts 10 $MESHES --policy greedy --policy heuristic --policy random --policy rl \
