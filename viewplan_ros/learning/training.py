@@ -200,16 +200,21 @@ def resolve_config_path(path: str | Path, what: str = "training config") -> Path
     return file
 
 
-def load_checked_config(path: str | Path, what: str, check,
-                        _chain: tuple[Path, ...] = ()) -> dict:
+def load_checked_config(path: str | Path, what: str, check) -> dict:
     """A config (a file, or a name in the shipped config folder), checked by
     ``check(cfg, file)``; ``base:`` names another config of the same kind (path relative to
     this file's folder) that it extends, section by section.
 
     Each file is checked on its own, so broken YAML or an unknown key is an error naming the
     file it is in; the merged config is the union of valid files and so valid too."""
+    return _load_with_bases(path, what, check, ())
+
+
+def _load_with_bases(path: str | Path, what: str, check, chain: tuple[Path, ...]) -> dict:
+    """load_checked_config below the files in ``chain`` (those that led here: a base
+    naming one of them again would never end)."""
     file = resolve_config_path(path, what)
-    if file.resolve() in _chain:
+    if file.resolve() in chain:
         raise ConfigError(f"{what} {file}: its base: chain comes back to itself")
     data = read_yaml(file, what)
     base = data.pop("base", None)
@@ -217,8 +222,7 @@ def load_checked_config(path: str | Path, what: str, check,
         raise ConfigError(f"{what} {file}: 'base' must name a config file, got {base!r}")
     check(data, file)
     if base:
-        merged = load_checked_config(file.parent / base, what, check,
-                                     _chain + (file.resolve(),))
+        merged = _load_with_bases(file.parent / base, what, check, chain + (file.resolve(),))
         _deep_update(merged, data)
         return merged
     return data
