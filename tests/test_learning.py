@@ -315,7 +315,8 @@ def test_critic_draws_come_from_the_caller_the_checkpoint_or_the_default(trained
     meta = yaml.safe_load((trained / "final" / "policy.yaml").read_text())
     (shipped / "policy.yaml").write_text(yaml.safe_dump({**meta, "critic_draws": 48}))
     many = RLPolicy(shipped / "policy.pt", seed=3, mode="critic")
-    assert many.candidates == 48 and RLPolicy(shipped / "policy.pt", candidates=7).candidates == 7
+    assert many.candidates == 48
+    assert RLPolicy(shipped / "policy.pt", mode="critic", candidates=7).candidates == 7
     state = np.random.default_rng(1).uniform(-0.1, 0.1, (64, 4)).astype(np.float32)
     state[:, 3] = np.where(state[:, 0] > 0, -1, 1)
     chosen = many.action(state)
@@ -332,7 +333,21 @@ def test_critic_draws_come_from_the_caller_the_checkpoint_or_the_default(trained
         with pytest.raises(ValueError, match="policy.yaml.*critic_draws|critic_draws"):
             RLPolicy(shipped / "policy.pt", mode="critic")
     with pytest.raises(ValueError, match="critic draws"):
-        RLPolicy(checkpoint, candidates=MAX_CRITIC_DRAWS + 1)
+        RLPolicy(checkpoint, mode="critic", candidates=MAX_CRITIC_DRAWS + 1)
+
+
+def test_critic_draws_for_a_policy_not_served_by_its_critics_are_refused(trained) -> None:
+    """A run's final/ validated in mean mode serves its mean action: draws asked of it
+    would go unused and its figures read as critic serving's (an evaluation did). Refused
+    with the mode and where it came from, at the planner node's interface too."""
+    checkpoint = trained / "final" / "policy.pt"
+    assert "action_mode" not in yaml.safe_load((trained / "final" / "policy.yaml").read_text())
+    with pytest.raises(ValueError, match=r"64 critic draws.*'mean'.*policy.yaml action_mode"):
+        RLPolicy(checkpoint, candidates=64)
+    with pytest.raises(ValueError, match=r"critic draws.*'sample'"):
+        make_policy("rl", PolicyOptions(checkpoint=str(checkpoint), action_mode="sample",
+                                        critic_draws=8))
+    assert RLPolicy(checkpoint).label == "rl-mean"  # no draws asked: served as it says
 
 
 def _view_direction(policy: RLPolicy, state: np.ndarray) -> np.ndarray:
@@ -482,6 +497,10 @@ def test_planner_refuses_an_unknown_action_mode_and_keeps_serving(make_graph, tr
     assert planner.policy.candidates == CRITIC_DRAWS
     assert planner.set_parameters([Parameter("critic_draws", value=40)])[0].successful
     assert planner.policy.candidates == 40
+    served = planner.policy  # draws asked of a mean-serving policy: refused, it keeps serving
+    result = planner.set_parameters([Parameter("action_mode", value="mean")])[0]
+    assert not result.successful and "critic draws" in result.reason
+    assert planner.policy is served and planner.get_parameter("action_mode").value == "critic"
     assert planner.set_parameters([Parameter("critic_draws", value=0)])[0].successful
     assert planner.policy.candidates == CRITIC_DRAWS
 

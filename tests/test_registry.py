@@ -133,6 +133,8 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
     (["inspect", "--critic-draws", "0"], "--critic-draws: must be >= 1"),
     (["inspect", "--backend", "core", "--policy", "rl", "--critic-draws", "5000"],
      "critic draws must be a whole number in [1, 1024], got 5000"),
+    (["evaluate", "--policy", "rl", "--action-mode", "mean", "--critic-draws", "64"],
+     "64 critic draws given, but"),
     (["inspect", "--backend", "core", "--policy", "rl", "--rl-stall", "95", "0.01"],
      "stall rule: cone 95.0 deg must lie in [0, 90)"),
 ])

@@ -268,6 +268,12 @@ class RLPolicy(Policy):
             "mean" if self.meta.get("deterministic", True) else "sample")
         check_action_mode(self.policy, self.mode,
                           f"{checkpoint}, {self.meta.get('algo', 'sac')},")
+        if candidates and self.mode != "critic":  # else silently unused: figures mislabelled
+            raise ValueError(
+                f"{candidates} critic draws given, but {checkpoint} serves {self.mode!r} "
+                f"actions{'' if mode else ' (its policy.yaml action_mode)'}: critic draws "
+                "rank actions only in critic serving; ask for action mode 'critic' or leave "
+                "the draws out")
         self.candidates = (critic_draws(candidates, "critic draws") if candidates else
                            critic_draws(self.meta.get("critic_draws", CRITIC_DRAWS),
                                         f"{checkpoint}: critic_draws"))
