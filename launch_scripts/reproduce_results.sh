@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Remake the shipped policies and their evaluation reports (about 8 h on 2 CPU cores; less
+# Remake the shipped policies and their evaluation reports (about 9 h on 2 CPU cores; less
 # on a GPU with --device cuda). Each step can also be run alone; see README "Shipped
 # policies". Outputs: runs/ (training), viewplan_ros/checkpoints/ (what ships).
 set -euo pipefail
@@ -160,6 +160,14 @@ if [[ $STEP == all || $STEP == demo ]]; then
     val3 $RUN/final/policy.pt "${PRE}_final_val"
     if [[ $t != 0 ]]; then val3 $RUN/best_critic/policy.pt "${PRE}_pick_val"; fi
   done
+  # three times the online steps, the same config otherwise (26 min online, 10 min validate)
+  RUN=runs/sac_coverage_demo_15k; PRE="$RS/steps15k"
+  viewplan train --overwrite --config sac_coverage_demo.yaml --timesteps 15000 --run-dir $RUN \
+    --threads 1
+  viewplan validate --run-dir $RUN --action-mode critic --episodes 24
+  for f in training.json eval.csv validation_critic.csv; do cp $RUN/$f "${PRE}_$f"; done
+  val3 $RUN/final/policy.pt "${PRE}_final_val"
+  val3 $RUN/best_critic/policy.pt "${PRE}_pick_val"
   MP="$REP/more_parts"; mkdir -p "$MP"
   viewplan train --overwrite --config sac_coverage_demo_parts48.yaml --threads 1
   viewplan validate --run-dir runs/sac_coverage_demo_parts48 --action-mode critic --episodes 24
