@@ -342,7 +342,7 @@ def test_critic_draws_for_a_policy_not_served_by_its_critics_are_refused(trained
     with the mode and where it came from, at the planner node's interface too."""
     checkpoint = trained / "final" / "policy.pt"
     assert "action_mode" not in yaml.safe_load((trained / "final" / "policy.yaml").read_text())
-    with pytest.raises(ValueError, match=r"64 critic draws.*'mean'.*policy.yaml action_mode"):
+    with pytest.raises(ValueError, match=r"64 critic draws.*'mean'.*as its policy.yaml says"):
         RLPolicy(checkpoint, candidates=64)
     with pytest.raises(ValueError, match=r"critic draws.*'sample'"):
         make_policy("rl", PolicyOptions(checkpoint=str(checkpoint), action_mode="sample",

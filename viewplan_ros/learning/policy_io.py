@@ -244,7 +244,8 @@ class RLPolicy(Policy):
         of a briefly trained actor can repeat a view that gains nothing; the critic has
         learned that such a view is worth little. None: the checkpoint's ``action_mode``
         (chosen on validation when it was shipped; default mean). ``candidates`` None or 0:
-        the checkpoint's ``critic_draws``, else :data:`CRITIC_DRAWS` (more draws put more
+        the checkpoint's ``critic_draws``, else :data:`CRITIC_DRAWS`; given for another
+        mode, refused rather than left unused (more draws put more
         of the actor's spread before the critics: 64 instead of 16 took 1.05 fewer views
         on the validation motors for ``sac_coverage_demo``).
 
@@ -271,7 +272,7 @@ class RLPolicy(Policy):
         if candidates and self.mode != "critic":  # else silently unused: figures mislabelled
             raise ValueError(
                 f"{candidates} critic draws given, but {checkpoint} serves {self.mode!r} "
-                f"actions{'' if mode else ' (its policy.yaml action_mode)'}: critic draws "
+                f"actions{'' if mode else ' (as its policy.yaml says)'}: critic draws "
                 "rank actions only in critic serving; ask for action mode 'critic' or leave "
                 "the draws out")
         self.candidates = (critic_draws(candidates, "critic draws") if candidates else
