@@ -149,32 +149,31 @@ if [[ $STEP == all || $STEP == demo ]]; then
         --out "${2}_parts_policyseed$s.json"
     done
   }
+  rl_run() {  # rl_run RUN PREFIX TRAIN_ARGS...: train, re-score its checkpoints as served
+    local run=$1 pre=$2; shift 2
+    viewplan train --overwrite --run-dir "$run" --threads 1 "$@"
+    viewplan validate --run-dir "$run" --action-mode critic --episodes 24
+    for f in training.json validation_critic.csv; do cp "$run/$f" "${pre}_$f"; done
+  }
   RS="$REP/rl_training_seeds"; mkdir -p "$RS"
   for t in 0 1 2; do
     RUN=runs/sac_coverage_demo_seed$t; PRE="$RS/seed$t"
     if [[ $t == 0 ]]; then PRE="$RS/seed0_rerun"; fi
-    viewplan train --overwrite --config sac_coverage_demo.yaml --seed $t --run-dir $RUN --threads 1
-    viewplan validate --run-dir $RUN --action-mode critic --episodes 24
-    cp $RUN/training.json "${PRE}_training.json"
-    cp $RUN/validation_critic.csv "${PRE}_validation_critic.csv"
+    rl_run $RUN "$PRE" --config sac_coverage_demo.yaml --seed $t
     val3 $RUN/final/policy.pt "${PRE}_final_val"
     if [[ $t != 0 ]]; then val3 $RUN/best_critic/policy.pt "${PRE}_pick_val"; fi
   done
   # three times the online steps, the same config otherwise (26 min online, 10 min validate)
   RUN=runs/sac_coverage_demo_15k; PRE="$RS/steps15k"
-  viewplan train --overwrite --config sac_coverage_demo.yaml --timesteps 15000 --run-dir $RUN \
-    --threads 1
-  viewplan validate --run-dir $RUN --action-mode critic --episodes 24
-  for f in training.json eval.csv validation_critic.csv; do cp $RUN/$f "${PRE}_$f"; done
+  rl_run $RUN "$PRE" --config sac_coverage_demo.yaml --timesteps 15000
+  cp $RUN/eval.csv "${PRE}_eval.csv"
   val3 $RUN/final/policy.pt "${PRE}_final_val"
   val3 $RUN/best_critic/policy.pt "${PRE}_pick_val"
   MP="$REP/more_parts"; mkdir -p "$MP"
-  viewplan train --overwrite --config sac_coverage_demo_parts48.yaml --threads 1
-  viewplan validate --run-dir runs/sac_coverage_demo_parts48 --action-mode critic --episodes 24
-  cp runs/sac_coverage_demo_parts48/config.yaml "$MP/rl_config.yaml"
-  cp runs/sac_coverage_demo_parts48/training.json "$MP/rl_training.json"
-  cp runs/sac_coverage_demo_parts48/validation_critic.csv "$MP/rl_validation_critic.csv"
-  val3 runs/sac_coverage_demo_parts48/final/policy.pt "$MP/rl_val"
+  RUN=runs/sac_coverage_demo_parts48
+  rl_run $RUN "$MP/rl" --config sac_coverage_demo_parts48.yaml
+  cp $RUN/config.yaml "$MP/rl_config.yaml"
+  val3 $RUN/final/policy.pt "$MP/rl_val"
   viewplan train-nbv --overwrite --config nbv_coverage_parts48.yaml --threads 1
   for f in config.yaml training.json validation.csv; do
     cp runs/nbv_coverage_parts48/$f "$MP/nbv_$f"

@@ -68,9 +68,9 @@ from .conversions import check_frame, msg_to_pose, pose_stamped, stamp_key
 
 #: Parameters that rebuild the cell (the robot model and the object it must not hit).
 CELL_PARAMETERS = ("cell", "mesh", "motor_seed", "target_size")
+
+
 # -- messages (ROS types, no node) -------------------------------------------------------------
-
-
 def matrix_pose(matrix: np.ndarray) -> Pose:
     """A 4x4 homogeneous transform as a Pose."""
     msg = Pose()
