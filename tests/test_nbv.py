@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from viewplan_ros.core.coverage import CoverageConfig, GroundTruth
 from viewplan_ros.core.policies import PlanningRequest, PolicyOptions, make_policy
-from viewplan_ros.core.poses import five_parameter_pose
+from viewplan_ros.core.poses import CameraPose, five_parameter_pose
 from viewplan_ros.core.sensor import SensorModel
 from viewplan_ros.core.visibility import VisibilityCache
 from viewplan_ros.learning import nbv
@@ -323,6 +323,37 @@ def test_cavity_axis_is_the_axis_the_wall_normals_are_perpendicular_to() -> None
     np.testing.assert_array_equal(nbv.cavity_slots(directions, z, np.zeros((0, 3))), [0, 1, 3])
     # a direction within CAVITY_NEW_DIRECTION_DEG of one taken is not a new one
     np.testing.assert_array_equal(nbv.cavity_slots(directions, z, directions[:1]), [1])
+
+
+def test_after_a_stall_without_a_bore_nbv_looks_away_from_the_stalled_view(sphere) -> None:
+    """Unseen points with no axis (a cap of a sphere): after a view that gained nothing of
+    what the model expected, no slot within STALL_CONE_DEG of that view's direction is taken
+    in the rest of the inspection (without the rule the model looks there again); reset()
+    forgets it. Seen on a validation part: six views from one side, each gaining nothing."""
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
+    xyz = truth.points[np.random.default_rng(0).choice(len(truth), 512, replace=False)]
+    cap = xyz[:, 0] > 0.05
+    assert nbv.cavity_axis(nbv.state_normals(xyz)[0][cap]) is None
+
+    def after(views: int) -> PlanningRequest:
+        return replace(_request(xyz, ~cap), views_taken=views)
+
+    def direction(pose: CameraPose) -> np.ndarray:
+        return pose.position / np.linalg.norm(pose.position)
+
+    cone = math.cos(math.radians(nbv.STALL_CONE_DEG))
+    policy, plain = nbv.NBVPolicy(), nbv.NBVPolicy(cavity=False)
+    stalled = direction(policy.plan(after(1))[0])
+    np.testing.assert_allclose(direction(plain.plan(after(1))[0]), stalled)
+    assert direction(plain.plan(after(2))[0]) @ stalled > cone  # the model: same side again
+    taken = [direction(policy.plan(after(2))[0])]
+    assert policy.stalls == 1 and taken[0] @ stalled < cone
+    taken.append(direction(policy.plan(after(3))[0]))  # the second stalled too: both banned
+    assert policy.stalls == 2
+    assert taken[1] @ stalled < cone and taken[1] @ taken[0] < cone
+    policy.reset()
+    assert policy.stalls == 0 and policy.stalled == []
+    np.testing.assert_allclose(direction(policy.plan(after(1))[0]), stalled)
 
 
 def test_after_a_stall_nbv_looks_along_the_bore(sphere) -> None:

@@ -480,6 +480,11 @@ CAVITY_NEW_DIRECTION_DEG = 10.0
 #: middle eigenvalue of their scatter), and only from this many unseen points.
 CAVITY_ANISOTROPY = 0.6
 CAVITY_MIN_POINTS = 8
+#: Where the unseen points single out no axis, a stall bans every slot within this angle
+#: [deg] of the stalled view's direction for the rest of the inspection (about 2.5 slot
+#: spacings: on a validation part 30 degrees left the next views beside the stalled one,
+#: where the model erred alike).
+STALL_CONE_DEG = 45.0
 
 
 def cavity_axis(normals: np.ndarray) -> np.ndarray | None:
@@ -518,7 +523,9 @@ class NBVPolicy(Policy):
     visible from the side; seen: a test part stuck at 79 %, each later view gaining nothing).
     From then on each slot is the best-scored one along the unseen points' cavity axis
     (``cavity_axis``, ``cavity_slots``), where there is one: back on the model's choice the
-    next view stalled again.
+    next view stalled again. Where there is none, the best-scored slot farther than
+    STALL_CONE_DEG from every stalled view (seen: a validation part whose model took six
+    views from one side, each gaining nothing).
     """
 
     name = "nbv"
@@ -532,9 +539,10 @@ class NBVPolicy(Policy):
         self.options = geometry_options(self.meta)
         self._tried: set[int] = set()
         self._geometry: tuple[bytes, SlotGeometry, torch.Tensor] | None = None
-        # the last slot's expected gain, the unseen points and the views taken then
-        self._expected: tuple[float, int, int] | None = None
+        # the last slot's expected gain, the unseen points and the views taken then, the slot
+        self._expected: tuple[float, int, int, int] | None = None
         self.stalls = 0  # stalls met in this inspection (the cavity rule's trigger)
+        self.stalled: list[int] = []  # the slots whose views stalled
         self.candidates = None  # a robot cell's FeasibleCandidates (restrict)
 
     def restrict(self, candidates) -> bool:
@@ -548,6 +556,7 @@ class NBVPolicy(Policy):
         self._geometry = None
         self._expected = None
         self.stalls = 0
+        self.stalled = []
 
     def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float
                  ) -> tuple[SlotGeometry, torch.Tensor]:
@@ -596,7 +605,7 @@ class NBVPolicy(Policy):
                 scores, best = base, choose_slot(base, self._tried)
             self._tried.add(best)
             self._expected = (float(visibility[best].numpy()[unseen].sum()),
-                              int(unseen.sum()), int(request.views_taken))
+                              int(unseen.sum()), int(request.views_taken), best)
             view = [float(v) for v in geometry.views[best]]
             slot = five_parameter_pose(*view)
             options = [slot]
@@ -614,22 +623,27 @@ class NBVPolicy(Policy):
     def after_stall(self, scores: np.ndarray, unseen: np.ndarray, geometry: SlotGeometry,
                     views_taken: int) -> np.ndarray:
         """``scores`` as they are, or, from the first stall of the inspection on, with every
-        slot off the cavity axis (or too near a slot taken) set to -inf, where any slot
-        stays on it. Only a plan one view after the last is judged: a plan asked again
+        slot off the cavity axis (or too near a slot taken) set to -inf, or where the unseen
+        points single out no axis every slot within STALL_CONE_DEG of a stalled view, where
+        any slot is left. Only a plan one view after the last is judged: a plan asked again
         without a view taken (a view the robot refused) is no stall."""
         if self._expected is None:
             return scores
-        expected, unseen_before, views_before = self._expected
+        expected, unseen_before, views_before, slot = self._expected
         if (views_taken == views_before + 1
                 and unseen_before - int(unseen.sum()) < STALL_SHARE * expected):
             self.stalls += 1
+            self.stalled.append(slot)
         if not self.stalls:  # after one, the model's view of the walls is not to be trusted
             return scores
-        axis = cavity_axis(geometry.normals[unseen])
-        if axis is None:
-            return scores
         directions = geometry.directions
-        allowed = cavity_slots(directions, axis, directions[sorted(self._tried)])  # untried
+        axis = cavity_axis(geometry.normals[unseen])
+        if axis is None:  # no bore: away from where the model was wrong
+            banned = directions @ directions[self.stalled].T
+            allowed = np.flatnonzero(banned.max(axis=1)
+                                     < math.cos(math.radians(STALL_CONE_DEG)))
+        else:
+            allowed = cavity_slots(directions, axis, directions[sorted(self._tried)])
         if not len(allowed):
             return scores
         out = np.full_like(scores, -np.inf)
