@@ -187,6 +187,10 @@ if [[ $STEP == all || $STEP == demo ]]; then
   done
   viewplan evaluate --task coverage --policy greedy --split val --motors 0 --parts 60 \
     --episodes 60 --out "$MP/greedy_val_parts.json"
+  mkdir -p "$REP/val_parts160"
+  viewplan evaluate --task coverage --policy nbv --split val --motors 0 --parts 160 \
+    --episodes 160 --checkpoint runs/nbv_coverage_parts48/policy.pt \
+    --out "$REP/val_parts160/nbv_parts48.json"
 fi
 
 if [[ $STEP == all || $STEP == sl ]]; then
@@ -316,6 +320,9 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
   mkdir -p "$REP/test_parts40"  # the 10 test parts and the next 30 (README: more test parts)
   viewplan limits --motors 0 --parts 40 --policy greedy --policy nbv --policy rl \
     --policy heuristic --out "$REP/test_parts40/limits_parts40.json"
+  mkdir -p "$REP/val_parts160"  # all 160 validation parts (README: more test parts)
+  viewplan evaluate --task coverage --policy nbv --policy greedy --split val --motors 0 \
+    --parts 160 --episodes 160 --out "$REP/val_parts160/nbv_greedy.json"
   for n in 1 2 3; do  # RoIs at the paper's size against each object's optimum, per family
     viewplan limits --task roi --n-rois $n --roi-points 150 --gt-points 2048 --motors 20 \
       --parts 10 $MESHES --policy greedy --policy heuristic --policy random --policy rl \
