@@ -541,9 +541,13 @@ class NBVPolicy(Policy):
         self._geometry: tuple[bytes, SlotGeometry, torch.Tensor] | None = None
         # the last slot's expected gain, the unseen points and the views taken then, the slot
         self._expected: tuple[float, int, int, int] | None = None
-        self.stalls = 0  # stalls met in this inspection (the cavity rule's trigger)
-        self.stalled: list[int] = []  # the slots whose views stalled
+        self.stalled: list[int] = []  # this inspection's slots whose views stalled
         self.candidates = None  # a robot cell's FeasibleCandidates (restrict)
+
+    @property
+    def stalls(self) -> int:
+        """Stalls met in this inspection (the trigger of the rules after one)."""
+        return len(self.stalled)
 
     def restrict(self, candidates) -> bool:
         """Under a robot cell: take the best-scored slot the cell reaches (checked in score
@@ -555,7 +559,6 @@ class NBVPolicy(Policy):
         self._tried = set()
         self._geometry = None
         self._expected = None
-        self.stalls = 0
         self.stalled = []
 
     def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float
@@ -632,9 +635,8 @@ class NBVPolicy(Policy):
         expected, unseen_before, views_before, slot = self._expected
         if (views_taken == views_before + 1
                 and unseen_before - int(unseen.sum()) < STALL_SHARE * expected):
-            self.stalls += 1
             self.stalled.append(slot)
-        if not self.stalls:  # after one, the model's view of the walls is not to be trusted
+        if not self.stalled:  # after one, the model's view of the walls is not to be trusted
             return scores
         directions = geometry.directions
         axis = cavity_axis(geometry.normals[unseen])
@@ -643,7 +645,7 @@ class NBVPolicy(Policy):
             allowed = np.flatnonzero(banned.max(axis=1)
                                      < math.cos(math.radians(STALL_CONE_DEG)))
         else:
-            allowed = cavity_slots(directions, axis, directions[sorted(self._tried)])
+            allowed = cavity_slots(directions, axis, directions[sorted(self._tried)])  # untried
         if not len(allowed):
             return scores
         out = np.full_like(scores, -np.inf)
