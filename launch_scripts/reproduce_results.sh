@@ -141,8 +141,9 @@ if [[ $STEP == all || $STEP == demo ]]; then
   # other training seeds, the same command again, twice the training parts (README: Other
   # training seeds, more training parts; not shipped; about 20 min a run, 5 min a check)
   val3() {  # val3 CHECKPOINT PREFIX: critic serving at 64 draws on policy seeds 0 1 2
-    for s in 0 1 2; do  # (final/ of a run validated in mean mode says no action_mode)
-      CV="viewplan evaluate --task coverage --policy rl --checkpoint $1 --action-mode critic"
+    # (final/ of a run validated in mean mode says no action_mode)
+    local CV="viewplan evaluate --task coverage --policy rl --checkpoint $1 --action-mode critic"
+    for s in 0 1 2; do
       $CV --critic-draws 64 --policy-seed $s --split val --motors 20 --episodes 20 \
         --out "${2}_motors_policyseed$s.json"
       $CV --critic-draws 64 --policy-seed $s --split val --motors 0 --parts 60 --episodes 60 \

@@ -237,3 +237,14 @@ def fibonacci_sphere(count: int) -> np.ndarray:
     radius = np.sqrt(1.0 - z * z)
     angle = np.pi * (1.0 + 5**0.5) * i
     return np.stack([radius * np.cos(angle), radius * np.sin(angle), z], axis=1)
+
+
+def outside_cones(directions: np.ndarray, axes: np.ndarray, cos_cone: float) -> np.ndarray:
+    """(N,) bool: which unit ``directions`` (N, 3) lie outside the cone around every unit
+    ``axis`` (k, 3), i.e. farther than the half angle whose cosine is ``cos_cone``; all of
+    them when there are no axes. The stall and revisit rules of the policies ask this."""
+    directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    axes = np.asarray(axes, dtype=np.float64).reshape(-1, 3)
+    if not len(axes):
+        return np.ones(len(directions), dtype=bool)
+    return (directions @ axes.T).max(axis=1) < cos_cone

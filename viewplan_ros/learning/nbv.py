@@ -60,8 +60,8 @@ from ..core.encodings import NOT_REQUIRED, UNSEEN, exact_count_indices, state_in
 from ..core.inspection import COVERAGE_MAX_RADIUS, INITIAL_VIEW
 from ..core.policies import PlanningRequest, Policy
 from ..core.poses import (
-    CameraPose, aimed_views_around, fibonacci_sphere, five_parameter_pose, pose_to_five_parameters,
-    spherical_pose,
+    CameraPose, aimed_views_around, fibonacci_sphere, five_parameter_pose, outside_cones,
+    pose_to_five_parameters, spherical_pose,
 )
 from ..core.sensor import SensorModel
 from ..core.visibility import CandidateSpec, VisibilityCache, build_cache
@@ -504,10 +504,8 @@ def cavity_slots(directions: np.ndarray, axis: np.ndarray, taken: np.ndarray) ->
     """Indices of the slots (unit ``directions``, (N, 3)) within CAVITY_CONE_DEG of
     ``axis`` either way and at least CAVITY_NEW_DIRECTION_DEG from every ``taken`` one."""
     along = np.abs(directions @ axis) >= math.cos(math.radians(CAVITY_CONE_DEG))
-    if len(taken):
-        near = (directions @ np.asarray(taken, dtype=np.float64).T).max(axis=1)
-        along &= near < math.cos(math.radians(CAVITY_NEW_DIRECTION_DEG))
-    return np.flatnonzero(along)
+    new = outside_cones(directions, taken, math.cos(math.radians(CAVITY_NEW_DIRECTION_DEG)))
+    return np.flatnonzero(along & new)
 
 
 class NBVPolicy(Policy):
@@ -641,9 +639,8 @@ class NBVPolicy(Policy):
         directions = geometry.directions
         axis = cavity_axis(geometry.normals[unseen])
         if axis is None:  # no bore: away from where the model was wrong
-            banned = directions @ directions[self.stalled].T
-            allowed = np.flatnonzero(banned.max(axis=1)
-                                     < math.cos(math.radians(STALL_CONE_DEG)))
+            allowed = np.flatnonzero(outside_cones(directions, directions[self.stalled],
+                                                   math.cos(math.radians(STALL_CONE_DEG))))
         else:
             allowed = cavity_slots(directions, axis, directions[sorted(self._tried)])  # untried
         if not len(allowed):

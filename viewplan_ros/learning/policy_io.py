@@ -21,7 +21,9 @@ from ..core.policies import (
     CRITIC_DRAWS, MAX_CRITIC_DRAWS, RL_ACTION_MODES, RL_STALL_CONE_DEG, RL_STALL_GAIN,
     PlanningRequest, Policy,
 )
-from ..core.poses import CameraPose, direction_from_angles, spherical_box, spherical_pose
+from ..core.poses import (
+    CameraPose, direction_from_angles, outside_cones, spherical_box, spherical_pose,
+)
 from .extractors import PointCloudExtractor
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
@@ -244,10 +246,10 @@ class RLPolicy(Policy):
         of a briefly trained actor can repeat a view that gains nothing; the critic has
         learned that such a view is worth little. None: the checkpoint's ``action_mode``
         (chosen on validation when it was shipped; default mean). ``candidates`` None or 0:
-        the checkpoint's ``critic_draws``, else :data:`CRITIC_DRAWS`; given for another
-        mode, refused rather than left unused (more draws put more
+        the checkpoint's ``critic_draws``, else :data:`CRITIC_DRAWS` (more draws put more
         of the actor's spread before the critics: 64 instead of 16 took 1.05 fewer views
-        on the validation motors for ``sac_coverage_demo``).
+        on the validation motors for ``sac_coverage_demo``); draws given for another mode
+        are refused rather than left unused.
 
         The stall rule (V2 states; ``stall_cone_deg`` 0 turns it off): a view after which
         fewer than ``stall_gain`` of the required state points turned seen is a stall, and
@@ -301,7 +303,7 @@ class RLPolicy(Policy):
         if not self.stalled or self.cos_stall is None:
             return np.ones(len(actions), dtype=bool)
         dirs = np.array([direction_from_angles(*SPHERE.to_params(a)[:2]) for a in actions])
-        return np.all(dirs @ np.array(self.stalled).T <= self.cos_stall, axis=1)
+        return outside_cones(dirs, np.array(self.stalled), self.cos_stall)
 
     def note_state(self, state: np.ndarray) -> float | None:
         """Mark the last planned view as stalled when this state shows it gained too little
