@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import torch
 import trimesh
+import yaml
 from scipy.spatial import cKDTree
 
 from viewplan_ros.core.coverage import CoverageConfig, GroundTruth
@@ -95,6 +96,53 @@ def test_slot_geometry_features_of_a_sphere() -> None:
     np.testing.assert_allclose(f[top, ok, 5], (dist - 0.30) / 0.20, atol=0.005)
     # openness: the share of slots whose hidden point removal keeps the point, same for all
     assert np.ptp(f[:, :, 7].max(axis=0)) < 0.15
+
+
+def test_denser_occluders_close_the_gaps_a_sparse_state_leaves_in_the_z_buffer() -> None:
+    """A plate of state points with a hole two spacings wide, a point under the hole: seen
+    through it on the sparse state's z-buffer; hidden where the plate's denser cloud (as a
+    2,048-point V2 state has it) is splatted instead, with discs of the same size."""
+    g = np.arange(-0.03, 0.0301, 0.005)
+    plate = np.array([(x, y, 0.0) for x in g for y in g
+                      if max(abs(x), abs(y)) > 0.006])   # the 4 points around the centre gone
+    xyz = np.vstack([plate, [[0.0, 0.0, -0.01]]])        # the point under the hole
+    fine = np.arange(-0.03, 0.0301, 0.0025)
+    dense = np.array([(x, y, 0.0) for x in fine for y in fine])
+    pose = five_parameter_pose(0.0, 0.0, 0.4, 0.0, 0.0)  # straight above, looking down
+    front = nbv.PAIR_FEATURES.index("zbuffer_front")
+    sparse = nbv.SlotGeometry.of_poses(xyz, [pose], SENSOR).features[0, :, front]
+    closed = nbv.SlotGeometry.of_poses(xyz, [pose], SENSOR, occluders=dense
+                                       ).features[0, :, front]
+    assert sparse[-1] == 255 and closed[-1] == 0
+    assert np.all(sparse[:-1] == 255) and np.all(closed[:-1] == 255)  # the plate: in front
+
+
+def test_nbv_splats_its_z_buffer_from_the_whole_state_where_its_network_was_so_trained(
+        sphere, tmp_path: Path) -> None:
+    """``geometry.occluder_points`` in policy.yaml: the policy subsamples the state to its
+    network's points as before, and splats the z-buffer from up to that many of the state
+    the request brings; a network described without it keeps to its own points."""
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=4096))
+    state = truth.points[np.random.default_rng(2).choice(len(truth), 2048, replace=False)]
+    request = _request(state, state[:, 2] > 0.02)
+    shipped = nbv.NBVPolicy()
+    assert shipped.occluder_points == 0
+    shipped.plan(request)
+    run = tmp_path / "occ"
+    run.mkdir()
+    shutil.copy(nbv.DEFAULT_NBV_CHECKPOINT, run / "policy.pt")
+    meta = yaml.safe_load(nbv.DEFAULT_NBV_CHECKPOINT.with_suffix(".yaml").read_text())
+    meta["geometry"]["occluder_points"] = 2048
+    (run / "policy.yaml").write_text(yaml.safe_dump(meta))
+    policy = nbv.NBVPolicy(run / "policy.pt")
+    policy.plan(request)
+    own, dense = shipped._geometry[1], policy._geometry[1]  # noqa: SLF001
+    np.testing.assert_array_equal(own.in_range, dense.in_range)  # the same 512 points
+    xyz = state[nbv.state_indices(2048, 512, np.random.default_rng(0))]
+    expected = nbv.SlotGeometry.of_state(xyz, request.sensor, policy.spec, occluders=state,
+                                         **policy.options)
+    np.testing.assert_array_equal(dense.features, expected.features)
+    assert not np.array_equal(own.features, dense.features)
 
 
 TINY = {"motors": {"train": 1}, "parts": {"train": 1}, "state_points": 128,

@@ -139,6 +139,13 @@ def task_from_args(args: argparse.Namespace):
                                 target_coverage=args.target)
 
 
+def add_state_points_arg(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--state-points", type=positive_int, default=512,
+                        help="m of the state every policy is sent (each subsamples it to its "
+                        "own m; an nbv network trained with geometry.occluder_points splats "
+                        "its z-buffer from up to that many of it; the tracker node sends 2048)")
+
+
 def add_task_args(parser: argparse.ArgumentParser) -> None:
     from ..core.inspection import TASKS
 

@@ -10,8 +10,8 @@ from ..core.policies import (
     POLICY_NAMES, RL_ACTION_MODES, RL_STALL, SL_MODES,
 )
 from .common import (
-    add_object_set_args, add_rl_serving_args, add_task_args, object_set, positive_float,
-    positive_int, preload_tcmalloc, seed_int, task_from_args,
+    add_object_set_args, add_rl_serving_args, add_state_points_arg, add_task_args, object_set,
+    positive_float, positive_int, preload_tcmalloc, seed_int, task_from_args,
 )
 
 
@@ -71,7 +71,7 @@ def register(sub) -> None:
     add_object_set_args(ev)
     add_task_args(ev)
     ev.add_argument("--state", choices=STATES, default="v2")
-    ev.add_argument("--state-points", type=positive_int, default=512, help="m of the policy state")
+    add_state_points_arg(ev)
     ev.add_argument("--optimum", action="store_true",
                     help="also the set-cover optimum of every episode from the objects' "
                     "visibility caches (built when missing), views over optimum, and "
@@ -115,8 +115,9 @@ def register(sub) -> None:
                      help="robot cell YAML ('default': the shipped one): every policy in free "
                      "space and under the cell on the same episodes, with the cell's optimum, "
                      "reachable coverage and cycle times (OUT.md, one PNG per set)")
+    add_state_points_arg(lim)
     add_task_args(lim)
-    lim.set_defaults(func=run_limits, state="v2", state_points=512)
+    lim.set_defaults(func=run_limits, state="v2")
 
     plot = sub.add_parser("plot", help="plot evaluation results (PNG)",
                           description="Coverage-vs-views curves and chosen view directions.")

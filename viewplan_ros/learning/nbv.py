@@ -84,7 +84,8 @@ NBV_SCHEMA: dict[str, frozenset[str] | None] = {
     "augment": frozenset({"max_tilt_deg", "scale_range", "resting_poses", "copies"}),
     "labels": frozenset({"sensor_scale", "gt_points", "cache_dir", "target_coverage",
                          "max_views"}),
-    "geometry": frozenset({"gammas", "zbuffer_width", "surfel_radius", "depth_tolerance"}),
+    "geometry": frozenset({"gammas", "zbuffer_width", "surfel_radius", "depth_tolerance",
+                           "occluder_points"}),
     "net": frozenset({"encoder", "sizes", "head", "visibility", "residual", "xyz_scale"}),
     "dagger": frozenset({"rounds", "beta", "episodes_per_object", "subsets", "val_subsets",
                          "random_action"}),
@@ -98,7 +99,7 @@ DEFAULTS: dict = {
     "labels": {"sensor_scale": 1.0, "gt_points": 8192, "cache_dir": "", "target_coverage": 90.0,
                "max_views": 10},
     "geometry": {"gammas": [1.5, 3.0], "zbuffer_width": 128, "surfel_radius": 0.7,
-                 "depth_tolerance": 1.5},
+                 "depth_tolerance": 1.5, "occluder_points": 0},
     "net": {"encoder": "pointnet", "sizes": "cpu", "head": [64, 32], "visibility": [32, 16],
             "residual": True, "xyz_scale": 10.0},
     "dagger": {"rounds": 4, "beta": [1.0, 0.5, 0.25, 0.0], "episodes_per_object": 4,
@@ -228,26 +229,32 @@ class SlotGeometry:
     @classmethod
     def of_state(cls, state_xyz: np.ndarray, sensor: SensorModel, spec: CandidateSpec,
                  gammas: tuple[float, float] = (1.5, 3.0), zbuffer_width: int = 128,
-                 surfel_radius: float = 0.7, depth_tolerance: float = 1.5) -> "SlotGeometry":
+                 surfel_radius: float = 0.7, depth_tolerance: float = 1.5,
+                 occluders: np.ndarray | None = None) -> "SlotGeometry":
         """The geometry of ``state_xyz`` (object-centred) seen from every slot (~2 s for 512
         slots x 512 points). ``surfel_radius`` and ``depth_tolerance`` are in units of the
-        state's mean neighbour distance."""
+        state's mean neighbour distance; ``occluders``: the points the z-buffer is splatted
+        from (None: the state's own)."""
         xyz = np.asarray(state_xyz, dtype=np.float64)
         views = slot_views(xyz, sensor, spec)
         poses = [five_parameter_pose(*(float(v) for v in params)) for params in views]
         return cls.of_poses(xyz, poses, sensor, views, gammas, zbuffer_width, surfel_radius,
-                            depth_tolerance)
+                            depth_tolerance, occluders=occluders)
 
     @classmethod
     def of_poses(cls, state_xyz: np.ndarray, poses: list[CameraPose], sensor: SensorModel,
                  views: np.ndarray | None = None, gammas: tuple[float, float] = (1.5, 3.0),
                  zbuffer_width: int = 128, surfel_radius: float = 0.7,
-                 depth_tolerance: float = 1.5, openness: np.ndarray | None = None
-                 ) -> "SlotGeometry":
+                 depth_tolerance: float = 1.5, openness: np.ndarray | None = None,
+                 occluders: np.ndarray | None = None) -> "SlotGeometry":
         """The same for any camera poses (object frame); ``views`` their 5 parameters (from
         the poses when None). ``openness`` (m,): the slots' share of views that see each
-        point; None: from these poses, which is right only when they are the slots."""
+        point; None: from these poses, which is right only when they are the slots.
+        ``occluders`` (k, 3): a denser cloud of the same surface (the whole V2 state of which
+        ``state_xyz`` is a subsample) to splat the z-buffer from, discs of the same size:
+        sparse discs leave gaps through which side views see into bores."""
         xyz = np.asarray(state_xyz, dtype=np.float64)
+        dense = None if occluders is None else np.vstack([xyz, np.asarray(occluders, float)])
         if views is None:
             views = np.array([pose_to_five_parameters(p) for p in poses]).reshape(-1, 5)
         normals, spacing = state_normals(xyz)
@@ -268,7 +275,12 @@ class SlotGeometry:
             inside = np.flatnonzero(lateral)
             for g, gamma in enumerate(gammas[:2]):
                 feats[j, inside, g] = hidden_point_removal(xyz[inside], pose.position, gamma)
-            buffer = _zbuffer(cam, inside, width, height, fx, fy, surfel_radius * spacing)
+            if dense is None:
+                buffer = _zbuffer(cam, inside, width, height, fx, fy, surfel_radius * spacing)
+            else:
+                dcam, dlateral, _, _ = in_view(dense, pose, sensor)
+                buffer = _zbuffer(dcam, np.flatnonzero(dlateral), width, height, fx, fy,
+                                  surfel_radius * spacing)
             pu = np.clip(np.floor(fx * cam[ok, 0] / z[ok] + width / 2.0), 0, width - 1)
             pv = np.clip(np.floor(fy * cam[ok, 1] / z[ok] + height / 2.0), 0, height - 1)
             behind = (z[ok] - buffer[(pv * width + pu).astype(np.int64)]) / spacing
@@ -421,6 +433,12 @@ def geometry_options(meta: dict) -> dict:
             "depth_tolerance": float(geo["depth_tolerance"])}
 
 
+def occluder_points(meta: dict) -> int:
+    """How many state points the z-buffer is splatted from (0: the network's own state
+    points; networks trained before the option have none)."""
+    return int(meta["geometry"].get("occluder_points", 0))
+
+
 def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
     """(network in eval mode, its description) from ``policy.pt`` + ``policy.yaml``;
     weights-only. A missing, corrupt or mismatched file is a CheckpointError (the planner
@@ -535,6 +553,7 @@ class NBVPolicy(Policy):
         self.spec = candidate_spec(self.meta)
         self.points = int(self.meta.get("state_points", 512))
         self.options = geometry_options(self.meta)
+        self.occluder_points = occluder_points(self.meta)
         self._tried: set[int] = set()
         self._geometry: tuple[bytes, SlotGeometry, torch.Tensor] | None = None
         # the last slot's expected gain, the unseen points and the views taken then, the slot
@@ -559,16 +578,19 @@ class NBVPolicy(Policy):
         self._expected = None
         self.stalled = []
 
-    def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float
-                 ) -> tuple[SlotGeometry, torch.Tensor]:
+    def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float,
+                 occluders: np.ndarray | None = None) -> tuple[SlotGeometry, torch.Tensor]:
         """Slot geometry and predicted visibility of a state's points: both depend on the
         points only, which stay the same through an inspection, so they are computed once
         per inspection (about 2 s); every later plan is one small forward pass."""
         key = xyz.tobytes() + repr((sensor, max_radius)).encode()
+        if occluders is not None:
+            key += occluders.tobytes()
         if self._geometry is None or self._geometry[0] != key:
             spec = CandidateSpec(self.spec.directions, self.spec.range_fractions,
                                  self.spec.offset_deg, max_radius)
-            geometry = SlotGeometry.of_state(xyz, sensor, spec, **self.options)
+            geometry = SlotGeometry.of_state(xyz, sensor, spec, occluders=occluders,
+                                             **self.options)
             with torch.no_grad():
                 visibility = self.net.visibility(*geometry.tensors())
             self._geometry = (key, geometry, visibility)
@@ -585,12 +607,18 @@ class NBVPolicy(Policy):
         # model's expected unseen RoI points alone. Decided on the whole state: a subsample
         # of RoI points only is still a RoI state.
         roi_state = not bool(required.all())
+        centre = np.asarray(request.centre, dtype=np.float64)
+        occluders = None
+        if self.occluder_points:  # the whole state (up to as many points) as occluders
+            dense = state if len(state) <= self.occluder_points else state[state_indices(
+                len(state), self.occluder_points, np.random.default_rng(1))]
+            occluders = dense[:, :3] - centre
         if len(state) != self.points:  # RoI points kept first
             state = state[state_indices(len(state), self.points, np.random.default_rng(0),
                                         priority=required)]
-        xyz = state[:, :3] - np.asarray(request.centre, dtype=np.float64)
+        xyz = state[:, :3] - centre
         max_radius = min(self.spec.max_radius, float(request.box.high[2]))
-        geometry, visibility = self.geometry(xyz, request.sensor, max_radius)
+        geometry, visibility = self.geometry(xyz, request.sensor, max_radius, occluders)
         with torch.no_grad():
             tensor = torch.tensor(np.column_stack([xyz, state[:, 3]]), dtype=torch.float32)[None]
             scores = (self.net.expected(tensor, visibility[None]) if roi_state
@@ -612,10 +640,9 @@ class NBVPolicy(Policy):
             options = [slot]
             if roi_state and self.refine:  # the refined view, else the slot as it is
                 options.insert(0, self.refined(slot, view[:3], xyz, state[:, 3], request,
-                                               geometry))
+                                               geometry, occluders))
             for local in options:
-                pose = CameraPose(local.position + np.asarray(request.centre, dtype=np.float64),
-                                  local.rotation)
+                pose = CameraPose(local.position + centre, local.rotation)
                 if self.candidates is None or self.candidates.allows(pose):
                     return [pose]
         raise ValueError("nbv policy: every candidate slot has been taken or is out of the "
@@ -650,7 +677,8 @@ class NBVPolicy(Policy):
         return out
 
     def refined(self, slot: CameraPose, around: list[float], xyz: np.ndarray, d: np.ndarray,
-                request: PlanningRequest, geometry: SlotGeometry) -> CameraPose:
+                request: PlanningRequest, geometry: SlotGeometry,
+                occluders: np.ndarray | None = None) -> CameraPose:
         """The best of ``slot`` and the aimed views around its (φ, θ, r) ``around`` by
         expected unseen RoI points (object frame); ``slot`` itself where none is expected to
         see more."""
@@ -662,7 +690,7 @@ class NBVPolicy(Policy):
                                             ROI_REFINE_OFFSETS_DEG, ROI_REFINE_RADIUS_SCALES,
                                             (low, high))
         around = SlotGeometry.of_poses(xyz, poses, request.sensor, openness=geometry.openness,
-                                       **self.options)
+                                       occluders=occluders, **self.options)
         with torch.no_grad():
             visibility = self.net.visibility(*around.tensors())
             gains = self.net.expected(torch.tensor(np.column_stack([xyz, d]),
@@ -710,10 +738,18 @@ def label_object(spec, sensor: SensorModel, coverage: CoverageConfig, candidates
 
 
 def make_subset(obj_id: int, obj: LabelObject, points: int, rng: np.random.Generator,
-                sensor: SensorModel, candidates: CandidateSpec, options: dict) -> StateSubset:
-    """A random state subset of ``points`` ground-truth points of ``obj``, with geometry."""
+                sensor: SensorModel, candidates: CandidateSpec, options: dict,
+                occluders: int = 0) -> StateSubset:
+    """A random state subset of ``points`` ground-truth points of ``obj``, with geometry;
+    with ``occluders`` > ``points``, the z-buffer is splatted from that many (the subset and
+    more random ones), as the policy does from a larger V2 state."""
+    gt = obj.cache.gt_points
     index = exact_count_indices(obj.cache.num_points, points, rng)
-    geometry = SlotGeometry.of_state(obj.cache.gt_points[index], sensor, candidates, **options)
+    dense = None
+    if occluders > points:
+        rest = np.setdiff1d(np.arange(len(gt)), index)
+        dense = gt[rest[exact_count_indices(len(rest), occluders - points, rng)]]
+    geometry = SlotGeometry.of_state(gt[index], sensor, candidates, occluders=dense, **options)
     return StateSubset(obj_id, index, geometry, obj.cache.masks()[:, index])
 
 
@@ -1002,6 +1038,7 @@ def _net_meta(cfg: dict, candidates: CandidateSpec) -> dict:
                          "zbuffer_width": int(geo["zbuffer_width"]),
                          "surfel_radius": float(geo["surfel_radius"]),
                          "depth_tolerance": float(geo["depth_tolerance"]),
+                         "occluder_points": int(geo["occluder_points"]),
                          "pair_features": list(PAIR_FEATURES)},
             "candidates": {"directions": candidates.directions,
                            "range_fractions": list(candidates.range_fractions),
@@ -1092,7 +1129,7 @@ def train_nbv(cfg: dict, run_dir: str | Path, resume: bool = False, overwrite: b
         for k, count in enumerate(per_object):
             for _ in range(count):
                 agg.subsets.append(make_subset(k, objects[k], points, sub_rng, sensor,
-                                               candidates, options))
+                                               candidates, options, occluder_points(meta)))
                 bar.update(1)
         bar.close()
     train_ids = [i for i, s in enumerate(agg.subsets) if s.obj < n_train]
