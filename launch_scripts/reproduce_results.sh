@@ -192,6 +192,17 @@ if [[ $STEP == all || $STEP == demo ]]; then
   viewplan evaluate --task coverage --policy nbv --split val --motors 0 --parts 160 \
     --episodes 160 --checkpoint runs/nbv_coverage_parts48/policy.pt \
     --out "$REP/val_parts160/nbv_parts48.json"
+  OC="$REP/occluders"; mkdir -p "$OC" runs/nbv_shipped_occluders  # README: Denser occluders
+  viewplan train-nbv --overwrite --config nbv_coverage_occluders.yaml --threads 1
+  cp runs/nbv_coverage_occluders/validation.csv "$OC/nbv_validation.csv"
+  cp "$CK/nbv_coverage/policy.pt" runs/nbv_shipped_occluders/  # the shipped net, dense z-buffer
+  sed 's/^  depth_tolerance: .*/&\n  occluder_points: 2048/' "$CK/nbv_coverage/policy.yaml" \
+    > runs/nbv_shipped_occluders/policy.yaml
+  for ck in "$CK/nbv_coverage" runs/nbv_shipped_occluders runs/nbv_coverage_occluders; do
+    viewplan evaluate --task coverage --policy nbv --checkpoint $ck/policy.pt --split val \
+      --motors 0 --parts 160 --episodes 160 --state-points 2048 \
+      --out "$OC/val_parts160_$(basename $ck).json"
+  done
 fi
 
 if [[ $STEP == all || $STEP == sl ]]; then
@@ -324,6 +335,11 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
   mkdir -p "$REP/val_parts160"  # all 160 validation parts (README: more test parts)
   viewplan evaluate --task coverage --policy nbv --policy greedy --split val --motors 0 \
     --parts 160 --episodes 160 --out "$REP/val_parts160/nbv_greedy.json"
+  mkdir -p "$REP/test_parts100"  # the first 100 test parts (README: 100 test parts)
+  for p in nbv greedy; do
+    viewplan evaluate --task coverage --policy $p --split test --motors 0 --parts 100 \
+      --episodes 100 --out "$REP/test_parts100/$p.json"
+  done
   for n in 1 2 3; do  # RoIs at the paper's size against each object's optimum, per family
     viewplan limits --task roi --n-rois $n --roi-points 150 --gt-points 2048 --motors 20 \
       --parts 10 $MESHES --policy greedy --policy heuristic --policy random --policy rl \
