@@ -145,6 +145,54 @@ def test_nbv_splats_its_z_buffer_from_the_whole_state_where_its_network_was_so_t
     assert not np.array_equal(own.features, dense.features)
 
 
+def test_surface_visibility_hides_what_the_reconstructed_surface_covers() -> None:
+    """Ball pivoting over the cloud, then rays: a sphere's near cap is seen from above and its
+    far side not; a point under a plate is hidden by the plate's triangles."""
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.08).vertices
+    camera = np.array([[0.0, 0.0, 0.4]])
+    seen = nbv.surface_visibility(sphere, sphere, camera, np.ones((1, len(sphere)), bool))[0]
+    cap = sphere[:, 2] > 0.08 * 0.08 / 0.4  # inside the tangent cone
+    assert np.mean(seen[cap]) > 0.9 and np.mean(seen[sphere[:, 2] < -0.01]) < 0.05
+    fine = np.arange(-0.03, 0.0301, 0.0025)
+    plate = np.array([(x, y, 0.0) for x in fine for y in fine])
+    under = np.array([[0.0, 0.0, -0.02]])
+    cloud = np.vstack([plate, under])
+    mask = np.ones((1, len(cloud)), bool)
+    seen = nbv.surface_visibility(cloud, cloud, camera, mask)[0]
+    assert not seen[-1] and np.mean(seen[:-1]) > 0.95
+    off = np.zeros_like(mask)
+    off[0, :10] = True  # only pairs in range are cast
+    assert not nbv.surface_visibility(cloud, cloud, camera, off)[0, 10:].any()
+
+
+def test_the_surface_gate_multiplies_the_visibility_as_policy_yaml_says(
+        sphere, tmp_path: Path) -> None:
+    """``geometry.surface_gate`` (a serving choice; off as shipped): the predicted visibility
+    of every (slot, point) pair times the reconstructed surface's, on the whole state."""
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=4096))
+    state = truth.points[np.random.default_rng(3).choice(len(truth), 2048, replace=False)]
+    request = _request(state, state[:, 2] > 0.02)
+    shipped = nbv.NBVPolicy()
+    assert not shipped.surface
+    shipped.plan(request)
+    run = tmp_path / "gate"
+    run.mkdir()
+    shutil.copy(nbv.DEFAULT_NBV_CHECKPOINT, run / "policy.pt")
+    meta = yaml.safe_load(nbv.DEFAULT_NBV_CHECKPOINT.with_suffix(".yaml").read_text())
+    meta["geometry"]["surface_gate"] = True
+    (run / "policy.yaml").write_text(yaml.safe_dump(meta))
+    gated = nbv.NBVPolicy(run / "policy.pt")
+    assert gated.surface and not nbv.NBVPolicy(run / "policy.pt", surface=False).surface
+    gated.plan(request)
+    geometry, plain = shipped._geometry[1], shipped._geometry[2]  # noqa: SLF001
+    positions = np.array([five_parameter_pose(*v).position for v in geometry.views])
+    xyz = state[nbv.state_indices(len(state), 512, np.random.default_rng(0))]
+    gate = nbv.surface_visibility(state, xyz, positions, geometry.in_range)
+    assert 0.1 < gate[geometry.in_range].mean() < 0.9  # the far side of the sphere is gated
+    torch.testing.assert_close(gated._geometry[2],  # noqa: SLF001
+                               plain * torch.from_numpy(gate).to(plain.dtype))
+
+
 TINY = {"motors": {"train": 1}, "parts": {"train": 1}, "state_points": 128,
         "candidates": {"directions": 16},
         "labels": {"sensor_scale": 0.2, "gt_points": 1024},

@@ -191,6 +191,37 @@ def state_normals(state_xyz: np.ndarray, neighbours: int = 12) -> tuple[np.ndarr
     return vectors[:, :, 0], max(float(np.mean(dist[:, 1:5])), 1e-6)
 
 
+def surface_visibility(dense: np.ndarray, xyz: np.ndarray, positions: np.ndarray,
+                       in_range: np.ndarray, radii: tuple[float, ...] = (1.5, 2.5, 4.0),
+                       tolerance: float = 0.75) -> np.ndarray:
+    """(N, m) bool: which points ``xyz`` each camera at ``positions`` (N, 3) sees, only pairs
+    ``in_range``, on a surface reconstructed from the cloud ``dense`` (ball pivoting at
+    ``radii`` mean neighbour distances, open3d; ray cast to each point, visible where nothing
+    is hit more than ``tolerance`` neighbour distances before it). Triangles close the gaps
+    between sparse points through which a z-buffer of discs sees into bores."""
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(dense, np.float64)))
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(12))
+    pcd.orient_normals_consistent_tangent_plane(12)
+    spacing = float(np.mean(pcd.compute_nearest_neighbor_distance()))
+    mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(
+        pcd, o3d.utility.DoubleVector([r * spacing for r in radii]))
+    visible = np.zeros(in_range.shape, dtype=bool)
+    if not len(mesh.triangles):
+        visible[in_range] = True  # no surface: nothing known to occlude
+        return visible
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    cam, point = np.nonzero(in_range)
+    rays = xyz[point] - positions[cam]
+    dist = np.linalg.norm(rays, axis=1)
+    rays = np.column_stack([positions[cam], rays / np.maximum(dist, 1e-12)[:, None]])
+    hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
+    visible[cam, point] = hit >= dist - tolerance * spacing
+    return visible
+
+
 def _zbuffer(cam: np.ndarray, candidates: np.ndarray, width: int, height: int, fx: float,
              fy: float, radius: float) -> np.ndarray:
     """Depth per pixel of the state points ``candidates`` splatted as discs of ``radius``
@@ -503,6 +534,8 @@ CAVITY_MIN_POINTS = 8
 #: spacings: on a validation part 30 degrees left the next views beside the stalled one,
 #: where the model erred alike).
 STALL_CONE_DEG = 45.0
+#: Coverage task, ``surface`` on: the most state points the surface is reconstructed from.
+SURFACE_POINTS = 2048
 
 
 def cavity_axis(normals: np.ndarray) -> np.ndarray | None:
@@ -534,6 +567,11 @@ class NBVPolicy(Policy):
     unseen RoI points); the best is taken. A RoI is small against the slots' spacing
     (128 directions, about 18 degrees apart) and the slots look at the object's centre.
 
+    Coverage task, ``surface`` on (policy.yaml ``geometry.surface_gate``; off as shipped):
+    the predicted visibility is multiplied by ``surface_visibility`` on a surface
+    reconstructed from the whole V2 state the request brings (up to SURFACE_POINTS), so a
+    point behind that surface counts for no slot (README: Surface gate).
+
     Coverage task, ``cavity`` on: a view that gained less than STALL_SHARE of the unseen
     points the model expected of it is a stall (the model takes the walls of a bore for
     visible from the side; seen: a test part stuck at 79 %, each later view gaining nothing).
@@ -547,9 +585,12 @@ class NBVPolicy(Policy):
     name = "nbv"
 
     def __init__(self, checkpoint: str | Path = DEFAULT_NBV_CHECKPOINT,
-                 refine: bool = True, cavity: bool = True) -> None:
+                 refine: bool = True, cavity: bool = True, surface: bool | None = None) -> None:
         self.refine, self.cavity = bool(refine), bool(cavity)
         self.net, self.meta = load_nbv(checkpoint)
+        # a serving choice, not a trained one: None takes policy.yaml's geometry.surface_gate
+        self.surface = bool(self.meta["geometry"].get("surface_gate", False) if surface is None
+                            else surface)
         self.spec = candidate_spec(self.meta)
         self.points = int(self.meta.get("state_points", 512))
         self.options = geometry_options(self.meta)
@@ -579,13 +620,15 @@ class NBVPolicy(Policy):
         self.stalled = []
 
     def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float,
-                 occluders: np.ndarray | None = None) -> tuple[SlotGeometry, torch.Tensor]:
+                 occluders: np.ndarray | None = None, surface: np.ndarray | None = None
+                 ) -> tuple[SlotGeometry, torch.Tensor]:
         """Slot geometry and predicted visibility of a state's points: both depend on the
         points only, which stay the same through an inspection, so they are computed once
-        per inspection (about 2 s); every later plan is one small forward pass."""
+        per inspection (about 2 s); every later plan is one small forward pass. With
+        ``surface`` (a cloud), the visibility is gated by ``surface_visibility`` on it."""
         key = xyz.tobytes() + repr((sensor, max_radius)).encode()
-        if occluders is not None:
-            key += occluders.tobytes()
+        for extra in (occluders, surface):
+            key += b"|" + (b"" if extra is None else extra.tobytes())
         if self._geometry is None or self._geometry[0] != key:
             spec = CandidateSpec(self.spec.directions, self.spec.range_fractions,
                                  self.spec.offset_deg, max_radius)
@@ -593,6 +636,11 @@ class NBVPolicy(Policy):
                                              **self.options)
             with torch.no_grad():
                 visibility = self.net.visibility(*geometry.tensors())
+            if surface is not None:
+                positions = np.array([five_parameter_pose(*(float(v) for v in view)).position
+                                      for view in geometry.views])
+                gate = surface_visibility(surface, xyz, positions, geometry.in_range)
+                visibility = visibility * torch.from_numpy(gate).to(visibility.dtype)
             self._geometry = (key, geometry, visibility)
         return self._geometry[1], self._geometry[2]
 
@@ -613,12 +661,19 @@ class NBVPolicy(Policy):
             dense = state if len(state) <= self.occluder_points else state[state_indices(
                 len(state), self.occluder_points, np.random.default_rng(1))]
             occluders = dense[:, :3] - centre
+        full = state
         if len(state) != self.points:  # RoI points kept first
             state = state[state_indices(len(state), self.points, np.random.default_rng(0),
                                         priority=required)]
         xyz = state[:, :3] - centre
         max_radius = min(self.spec.max_radius, float(request.box.high[2]))
-        geometry, visibility = self.geometry(xyz, request.sensor, max_radius, occluders)
+        surface = None
+        if self.surface and not roi_state:  # the whole state (at most SURFACE_POINTS)
+            cloud = full if len(full) <= SURFACE_POINTS else full[state_indices(
+                len(full), SURFACE_POINTS, np.random.default_rng(2))]
+            surface = cloud[:, :3] - centre
+        geometry, visibility = self.geometry(xyz, request.sensor, max_radius, occluders,
+                                             surface)
         with torch.no_grad():
             tensor = torch.tensor(np.column_stack([xyz, state[:, 3]]), dtype=torch.float32)[None]
             scores = (self.net.expected(tensor, visibility[None]) if roi_state
