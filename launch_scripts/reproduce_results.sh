@@ -340,6 +340,21 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
     viewplan evaluate --task coverage --policy $p --split test --motors 0 --parts 100 \
       --episodes 100 --out "$REP/test_parts100/$p.json"
   done
+  SG="$REP/surface_gate"; mkdir -p "$SG" runs/nbv_surface_gate  # README: Surface gate
+  cp "$CK/nbv_coverage/policy.pt" runs/nbv_surface_gate/  # the shipped net, gated
+  sed 's/^  depth_tolerance: .*/&\n  surface_gate: true/' "$CK/nbv_coverage/policy.yaml" \
+    > runs/nbv_surface_gate/policy.yaml
+  viewplan evaluate --task coverage --policy nbv --checkpoint runs/nbv_surface_gate/policy.pt \
+    --split val --motors 0 --parts 160 --episodes 160 --state-points 2048 \
+    --out "$SG/val_parts160_gate_2048.json"
+  for tag in gate ungated; do  # the same 2,048-point episodes with and without the gate
+    G=""; if [[ $tag == gate ]]; then G="--checkpoint runs/nbv_surface_gate/policy.pt"; fi
+    E="viewplan evaluate --task coverage --policy nbv --split test --state-points 2048 $G"
+    $E --motors 0 --parts 100 --episodes 100 --out "$SG/test_parts100_${tag}_2048.json"
+    $E --motors 20 --episodes 20 --out "$SG/test_motors_${tag}_2048.json"
+    $E --motors 0 --parts 10 --episodes 10 --out "$SG/test_parts10_${tag}_2048.json"
+    $E --motors 0 $MESHES --episodes 8 --out "$SG/meshes_${tag}_2048.json"
+  done
   for n in 1 2 3; do  # RoIs at the paper's size against each object's optimum, per family
     viewplan limits --task roi --n-rois $n --roi-points 150 --gt-points 2048 --motors 20 \
       --parts 10 $MESHES --policy greedy --policy heuristic --policy random --policy rl \
