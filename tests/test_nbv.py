@@ -163,6 +163,8 @@ def test_surface_visibility_hides_what_the_reconstructed_surface_covers() -> Non
     off = np.zeros_like(mask)
     off[0, :10] = True  # only pairs in range are cast
     assert not nbv.surface_visibility(cloud, cloud, camera, off)[0, 10:].any()
+    few = plate[:5]  # too few points for a surface: nothing is known to occlude
+    assert nbv.surface_visibility(few, few, camera, np.ones((1, 5), bool)).all()
 
 
 def test_the_surface_gate_multiplies_the_visibility_as_policy_yaml_says(

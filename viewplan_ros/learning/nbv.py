@@ -201,13 +201,16 @@ def surface_visibility(dense: np.ndarray, xyz: np.ndarray, positions: np.ndarray
     between sparse points through which a z-buffer of discs sees into bores."""
     import open3d as o3d
 
+    visible = np.zeros(in_range.shape, dtype=bool)
+    if len(dense) < 16:  # too few points for normals or a surface: nothing known to occlude
+        visible[in_range] = True
+        return visible
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(dense, np.float64)))
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(12))
     pcd.orient_normals_consistent_tangent_plane(12)
     spacing = float(np.mean(pcd.compute_nearest_neighbor_distance()))
     mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(
         pcd, o3d.utility.DoubleVector([r * spacing for r in radii]))
-    visible = np.zeros(in_range.shape, dtype=bool)
     if not len(mesh.triangles):
         visible[in_range] = True  # no surface: nothing known to occlude
         return visible
@@ -464,6 +467,14 @@ def geometry_options(meta: dict) -> dict:
             "depth_tolerance": float(geo["depth_tolerance"])}
 
 
+def whole_state(state: np.ndarray, points: int) -> np.ndarray:
+    """(k, 3) the xyz of a request's whole state, at most ``points`` of them (a fixed draw):
+    the denser cloud the occluders and the surface gate come from."""
+    if len(state) > points:
+        state = state[state_indices(len(state), points, np.random.default_rng(1))]
+    return np.asarray(state[:, :3], dtype=np.float64)
+
+
 def occluder_points(meta: dict) -> int:
     """How many state points the z-buffer is splatted from (0: the network's own state
     points; networks trained before the option have none)."""
@@ -656,22 +667,16 @@ class NBVPolicy(Policy):
         # of RoI points only is still a RoI state.
         roi_state = not bool(required.all())
         centre = np.asarray(request.centre, dtype=np.float64)
-        occluders = None
-        if self.occluder_points:  # the whole state (up to as many points) as occluders
-            dense = state if len(state) <= self.occluder_points else state[state_indices(
-                len(state), self.occluder_points, np.random.default_rng(1))]
-            occluders = dense[:, :3] - centre
-        full = state
+        full = state  # the request's whole state, before the network's subsample
+        occluders = (whole_state(full, self.occluder_points) - centre if self.occluder_points
+                     else None)
         if len(state) != self.points:  # RoI points kept first
             state = state[state_indices(len(state), self.points, np.random.default_rng(0),
                                         priority=required)]
         xyz = state[:, :3] - centre
         max_radius = min(self.spec.max_radius, float(request.box.high[2]))
-        surface = None
-        if self.surface and not roi_state:  # the whole state (at most SURFACE_POINTS)
-            cloud = full if len(full) <= SURFACE_POINTS else full[state_indices(
-                len(full), SURFACE_POINTS, np.random.default_rng(2))]
-            surface = cloud[:, :3] - centre
+        surface = (whole_state(full, SURFACE_POINTS) - centre if self.surface and not roi_state
+                   else None)
         geometry, visibility = self.geometry(xyz, request.sensor, max_radius, occluders,
                                              surface)
         with torch.no_grad():
