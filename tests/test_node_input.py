@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 
 import numpy as np
@@ -441,6 +442,11 @@ def test_a_node_process_stops_cleanly_when_its_executor_raises_while_shut_down(
             rclpy.shutdown()  # what the SIGINT handler does
             raise RuntimeError("Unable to convert call argument '0' to Python object")
 
+    class Late(Racing):  # it raises just before the handler's shutdown shows (seen in CI)
+        def spin(self) -> None:
+            threading.Timer(0.3, rclpy.shutdown).start()
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+
     class Faulty(Racing):
         def spin(self) -> None:
             raise RuntimeError("Unable to convert call argument '0' to Python object")
@@ -448,6 +454,9 @@ def test_a_node_process_stops_cleanly_when_its_executor_raises_while_shut_down(
     monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain))
     monkeypatch.setattr(common, "SingleThreadedExecutor", Racing)
     assert common.spin_node(lambda: Node("racing_node"), args=[]) == 0
+    assert "stopped: the executor raised while shutting down" in capsys.readouterr().err
+    monkeypatch.setattr(common, "SingleThreadedExecutor", Late)
+    assert common.spin_node(lambda: Node("late_node"), args=[]) == 0
     assert "stopped: the executor raised while shutting down" in capsys.readouterr().err
     monkeypatch.setattr(common, "SingleThreadedExecutor", Faulty)
     assert common.spin_node(lambda: Node("faulty_node"), args=[]) == 1

@@ -311,6 +311,20 @@ class StampWaiter:
             return self._latest[key][1]
 
 
+#: How long an executor's error waits for the signal's shutdown of the context to show.
+SHUTDOWN_RACE_S = 2.0
+
+
+def _shut_down_within(timeout: float) -> bool:
+    """Whether the default context is shut down now or within ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while rclpy.ok():
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.02)
+    return True
+
+
 def spin_node(factory: Callable[[], Node], threads: int = 1, args: list[str] | None = None) -> int:
     """Run one node until SIGINT/SIGTERM; returns the process exit code (0 on clean stop)."""
     rclpy.init(args=args if args is not None else sys.argv)
@@ -325,10 +339,11 @@ def spin_node(factory: Callable[[], Node], threads: int = 1, args: list[str] | N
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:  # a node that cannot start says why and exits non-zero
-        if node is not None and not rclpy.ok():
+        if node is not None and _shut_down_within(SHUTDOWN_RACE_S):
             # SIGINT/SIGTERM shut the context down under a spinning executor, which can
             # then raise a plain RuntimeError instead of ExternalShutdownException
-            # (ros2/rclpy#1279; seen here under load): a clean stop all the same
+            # (ros2/rclpy#1279; seen here under load), even just before the context
+            # reads as shut down: a clean stop all the same
             print(f"stopped: the executor raised while shutting down: "
                   f"{type(exc).__name__}: {exc}", file=sys.stderr)
         else:
