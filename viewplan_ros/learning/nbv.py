@@ -475,10 +475,13 @@ def whole_state(state: np.ndarray, points: int) -> np.ndarray:
     return np.asarray(state[:, :3], dtype=np.float64)
 
 
-def occluder_points(meta: dict) -> int:
-    """How many state points the z-buffer is splatted from (0: the network's own state
-    points; networks trained before the option have none)."""
-    return int(meta["geometry"].get("occluder_points", 0))
+def whole_state_options(meta: dict) -> tuple[int, bool]:
+    """What a ``policy.yaml``'s geometry takes from the request's whole state:
+    (``occluder_points``, how many state points the z-buffer is splatted from, 0: the
+    network's own; ``surface_gate``, the serving choice of NBVPolicy.surface). Networks
+    described before either option have neither."""
+    geo = meta["geometry"]
+    return int(geo.get("occluder_points", 0)), bool(geo.get("surface_gate", False))
 
 
 def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
@@ -599,13 +602,12 @@ class NBVPolicy(Policy):
                  refine: bool = True, cavity: bool = True, surface: bool | None = None) -> None:
         self.refine, self.cavity = bool(refine), bool(cavity)
         self.net, self.meta = load_nbv(checkpoint)
+        self.occluder_points, gate = whole_state_options(self.meta)
         # a serving choice, not a trained one: None takes policy.yaml's geometry.surface_gate
-        self.surface = bool(self.meta["geometry"].get("surface_gate", False) if surface is None
-                            else surface)
+        self.surface = gate if surface is None else bool(surface)
         self.spec = candidate_spec(self.meta)
         self.points = int(self.meta.get("state_points", 512))
         self.options = geometry_options(self.meta)
-        self.occluder_points = occluder_points(self.meta)
         self._tried: set[int] = set()
         self._geometry: tuple[bytes, SlotGeometry, torch.Tensor] | None = None
         # the last slot's expected gain, the unseen points and the views taken then, the slot
@@ -1186,10 +1188,11 @@ def train_nbv(cfg: dict, run_dir: str | Path, resume: bool = False, overwrite: b
             val_specs)
         bar = tqdm(total=sum(per_object), desc="state geometry", unit="subset",
                    disable=not progress)
+        occluders = whole_state_options(meta)[0]
         for k, count in enumerate(per_object):
             for _ in range(count):
                 agg.subsets.append(make_subset(k, objects[k], points, sub_rng, sensor,
-                                               candidates, options, occluder_points(meta)))
+                                               candidates, options, occluders))
                 bar.update(1)
         bar.close()
     train_ids = [i for i, s in enumerate(agg.subsets) if s.obj < n_train]
