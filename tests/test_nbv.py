@@ -325,6 +325,11 @@ def test_broken_checkpoints_are_checkpoint_errors(tmp_path: Path) -> None:
         "missing net": lambda d: (d / "policy.yaml").write_text("kind: nbv\n"),
         "other sizes": lambda d: (d / "policy.yaml").write_text(
             (d / "policy.yaml").read_text().replace("visibility:\n  - ", "visibility:\n  - 1")),
+        "gate as text": lambda d: (d / "policy.yaml").write_text((d / "policy.yaml").read_text(
+            ).replace("  depth_tolerance:", "  surface_gate: 'false'\n  depth_tolerance:")),
+        "negative occluders": lambda d: (d / "policy.yaml").write_text(
+            (d / "policy.yaml").read_text().replace(
+                "  depth_tolerance:", "  occluder_points: -5\n  depth_tolerance:")),
     }
     for name, damage in cases.items():
         folder = tmp_path / name.replace(" ", "_")

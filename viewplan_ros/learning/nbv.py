@@ -481,7 +481,13 @@ def whole_state_options(meta: dict) -> tuple[int, bool]:
     network's own; ``surface_gate``, the serving choice of NBVPolicy.surface). Networks
     described before either option have neither."""
     geo = meta["geometry"]
-    return int(geo.get("occluder_points", 0)), bool(geo.get("surface_gate", False))
+    points, gate = geo.get("occluder_points", 0), geo.get("surface_gate", False)
+    if isinstance(points, bool) or not isinstance(points, int) or points < 0:
+        raise ValueError(f"geometry.occluder_points must be a whole number >= 0, got "
+                         f"{points!r}")
+    if not isinstance(gate, bool):  # "false" would read as on
+        raise ValueError(f"geometry.surface_gate must be true or false, got {gate!r}")
+    return points, gate
 
 
 def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
@@ -504,6 +510,7 @@ def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
     try:
         net = build_net(meta)
         geometry_options(meta)
+        whole_state_options(meta)
     except (TypeError, ValueError, KeyError) as exc:
         raise CheckpointError(f"nbv checkpoint description {meta_file} does not describe a "
                               f"network: {exc!r}") from exc
