@@ -169,24 +169,24 @@ def test_surface_visibility_hides_what_the_reconstructed_surface_covers() -> Non
 
 def test_the_surface_gate_multiplies_the_visibility_as_policy_yaml_says(
         sphere, tmp_path: Path) -> None:
-    """``geometry.surface_gate`` (a serving choice; off as shipped): the predicted visibility
+    """``geometry.surface_gate`` (a serving choice; on as shipped): the predicted visibility
     of every (slot, point) pair times the reconstructed surface's, on the whole state."""
     truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=4096))
     state = truth.points[np.random.default_rng(3).choice(len(truth), 2048, replace=False)]
     request = _request(state, state[:, 2] > 0.02)
-    shipped = nbv.NBVPolicy()
-    assert not shipped.surface
-    shipped.plan(request)
-    run = tmp_path / "gate"
+    gated = nbv.NBVPolicy()
+    assert gated.surface and not nbv.NBVPolicy(surface=False).surface
+    gated.plan(request)
+    run = tmp_path / "ungated"
     run.mkdir()
     shutil.copy(nbv.DEFAULT_NBV_CHECKPOINT, run / "policy.pt")
     meta = yaml.safe_load(nbv.DEFAULT_NBV_CHECKPOINT.with_suffix(".yaml").read_text())
-    meta["geometry"]["surface_gate"] = True
+    meta["geometry"]["surface_gate"] = False
     (run / "policy.yaml").write_text(yaml.safe_dump(meta))
-    gated = nbv.NBVPolicy(run / "policy.pt")
-    assert gated.surface and not nbv.NBVPolicy(run / "policy.pt", surface=False).surface
-    gated.plan(request)
-    geometry, plain = shipped._geometry[1], shipped._geometry[2]  # noqa: SLF001
+    ungated = nbv.NBVPolicy(run / "policy.pt")
+    assert not ungated.surface and nbv.NBVPolicy(run / "policy.pt", surface=True).surface
+    ungated.plan(request)
+    geometry, plain = ungated._geometry[1], ungated._geometry[2]  # noqa: SLF001
     positions = np.array([five_parameter_pose(*v).position for v in geometry.views])
     xyz = state[nbv.state_indices(len(state), 512, np.random.default_rng(0))]
     gate = nbv.surface_visibility(state, xyz, positions, geometry.in_range)
@@ -234,6 +234,7 @@ def test_tiny_dagger_run_learns_and_beats_random_slots_on_its_states(tiny_run: P
     assert losses[-1][-1] < 0.5 * losses[0][0]
     net, meta = nbv.load_nbv(tiny_run / "policy.pt")
     assert meta["state_points"] == 128 and meta["training"]["states"] == facts["states"]
+    assert meta["geometry"]["surface_gate"] is False  # TINY's default; a serving choice
     agg = nbv.Aggregate.load(tiny_run / "dagger" / "dataset.npz", 128)
     objects = _label_objects(tiny_run)
     chosen, random_choice = [], []
@@ -326,7 +327,7 @@ def test_broken_checkpoints_are_checkpoint_errors(tmp_path: Path) -> None:
         "other sizes": lambda d: (d / "policy.yaml").write_text(
             (d / "policy.yaml").read_text().replace("visibility:\n  - ", "visibility:\n  - 1")),
         "gate as text": lambda d: (d / "policy.yaml").write_text((d / "policy.yaml").read_text(
-            ).replace("  depth_tolerance:", "  surface_gate: 'false'\n  depth_tolerance:")),
+            ).replace("  surface_gate: true", "  surface_gate: 'false'")),
         "negative occluders": lambda d: (d / "policy.yaml").write_text(
             (d / "policy.yaml").read_text().replace(
                 "  depth_tolerance:", "  occluder_points: -5\n  depth_tolerance:")),
@@ -348,7 +349,14 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
     bad.write_text("dagger: {rounds: 2, betas: [1.0]}\n")
     with pytest.raises(ConfigError, match="dagger.betas.*dagger.beta"):
         nbv.load_nbv_config(bad)
+    bad.write_text("geometry: {surface_gate: 'no'}\n")  # text would be served as on
+    with pytest.raises(ConfigError, match="geometry.surface_gate must be true or false"):
+        nbv.load_nbv_config(bad)
     assert nbv.load_nbv_config("nbv_coverage.yaml")["net"]["encoder"] == "pointnet"
+    # the shipped network is served as its config says (reproduce_results.sh copies it)
+    config = nbv.full_config(nbv.load_nbv_config("nbv_coverage.yaml"))
+    _, meta = nbv.load_nbv(nbv.DEFAULT_NBV_CHECKPOINT)
+    assert nbv.whole_state_options(meta) == (0, config["geometry"]["surface_gate"]) == (0, True)
 
 
 @pytest.mark.parametrize("task", ["coverage", "roi"])

@@ -26,6 +26,8 @@ geometry:                         # per (slot, state point) features, mesh-free
   zbuffer_width: 128              # surfel z-buffer resolution (pixels across)
   surfel_radius: 0.7              # in mean neighbour distances of the state points
   depth_tolerance: 1.5            # "in front" if at most this far behind the z-buffer
+  surface_gate: true              # serving: gate by a surface of the whole state (README:
+                                  # Surface gate); training and its validation never gate
 net:
   encoder: pointnet               # build_encoder name (pointnet, pcn, pointnet2) of the head
   sizes: cpu

@@ -6,3 +6,4 @@
 base: nbv_coverage.yaml
 geometry:
   occluder_points: 2048          # state points the z-buffer is splatted from (0: the 512)
+  surface_gate: false            # as evaluated (README: Denser occluders, before the gate)

@@ -3,3 +3,5 @@
 # parts). `viewplan train-nbv --config nbv_coverage_parts48.yaml` (22 min, 24 more caches).
 base: nbv_coverage.yaml
 parts: {set_seed: 0, train: 48, val: 8}
+geometry:
+  surface_gate: false            # as evaluated (README: More training parts, before the gate)

@@ -85,7 +85,7 @@ NBV_SCHEMA: dict[str, frozenset[str] | None] = {
     "labels": frozenset({"sensor_scale", "gt_points", "cache_dir", "target_coverage",
                          "max_views"}),
     "geometry": frozenset({"gammas", "zbuffer_width", "surfel_radius", "depth_tolerance",
-                           "occluder_points"}),
+                           "occluder_points", "surface_gate"}),
     "net": frozenset({"encoder", "sizes", "head", "visibility", "residual", "xyz_scale"}),
     "dagger": frozenset({"rounds", "beta", "episodes_per_object", "subsets", "val_subsets",
                          "random_action"}),
@@ -99,7 +99,7 @@ DEFAULTS: dict = {
     "labels": {"sensor_scale": 1.0, "gt_points": 8192, "cache_dir": "", "target_coverage": 90.0,
                "max_views": 10},
     "geometry": {"gammas": [1.5, 3.0], "zbuffer_width": 128, "surfel_radius": 0.7,
-                 "depth_tolerance": 1.5, "occluder_points": 0},
+                 "depth_tolerance": 1.5, "occluder_points": 0, "surface_gate": False},
     "net": {"encoder": "pointnet", "sizes": "cpu", "head": [64, 32], "visibility": [32, 16],
             "residual": True, "xyz_scale": 10.0},
     "dagger": {"rounds": 4, "beta": [1.0, 0.5, 0.25, 0.0], "episodes_per_object": 4,
@@ -588,7 +588,7 @@ class NBVPolicy(Policy):
     unseen RoI points); the best is taken. A RoI is small against the slots' spacing
     (128 directions, about 18 degrees apart) and the slots look at the object's centre.
 
-    Coverage task, ``surface`` on (policy.yaml ``geometry.surface_gate``; off as shipped):
+    Coverage task, ``surface`` on (policy.yaml ``geometry.surface_gate``; on as shipped):
     the predicted visibility is multiplied by ``surface_visibility`` on a surface
     reconstructed from the whole V2 state the request brings (up to SURFACE_POINTS), so a
     point behind that surface counts for no slot (README: Surface gate).
@@ -908,6 +908,10 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
             problems.append(f"{section!r} must be a mapping, got {type(cfg[section]).__name__}")
             continue
         problems += unknown_key_problems(cfg[section], known, f"{section}.")
+    gate = cfg.get("geometry", {}).get("surface_gate", False) if isinstance(
+        cfg.get("geometry"), dict) else False
+    if not isinstance(gate, bool):  # written to policy.yaml, where load_nbv would refuse it
+        problems.append(f"geometry.surface_gate must be true or false, got {gate!r}")
     if problems:
         raise ConfigError(f"nbv config {source}: " + "; ".join(problems))
 
@@ -1108,6 +1112,8 @@ def _net_meta(cfg: dict, candidates: CandidateSpec) -> dict:
                          "surfel_radius": float(geo["surfel_radius"]),
                          "depth_tolerance": float(geo["depth_tolerance"]),
                          "occluder_points": int(geo["occluder_points"]),
+                         # serving only: training and its validation never gate
+                         "surface_gate": geo["surface_gate"],
                          "pair_features": list(PAIR_FEATURES)},
             "candidates": {"directions": candidates.directions,
                            "range_fractions": list(candidates.range_fractions),

@@ -19,6 +19,7 @@ geometry:
   zbuffer_width: 128
   surfel_radius: 0.7
   depth_tolerance: 1.5
+  surface_gate: true
   pair_features:
   - hpr_low
   - hpr_high
