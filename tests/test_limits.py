@@ -39,6 +39,21 @@ def test_every_episode_gets_its_optimum_and_no_policy_beats_it(config, limits) -
     assert len(limits.cached_objects) == 2  # one cache per object, shared by both policies
 
 
+def test_greedy_builds_the_cache_it_plans_on_whatever_the_folder_held(config, limits,
+                                                                     tmp_path) -> None:
+    """Without --optimum greedy still plans on each object's full cache, built where missing:
+    not on its coarser fallback scan (which took 0.13 more views on 160 validation parts)."""
+    objects = motor_split("test", 1)
+    built = []
+    alone = evaluate_policy("greedy", objects, config, 2, cache_dir=str(tmp_path),
+                            cache_progress=lambda name, done, total: built.append(name))
+    assert len(list(tmp_path.glob("*.npz"))) == 1 and set(built) == {objects[0].name}
+    with_limits = evaluate_policy("greedy", objects, config, 2, limits=limits)
+    assert [r["actions"] for r in alone["rows"]] == [r["actions"] for r in with_limits["rows"]]
+    again = evaluate_policy("greedy", objects, config, 2, cache_dir=str(tmp_path))
+    assert again["rows"] == alone["rows"]  # read back, not rebuilt
+
+
 def test_targets_no_plan_reaches_within_the_budget_are_reported_apart(config, limits) -> None:
     tight = config.with_budget(2)  # the optimum needs 3 or more views on these motors
     result = evaluate_policy("heuristic", motor_split("test", 1), tight, 2,

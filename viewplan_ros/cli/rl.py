@@ -179,17 +179,18 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
         cell = load_cell(args.cell)
     limits = None
+    bars: dict = {}
+
+    def cache_progress(name: str, done: int, total: int) -> None:
+        """A bar per visibility cache built (the optimum's, greedy's)."""
+        if args.json or done >= total and name not in bars:  # read, not built
+            return
+        bar = bars.setdefault(name, tqdm(total=total, desc=f"cache {name}", unit="view"))
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
     if args.optimum:
-        bars: dict = {}
-
-        def cache_progress(name: str, done: int, total: int) -> None:
-            if args.json:
-                return
-            bar = bars.setdefault(name, tqdm(total=total, desc=f"cache {name}", unit="view"))
-            bar.update(done - bar.n)
-            if done >= total:
-                bar.close()
-
         limits = Limits(config, args.cache_dir, args.optimum_time_limit, cache_progress,
                         cell=cell)
     results = []
@@ -202,7 +203,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
                                  critic_draws=args.critic_draws or 0,
                                  policy_seed=args.policy_seed,
                                  progress=(lambda k, n: bar.update(1)) if bar else None,
-                                 limits=limits, cache_dir=args.cache_dir, cell=cell)
+                                 limits=limits, cache_dir=args.cache_dir, cell=cell,
+                                 cache_progress=cache_progress)
         if bar:
             bar.close()
         results.append(result)

@@ -308,6 +308,9 @@ class PolicyEntry:
     needs_scanner: bool = False
     needs_checkpoint: bool = False
     tasks: tuple[str, ...] = ("coverage", "roi")
+    #: plans on the object's visibility cache where one fits (else a coarser scan):
+    #: evaluation builds the cache first, so a reference is the same whatever was cached
+    plans_on_cache: bool = False
 
 
 def _rl(options: PolicyOptions) -> Policy:
@@ -346,7 +349,8 @@ POLICIES: dict[str, PolicyEntry] = {
     "heuristic": PolicyEntry(lambda o: HeuristicPolicy(), "mesh-free: faces the unseen points"),
     "nbv": PolicyEntry(_nbv, "view-gain network over candidate views (DAgger on the cache "
                        "oracle)", needs_checkpoint=True),
-    "greedy": PolicyEntry(_greedy, "simulation reference: knows the mesh", needs_scanner=True),
+    "greedy": PolicyEntry(_greedy, "simulation reference: knows the mesh", needs_scanner=True,
+                          plans_on_cache=True),
     "random": PolicyEntry(lambda o: RandomPolicy(o.seed), "uniform actions (paper benchmark)"),
 }
 POLICY_NAMES = tuple(POLICIES)

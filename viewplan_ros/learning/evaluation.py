@@ -129,7 +129,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
                     cache_dir: str | None = None, cell=None, audit_cell=None,
                     sl_mode: str | None = None,
                     rl_stall: tuple[float, float] = RL_STALL, critic_draws: int = 0,
-                    policy_seed: int | None = None) -> dict:
+                    policy_seed: int | None = None, cache_progress=None) -> dict:
     """Run ``episodes`` episodes (objects in turn) and summarise them.
 
     Every policy comes from the registry and plans poses from the same planning request
@@ -142,7 +142,10 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     result's policy name is the policy's label (``rl-critic``). With ``limits`` every
     episode also gets its optimum, and the summary the views over optimum and the
     episodes whose target no plan reaches (reported apart, not hidden in the
-    success rate). ``cache_dir``: where greedy finds visibility caches.
+    success rate). ``cache_dir``: where greedy finds visibility caches; each object's is
+    built first where missing (``cache_progress(name, done, total)`` reports it), so greedy
+    is the same reference whatever the folder held (it fell back to a coarser scan, which
+    took 0.13 more views on 160 validation parts).
     ``cell``: run under this robot cell (module docstring; ``limits`` must be of the same
     cell). ``audit_cell``: run in free space, but count the views this cell could take as
     proposed (``executable_share``).
@@ -157,6 +160,8 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
         raise ValueError("limits and the evaluation must be of the same cell (or both free)")
     env = InspectionEnv(objects, config, cell=cell)
     env.reset(seed=seed)
+    caches = limits if limits is not None or not entry.plans_on_cache else Limits(
+        config, cache_dir, progress=cache_progress, cell=cell)
     feasible: dict[str, FeasibleCandidates] = {}
     audit = CellObjects(audit_cell) if audit_cell is not None else None
     options = PolicyOptions(task=config.task, seed=seed if policy_seed is None else policy_seed,
@@ -171,6 +176,8 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     start = time.perf_counter()
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k, options={"object_index": k % len(objects)})
+        if entry.plans_on_cache:
+            caches.cache(env)  # built or read once per object; greedy finds it by its key
         if policy is None or (entry.needs_scanner and built_for is not env.scanner):
             policy = make_policy(name, replace(options, scanner=env.scanner))
             built_for = env.scanner
