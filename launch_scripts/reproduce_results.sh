@@ -23,6 +23,14 @@ ship() {  # ship RUN NAME WHICH MODE: a run's best/ or final/ policy and its ser
   echo "action_mode: $4  # chosen on validation motors (README, Shipped policies)" >> "$CK/$2/policy.yaml"
 }
 
+ungated() {  # runs/nbv_ungated: the shipped nbv network without its surface gate, as it was
+  # served before the gate (the ablations made then; README: Surface gate)
+  mkdir -p runs/nbv_ungated
+  cp "$CK/nbv_coverage/policy.pt" runs/nbv_ungated/
+  sed 's/^  surface_gate: true$/  surface_gate: false/' "$CK/nbv_coverage/policy.yaml" \
+    > runs/nbv_ungated/policy.yaml
+}
+
 if [[ $STEP == all || $STEP == train ]]; then
   # One training at a time: two 2-thread trainings on 2 cores run 10x slower, not 2x.
   viewplan train --overwrite --config sac_coverage_v2.yaml --run-dir runs/sac_coverage_v2
@@ -179,10 +187,11 @@ if [[ $STEP == all || $STEP == demo ]]; then
   for f in config.yaml training.json validation.csv; do
     cp runs/nbv_coverage_parts48/$f "$MP/nbv_$f"
   done
-  for ck in runs/nbv_coverage_parts48 "$CK/nbv_coverage"; do
+  ungated
+  for ck in runs/nbv_coverage_parts48 runs/nbv_ungated; do
     NV="viewplan evaluate --task coverage --policy nbv --checkpoint $ck/policy.pt --split val"
-    tag=nbv_shipped
-    if [[ $ck == runs/* ]]; then tag=nbv; fi
+    tag=nbv_shipped  # the shipped network as it was served then (no surface gate)
+    if [[ $ck == runs/nbv_coverage_parts48 ]]; then tag=nbv; fi
     $NV --motors 20 --episodes 20 --out "$MP/${tag}_val_motors.json"
     $NV --motors 0 --parts 60 --episodes 60 --out "$MP/${tag}_val_parts.json"
   done
@@ -195,13 +204,14 @@ if [[ $STEP == all || $STEP == demo ]]; then
   OC="$REP/occluders"; mkdir -p "$OC" runs/nbv_shipped_occluders  # README: Denser occluders
   viewplan train-nbv --overwrite --config nbv_coverage_occluders.yaml --threads 1
   cp runs/nbv_coverage_occluders/validation.csv "$OC/nbv_validation.csv"
-  cp "$CK/nbv_coverage/policy.pt" runs/nbv_shipped_occluders/  # the shipped net, dense z-buffer
-  sed 's/^  depth_tolerance: .*/&\n  occluder_points: 2048/' "$CK/nbv_coverage/policy.yaml" \
+  cp runs/nbv_ungated/policy.pt runs/nbv_shipped_occluders/  # the shipped net, dense z-buffer
+  sed 's/^  depth_tolerance: .*/&\n  occluder_points: 2048/' runs/nbv_ungated/policy.yaml \
     > runs/nbv_shipped_occluders/policy.yaml
-  for ck in "$CK/nbv_coverage" runs/nbv_shipped_occluders runs/nbv_coverage_occluders; do
+  for ck in runs/nbv_ungated runs/nbv_shipped_occluders runs/nbv_coverage_occluders; do
+    name=$(basename $ck); if [[ $name == nbv_ungated ]]; then name=nbv_coverage; fi
     viewplan evaluate --task coverage --policy nbv --checkpoint $ck/policy.pt --split val \
       --motors 0 --parts 160 --episodes 160 --state-points 2048 \
-      --out "$OC/val_parts160_$(basename $ck).json"
+      --out "$OC/val_parts160_$name.json"
   done
 fi
 
@@ -328,33 +338,28 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
     viewplan evaluate --policy rl --policy-seed $s --motors 0 $MESHES --episodes 8 \
       --out "$RSD/test_meshes_$s.json"
   done
-  viewplan limits --motors 20 --parts 10 $MESHES --policy nbv --out "$REP/limits_nbv.json"
+  # nbv as served: on the tracker node's 2,048-point state, which its surface gate needs
+  SP="--state-points 2048"
+  viewplan limits --motors 20 --parts 10 $MESHES --policy nbv $SP --out "$REP/limits_nbv.json"
   mkdir -p "$REP/test_parts40"  # the 10 test parts and the next 30 (README: more test parts)
   viewplan limits --motors 0 --parts 40 --policy greedy --policy nbv --policy rl \
-    --policy heuristic --out "$REP/test_parts40/limits_parts40.json"
+    --policy heuristic $SP --out "$REP/test_parts40/limits_parts40.json"
   mkdir -p "$REP/val_parts160"  # all 160 validation parts (README: more test parts)
   viewplan evaluate --task coverage --policy nbv --policy greedy --split val --motors 0 \
-    --parts 160 --episodes 160 --out "$REP/val_parts160/nbv_greedy.json"
+    --parts 160 --episodes 160 $SP --out "$REP/val_parts160/nbv_greedy.json"
   mkdir -p "$REP/test_parts100"  # the first 100 test parts (README: 100 test parts)
   for p in nbv greedy; do
     viewplan evaluate --task coverage --policy $p --split test --motors 0 --parts 100 \
-      --episodes 100 --out "$REP/test_parts100/$p.json"
+      --episodes 100 $SP --out "$REP/test_parts100/$p.json"
   done
-  SG="$REP/surface_gate"; mkdir -p "$SG" runs/nbv_surface_gate  # README: Surface gate
-  cp "$CK/nbv_coverage/policy.pt" runs/nbv_surface_gate/  # the shipped net, gated
-  sed 's/^  depth_tolerance: .*/&\n  surface_gate: true/' "$CK/nbv_coverage/policy.yaml" \
-    > runs/nbv_surface_gate/policy.yaml
-  viewplan evaluate --task coverage --policy nbv --checkpoint runs/nbv_surface_gate/policy.pt \
-    --split val --motors 0 --parts 160 --episodes 160 --state-points 2048 \
-    --out "$SG/val_parts160_gate_2048.json"
-  for tag in gate ungated; do  # the same 2,048-point episodes with and without the gate
-    G=""; if [[ $tag == gate ]]; then G="--checkpoint runs/nbv_surface_gate/policy.pt"; fi
-    E="viewplan evaluate --task coverage --policy nbv --split test --state-points 2048 $G"
-    $E --motors 0 --parts 100 --episodes 100 --out "$SG/test_parts100_${tag}_2048.json"
-    $E --motors 20 --episodes 20 --out "$SG/test_motors_${tag}_2048.json"
-    $E --motors 0 --parts 10 --episodes 10 --out "$SG/test_parts10_${tag}_2048.json"
-    $E --motors 0 $MESHES --episodes 8 --out "$SG/meshes_${tag}_2048.json"
-  done
+  SG="$REP/surface_gate"; mkdir -p "$SG"  # README: Surface gate; the same episodes ungated
+  ungated
+  E="viewplan evaluate --task coverage --policy nbv --split test $SP"
+  E="$E --checkpoint runs/nbv_ungated/policy.pt"
+  $E --motors 0 --parts 100 --episodes 100 --out "$SG/test_parts100_ungated_2048.json"
+  $E --motors 20 --episodes 20 --out "$SG/test_motors_ungated_2048.json"
+  $E --motors 0 --parts 10 --episodes 10 --out "$SG/test_parts10_ungated_2048.json"
+  $E --motors 0 $MESHES --episodes 8 --out "$SG/meshes_ungated_2048.json"
   for n in 1 2 3; do  # RoIs at the paper's size against each object's optimum, per family
     viewplan limits --task roi --n-rois $n --roi-points 150 --gt-points 2048 --motors 20 \
       --parts 10 $MESHES --policy greedy --policy heuristic --policy random --policy rl \

@@ -39,10 +39,10 @@ def test_every_episode_gets_its_optimum_and_no_policy_beats_it(config, limits) -
     assert len(limits.cached_objects) == 2  # one cache per object, shared by both policies
 
 
-def test_greedy_builds_the_cache_it_plans_on_whatever_the_folder_held(config, limits,
-                                                                     tmp_path) -> None:
+def test_greedy_builds_the_cache_it_plans_on_whatever_the_folder_held(
+        config, limits, tmp_path) -> None:
     """Without --optimum greedy still plans on each object's full cache, built where missing:
-    not on its coarser fallback scan (which took 0.13 more views on 160 validation parts)."""
+    not on its coarser fallback scan (3.84 views on 160 validation parts; the caches 3.52)."""
     objects = motor_split("test", 1)
     built = []
     alone = evaluate_policy("greedy", objects, config, 2, cache_dir=str(tmp_path),

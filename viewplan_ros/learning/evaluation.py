@@ -144,8 +144,8 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     episodes whose target no plan reaches (reported apart, not hidden in the
     success rate). ``cache_dir``: where greedy finds visibility caches; each object's is
     built first where missing (``cache_progress(name, done, total)`` reports it), so greedy
-    is the same reference whatever the folder held (it fell back to a coarser scan, which
-    took 0.13 more views on 160 validation parts).
+    is the same reference whatever the folder held (its coarser fallback scan took 3.84
+    views on 160 validation parts, the caches 3.52).
     ``cell``: run under this robot cell (module docstring; ``limits`` must be of the same
     cell). ``audit_cell``: run in free space, but count the views this cell could take as
     proposed (``executable_share``).
