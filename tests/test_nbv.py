@@ -167,6 +167,22 @@ def test_surface_visibility_hides_what_the_reconstructed_surface_covers() -> Non
     assert nbv.surface_visibility(few, few, camera, np.ones((1, 5), bool)).all()
 
 
+@pytest.mark.parametrize("shape", ["plane", "line", "one point"])
+def test_the_gated_policy_plans_on_states_no_surface_fits(shape: str) -> None:
+    """A flat, collinear or coincident state has no surface to reconstruct (open3d's normal
+    orientation fails in qhull): the gate then hides nothing and the shipped, gated policy
+    plans what the ungated one plans instead of failing the request."""
+    rng = np.random.default_rng(4)
+    u = rng.uniform(-0.05, 0.05, (2048, 2))
+    xyz = {"plane": np.column_stack([u, np.zeros(2048)]),
+           "line": np.column_stack([u[:, 0], np.zeros((2048, 2))]),
+           "one point": np.tile([[0.01, 0.02, 0.03]], (2048, 1))}[shape]
+    request = _request(xyz, rng.random(2048) < 0.5)
+    gated, plain = nbv.NBVPolicy(), nbv.NBVPolicy(surface=False)
+    assert gated.surface
+    np.testing.assert_allclose(gated.plan(request)[0].position, plain.plan(request)[0].position)
+
+
 def test_the_surface_gate_multiplies_the_visibility_as_policy_yaml_says(
         sphere, tmp_path: Path) -> None:
     """``geometry.surface_gate`` (a serving choice; on as shipped): the predicted visibility

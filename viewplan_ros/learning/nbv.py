@@ -207,11 +207,14 @@ def surface_visibility(dense: np.ndarray, xyz: np.ndarray, positions: np.ndarray
         return visible
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(dense, np.float64)))
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(12))
-    pcd.orient_normals_consistent_tangent_plane(12)
     spacing = float(np.mean(pcd.compute_nearest_neighbor_distance()))
-    mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(
-        pcd, o3d.utility.DoubleVector([r * spacing for r in radii]))
-    if not len(mesh.triangles):
+    try:  # orienting the normals triangulates (qhull): a flat or collinear cloud fails there
+        pcd.orient_normals_consistent_tangent_plane(12)
+        mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(
+            pcd, o3d.utility.DoubleVector([r * spacing for r in radii]))
+    except RuntimeError:
+        mesh = o3d.geometry.TriangleMesh()
+    if not len(mesh.triangles) or spacing <= 0.0:
         visible[in_range] = True  # no surface: nothing known to occlude
         return visible
     scene = o3d.t.geometry.RaycastingScene()
