@@ -183,7 +183,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     def cache_progress(name: str, done: int, total: int) -> None:
         """A bar per visibility cache built (the optimum's, greedy's)."""
-        if args.json or done >= total and name not in bars:  # read, not built
+        if args.json or (done >= total and name not in bars):  # read, not built
             return
         bar = bars.setdefault(name, tqdm(total=total, desc=f"cache {name}", unit="view"))
         bar.update(done - bar.n)

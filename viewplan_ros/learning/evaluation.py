@@ -160,8 +160,9 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
         raise ValueError("limits and the evaluation must be of the same cell (or both free)")
     env = InspectionEnv(objects, config, cell=cell)
     env.reset(seed=seed)
-    caches = limits if limits is not None or not entry.plans_on_cache else Limits(
-        config, cache_dir, progress=cache_progress, cell=cell)
+    # greedy plans on each object's full cache: build it where missing, as limits does
+    caches = (limits or Limits(config, cache_dir, progress=cache_progress, cell=cell)
+              if entry.plans_on_cache else None)
     feasible: dict[str, FeasibleCandidates] = {}
     audit = CellObjects(audit_cell) if audit_cell is not None else None
     options = PolicyOptions(task=config.task, seed=seed if policy_seed is None else policy_seed,
@@ -176,7 +177,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     start = time.perf_counter()
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k, options={"object_index": k % len(objects)})
-        if entry.plans_on_cache:
+        if caches is not None:
             caches.cache(env)  # built or read once per object; greedy finds it by its key
         if policy is None or (entry.needs_scanner and built_for is not env.scanner):
             policy = make_policy(name, replace(options, scanner=env.scanner))

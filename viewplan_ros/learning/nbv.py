@@ -484,13 +484,20 @@ def whole_state_options(meta: dict) -> tuple[int, bool]:
     network's own; ``surface_gate``, the serving choice of NBVPolicy.surface). Networks
     described before either option have neither."""
     geo = meta["geometry"]
-    points, gate = geo.get("occluder_points", 0), geo.get("surface_gate", False)
+    points = geo.get("occluder_points", 0)
     if isinstance(points, bool) or not isinstance(points, int) or points < 0:
         raise ValueError(f"geometry.occluder_points must be a whole number >= 0, got "
                          f"{points!r}")
-    if not isinstance(gate, bool):  # "false" would read as on
+    return points, surface_gate(geo)
+
+
+def surface_gate(geometry: dict) -> bool:
+    """A ``geometry`` section's ``surface_gate`` (default off), which must be a boolean:
+    the text "false" would read as on. Checked in configs and in ``policy.yaml`` alike."""
+    gate = geometry.get("surface_gate", False)
+    if not isinstance(gate, bool):
         raise ValueError(f"geometry.surface_gate must be true or false, got {gate!r}")
-    return points, gate
+    return gate
 
 
 def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
@@ -911,10 +918,11 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
             problems.append(f"{section!r} must be a mapping, got {type(cfg[section]).__name__}")
             continue
         problems += unknown_key_problems(cfg[section], known, f"{section}.")
-    gate = cfg.get("geometry", {}).get("surface_gate", False) if isinstance(
-        cfg.get("geometry"), dict) else False
-    if not isinstance(gate, bool):  # written to policy.yaml, where load_nbv would refuse it
-        problems.append(f"geometry.surface_gate must be true or false, got {gate!r}")
+    if isinstance(cfg.get("geometry"), dict):  # written to policy.yaml as given
+        try:
+            surface_gate(cfg["geometry"])
+        except ValueError as exc:
+            problems.append(str(exc))
     if problems:
         raise ConfigError(f"nbv config {source}: " + "; ".join(problems))
 
