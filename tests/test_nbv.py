@@ -140,6 +140,7 @@ def test_nbv_splats_its_z_buffer_from_the_whole_state_where_its_network_was_so_t
     np.testing.assert_array_equal(own.in_range, dense.in_range)  # the same 512 points
     xyz = state[nbv.state_indices(2048, 512, np.random.default_rng(0))]
     expected = nbv.SlotGeometry.of_state(xyz, request.sensor, policy.spec, occluders=state,
+                                         surface=state if policy.surface_feature else None,
                                          **policy.options)
     np.testing.assert_array_equal(dense.features, expected.features)
     assert not np.array_equal(own.features, dense.features)
@@ -211,6 +212,24 @@ def test_the_surface_gate_multiplies_the_visibility_as_policy_yaml_says(
                                plain * torch.from_numpy(gate).to(plain.dtype))
 
 
+def test_the_surface_feature_is_the_surface_visibility_after_the_other_inputs(sphere) -> None:
+    """``surface=``: one more input per pair, the reconstructed surface's visibility, after
+    PAIR_FEATURES (which stay as they were); 0 outside a slot's frustum and range."""
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=4096))
+    cloud = truth.points[np.random.default_rng(5).choice(len(truth), 2048, replace=False)]
+    xyz = cloud[:256]
+    spec = nbv.coverage_candidates()
+    plain = nbv.SlotGeometry.of_state(xyz, SENSOR, spec)
+    with_surface = nbv.SlotGeometry.of_state(xyz, SENSOR, spec, surface=cloud)
+    k = len(nbv.PAIR_FEATURES)
+    assert with_surface.features.shape == (*plain.features.shape[:2], k + 1)
+    np.testing.assert_array_equal(with_surface.features[:, :, :k], plain.features)
+    positions = np.array([five_parameter_pose(*v).position for v in plain.views])
+    expected = nbv.surface_visibility(cloud, xyz, positions, plain.in_range) & plain.in_range
+    np.testing.assert_array_equal(with_surface.features[:, :, k], 255 * expected)
+    assert 0.1 < expected[plain.in_range].mean() < 0.9  # the sphere's far side is hidden
+
+
 TINY = {"motors": {"train": 1}, "parts": {"train": 1}, "state_points": 128,
         "candidates": {"directions": 16},
         "labels": {"sensor_scale": 0.2, "gt_points": 1024},
@@ -239,6 +258,51 @@ def tiny_run(tmp_path_factory) -> Path:
     more["dagger"]["rounds"] = 2
     nbv.train_nbv(more, run, resume=True, progress=False)
     return run
+
+
+@pytest.fixture(scope="module")
+def tiny_surface_run(tmp_path_factory) -> Path:
+    """One DAgger round of TINY with the surface input (``geometry.surface_feature``)."""
+    run = tmp_path_factory.mktemp("nbv_surface_run")
+    cfg = _tiny(run)
+    cfg["geometry"]["surface_feature"] = True
+    cfg["dagger"]["episodes_per_object"] = 2
+    nbv.train_nbv(cfg, run, progress=False)
+    return run
+
+
+def test_a_network_trained_with_the_surface_input_is_served_with_it(
+        tiny_surface_run: Path, sphere) -> None:
+    """policy.yaml names the 9th input; the policy computes it from the request's whole state
+    for coverage and RoI plans alike, and its gate reuses that input's ray casting."""
+    net, meta = nbv.load_nbv(tiny_surface_run / "policy.pt")
+    assert meta["geometry"]["pair_features"] == [*nbv.PAIR_FEATURES, nbv.SURFACE_FEATURE]
+    assert net.pair_mlp[0].in_features == len(nbv.PAIR_FEATURES) + 1
+    agg = nbv.Aggregate.load(tiny_surface_run / "dagger" / "dataset.npz", 128)
+    column = np.concatenate([s.geometry.features[:, :, -1][s.geometry.in_range]
+                             for s in agg.subsets])
+    assert 0.0 < np.mean(column == 255) < 1.0  # trained on both values
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=4096))
+    state = truth.points[np.random.default_rng(3).choice(len(truth), 2048, replace=False)]
+    request = _request(state, state[:, 2] > 0.02)
+    for gate in (False, True):
+        policy = nbv.NBVPolicy(tiny_surface_run / "policy.pt", surface=gate)
+        assert policy.surface_feature and policy.surface == gate
+        policy.plan(request)
+        geometry, visibility = policy._geometry[1], policy._geometry[2]  # noqa: SLF001
+        xyz = state[nbv.state_indices(len(state), 128, np.random.default_rng(0))]
+        positions = np.array([five_parameter_pose(*v).position for v in geometry.views])
+        seen = nbv.surface_visibility(state, xyz, positions, geometry.in_range)
+        np.testing.assert_array_equal(geometry.features[:, :, -1], 255 * (seen
+                                                                          & geometry.in_range))
+        with torch.no_grad():
+            plain = net.visibility(*geometry.tensors())
+        torch.testing.assert_close(visibility, plain * torch.from_numpy(seen).to(plain.dtype)
+                                   if gate else plain)
+    d = np.where(np.linalg.norm(state - state[0], axis=1) < 0.03, -1.0, 0.0)
+    roi = PlanningRequest(state=np.column_stack([state, d]))
+    pose = nbv.NBVPolicy(tiny_surface_run / "policy.pt").plan(roi)[0]
+    assert np.all(np.isfinite(pose.position))
 
 
 def test_tiny_dagger_run_learns_and_beats_random_slots_on_its_states(tiny_run: Path) -> None:
@@ -331,6 +395,12 @@ def test_roi_state_aims_at_the_unseen_roi_and_keeps_its_points(sphere) -> None:
         np.testing.assert_allclose(pose.position, best.position, atol=1e-9)
 
 
+def _edit_geometry(folder: Path, **values) -> None:
+    meta = yaml.safe_load((folder / "policy.yaml").read_text())
+    meta["geometry"].update(values)
+    (folder / "policy.yaml").write_text(yaml.safe_dump(meta))
+
+
 def test_broken_checkpoints_are_checkpoint_errors(tmp_path: Path) -> None:
     shipped = nbv.DEFAULT_NBV_CHECKPOINT
     with pytest.raises(CheckpointError, match="not found"):
@@ -344,9 +414,10 @@ def test_broken_checkpoints_are_checkpoint_errors(tmp_path: Path) -> None:
             (d / "policy.yaml").read_text().replace("visibility:\n  - ", "visibility:\n  - 1")),
         "gate as text": lambda d: (d / "policy.yaml").write_text((d / "policy.yaml").read_text(
             ).replace("  surface_gate: true", "  surface_gate: 'false'")),
-        "negative occluders": lambda d: (d / "policy.yaml").write_text(
-            (d / "policy.yaml").read_text().replace(
-                "  depth_tolerance:", "  occluder_points: -5\n  depth_tolerance:")),
+        "unknown inputs": lambda d: (d / "policy.yaml").write_text(
+            (d / "policy.yaml").read_text().replace("  - openness", "  - openness\n  - colour")),
+        "negative occluders": lambda d: _edit_geometry(d, occluder_points=-5),
+        "surface input as text": lambda d: _edit_geometry(d, pair_features="surface"),
     }
     for name, damage in cases.items():
         folder = tmp_path / name.replace(" ", "_")
@@ -360,6 +431,25 @@ def test_broken_checkpoints_are_checkpoint_errors(tmp_path: Path) -> None:
             make_policy("nbv", PolicyOptions(checkpoint=str(folder / "policy.pt")))
 
 
+def test_each_task_is_served_its_shipped_network_unless_one_is_given() -> None:
+    """Coverage: the network with the surface input; RoIs: the one without, which kept a
+    higher success on the validation RoIs (README: Surface input); a checkpoint given is
+    served for both tasks. Each shipped folder's config remakes it (reproduce_results.sh)."""
+    coverage = make_policy("nbv", PolicyOptions(task="coverage"))
+    roi = make_policy("nbv", PolicyOptions(task="roi"))
+    assert coverage.surface_feature and not roi.surface_feature
+    given = make_policy("nbv", PolicyOptions(task="roi",
+                                             checkpoint=str(nbv.DEFAULT_NBV_CHECKPOINT)))
+    assert given.surface_feature
+    for name in ("nbv_coverage", "nbv_roi"):
+        folder = nbv.CHECKPOINT_DIR / name
+        shipped = nbv.full_config(yaml.safe_load((folder / "config.yaml").read_text()))
+        config = nbv.full_config(nbv.load_nbv_config(f"{name}.yaml"))
+        shipped["geometry"].pop("surface_gate")  # a serving choice, set in policy.yaml
+        config["geometry"].pop("surface_gate")
+        assert shipped == config, name
+
+
 def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("dagger: {rounds: 2, betas: [1.0]}\n")
@@ -367,6 +457,9 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
         nbv.load_nbv_config(bad)
     bad.write_text("geometry: {surface_gate: 'no'}\n")  # text would be served as on
     with pytest.raises(ConfigError, match="geometry.surface_gate must be true or false"):
+        nbv.load_nbv_config(bad)
+    bad.write_text("geometry: {surface_feature: 1}\n")
+    with pytest.raises(ConfigError, match="geometry.surface_feature must be true or false"):
         nbv.load_nbv_config(bad)
     assert nbv.load_nbv_config("nbv_coverage.yaml")["net"]["encoder"] == "pointnet"
     # the shipped network is served as its config says (reproduce_results.sh copies it)
@@ -396,8 +489,8 @@ def test_roi_view_is_refined_around_the_best_slot_by_the_same_model(sphere) -> N
     d = np.zeros(len(xyz))
     d[np.argsort(-(directions @ np.array([0.6, 0.0, 0.8])))[:40]] = -1.0  # a small cap
     request = PlanningRequest(state=np.column_stack([xyz, d]))
-    slot = nbv.NBVPolicy(refine=False).plan(request)[0]
-    policy = nbv.NBVPolicy()
+    slot = nbv.NBVPolicy(nbv.DEFAULT_NBV_ROI_CHECKPOINT, refine=False).plan(request)[0]
+    policy = nbv.NBVPolicy(nbv.DEFAULT_NBV_ROI_CHECKPOINT)  # as served for RoIs
     pose = policy.plan(request)[0]
     target = xyz[d < 0].mean(axis=0)
     towards = (target - pose.position) / np.linalg.norm(target - pose.position)

@@ -70,10 +70,16 @@ from .extractors import summarise_unseen
 from .policy_io import CHECKPOINT_DIR, CheckpointError
 
 DEFAULT_NBV_CHECKPOINT = CHECKPOINT_DIR / "nbv_coverage" / "policy.pt"
+#: The network the RoI task is served with unless told otherwise: the one without the surface
+#: input, which kept a higher success on the validation RoIs (README: Surface input).
+DEFAULT_NBV_ROI_CHECKPOINT = CHECKPOINT_DIR / "nbv_roi" / "policy.pt"
 
 #: Per (slot, state point) inputs of the visibility MLP, in this order (uint8 / 255).
 PAIR_FEATURES = ("hpr_low", "hpr_high", "zbuffer_front", "zbuffer_depth", "incidence",
                  "range_position", "image_edge", "openness")
+#: The optional last input (``geometry.surface_feature``): visible on the surface that ball
+#: pivoting reconstructs from the whole V2 state (``surface_visibility``), 0 or 1.
+SURFACE_FEATURE = "surface"
 
 #: Every key an nbv config may hold, per section (None: a plain top-level value).
 NBV_SCHEMA: dict[str, frozenset[str] | None] = {
@@ -85,7 +91,7 @@ NBV_SCHEMA: dict[str, frozenset[str] | None] = {
     "labels": frozenset({"sensor_scale", "gt_points", "cache_dir", "target_coverage",
                          "max_views"}),
     "geometry": frozenset({"gammas", "zbuffer_width", "surfel_radius", "depth_tolerance",
-                           "occluder_points", "surface_gate"}),
+                           "occluder_points", "surface_gate", "surface_feature"}),
     "net": frozenset({"encoder", "sizes", "head", "visibility", "residual", "xyz_scale"}),
     "dagger": frozenset({"rounds", "beta", "episodes_per_object", "subsets", "val_subsets",
                          "random_action"}),
@@ -99,7 +105,8 @@ DEFAULTS: dict = {
     "labels": {"sensor_scale": 1.0, "gt_points": 8192, "cache_dir": "", "target_coverage": 90.0,
                "max_views": 10},
     "geometry": {"gammas": [1.5, 3.0], "zbuffer_width": 128, "surfel_radius": 0.7,
-                 "depth_tolerance": 1.5, "occluder_points": 0, "surface_gate": False},
+                 "depth_tolerance": 1.5, "occluder_points": 0, "surface_gate": False,
+                 "surface_feature": False},
     "net": {"encoder": "pointnet", "sizes": "cpu", "head": [64, 32], "visibility": [32, 16],
             "residual": True, "xyz_scale": 10.0},
     "dagger": {"rounds": 4, "beta": [1.0, 0.5, 0.25, 0.0], "episodes_per_object": 4,
@@ -267,29 +274,33 @@ class SlotGeometry:
     def of_state(cls, state_xyz: np.ndarray, sensor: SensorModel, spec: CandidateSpec,
                  gammas: tuple[float, float] = (1.5, 3.0), zbuffer_width: int = 128,
                  surfel_radius: float = 0.7, depth_tolerance: float = 1.5,
-                 occluders: np.ndarray | None = None) -> "SlotGeometry":
+                 occluders: np.ndarray | None = None, surface: np.ndarray | None = None
+                 ) -> "SlotGeometry":
         """The geometry of ``state_xyz`` (object-centred) seen from every slot (~2 s for 512
         slots x 512 points). ``surfel_radius`` and ``depth_tolerance`` are in units of the
         state's mean neighbour distance; ``occluders``: the points the z-buffer is splatted
-        from (None: the state's own)."""
+        from (None: the state's own); ``surface``: see ``of_poses``."""
         xyz = np.asarray(state_xyz, dtype=np.float64)
         views = slot_views(xyz, sensor, spec)
         poses = [five_parameter_pose(*(float(v) for v in params)) for params in views]
         return cls.of_poses(xyz, poses, sensor, views, gammas, zbuffer_width, surfel_radius,
-                            depth_tolerance, occluders=occluders)
+                            depth_tolerance, occluders=occluders, surface=surface)
 
     @classmethod
     def of_poses(cls, state_xyz: np.ndarray, poses: list[CameraPose], sensor: SensorModel,
                  views: np.ndarray | None = None, gammas: tuple[float, float] = (1.5, 3.0),
                  zbuffer_width: int = 128, surfel_radius: float = 0.7,
                  depth_tolerance: float = 1.5, openness: np.ndarray | None = None,
-                 occluders: np.ndarray | None = None) -> "SlotGeometry":
+                 occluders: np.ndarray | None = None, surface: np.ndarray | None = None
+                 ) -> "SlotGeometry":
         """The same for any camera poses (object frame); ``views`` their 5 parameters (from
         the poses when None). ``openness`` (m,): the slots' share of views that see each
         point; None: from these poses, which is right only when they are the slots.
         ``occluders`` (k, 3): a denser cloud of the same surface (the whole V2 state of which
         ``state_xyz`` is a subsample) to splat the z-buffer from, discs of the same size:
-        sparse discs leave gaps through which side views see into bores."""
+        sparse discs leave gaps through which side views see into bores. ``surface`` (k, 3):
+        the cloud a surface is reconstructed from for the SURFACE_FEATURE input, appended
+        after PAIR_FEATURES (None: no such input)."""
         xyz = np.asarray(state_xyz, dtype=np.float64)
         dense = None if occluders is None else np.vstack([xyz, np.asarray(occluders, float)])
         if views is None:
@@ -302,7 +313,7 @@ class SlotGeometry:
         fx, fy = (width / 2.0) / tan_x, (height / 2.0) / tan_y
         n, m = len(poses), len(xyz)
         in_range = np.zeros((n, m), dtype=bool)
-        feats = np.zeros((n, m, len(PAIR_FEATURES)), dtype=np.float32)
+        feats = np.zeros((n, m, len(PAIR_FEATURES) + (surface is not None)), dtype=np.float32)
         for j, pose in enumerate(poses):
             cam, lateral, ok, dist = in_view(xyz, pose, sensor)
             z = cam[:, 2]
@@ -331,8 +342,11 @@ class SlotGeometry:
         if openness is None:
             openness = np.mean(feats[:, :, 0] * in_range, axis=0)
         feats[:, :, 7] = np.asarray(openness, dtype=np.float32)[None, :]
-        feats *= in_range[:, :, None]
         positions = np.array([p.position for p in poses], dtype=np.float64).reshape(-1, 3)
+        if surface is not None:
+            feats[:, :, len(PAIR_FEATURES)] = surface_visibility(
+                np.asarray(surface, dtype=np.float64), xyz, positions, in_range)
+        feats *= in_range[:, :, None]
         return cls(views, in_range,
                    np.round(255.0 * np.clip(feats, 0.0, 1.0)).astype(np.uint8),
                    np.asarray(openness, dtype=np.float32), normals,
@@ -387,14 +401,14 @@ class GainNet(nn.Module):
     def __init__(self, slot_static: np.ndarray, encoder: str = "pointnet",
                  sizes: str | dict = "cpu", head: tuple[int, ...] = (64, 32),
                  visibility: tuple[int, ...] = (32, 16), residual: bool = True,
-                 xyz_scale: float = 10.0) -> None:
+                 xyz_scale: float = 10.0, pair_features: int = len(PAIR_FEATURES)) -> None:
         super().__init__()
         scale = torch.ones(4)
         scale[:3] = xyz_scale
         self.register_buffer("scale", scale, persistent=False)
         self.register_buffer("slot_static", torch.as_tensor(slot_static, dtype=torch.float32),
                              persistent=False)
-        self.pair_mlp = shared_mlp([len(PAIR_FEATURES), *visibility, 1], last_activation=False)
+        self.pair_mlp = shared_mlp([int(pair_features), *visibility, 1], last_activation=False)
         self.residual = bool(residual)
         if self.residual:
             self.encoder = build_encoder(encoder, 4, sizes)
@@ -458,7 +472,8 @@ def build_net(meta: dict) -> GainNet:
     net = meta["net"]
     return GainNet(slot_static_features(candidate_spec(meta)), net["encoder"],
                    net.get("sizes", "cpu"), tuple(net["head"]), tuple(net["visibility"]),
-                   bool(net["residual"]), float(net.get("xyz_scale", 10.0)))
+                   bool(net["residual"]), float(net.get("xyz_scale", 10.0)),
+                   len(PAIR_FEATURES) + surface_feature(meta["geometry"]))
 
 
 def geometry_options(meta: dict) -> dict:
@@ -489,6 +504,22 @@ def whole_state_options(meta: dict) -> tuple[int, bool]:
         raise ValueError(f"geometry.occluder_points must be a whole number >= 0, got "
                          f"{points!r}")
     return points, surface_gate(geo)
+
+
+def surface_feature(geometry: dict) -> bool:
+    """Whether a ``geometry`` section's network takes the SURFACE_FEATURE input: a config's
+    ``surface_feature`` (a boolean), or a ``policy.yaml``'s ``pair_features`` (PAIR_FEATURES,
+    with or without SURFACE_FEATURE last; older networks name none: without)."""
+    if "pair_features" in geometry:
+        names = tuple(geometry["pair_features"] or ())
+        if names not in (PAIR_FEATURES, PAIR_FEATURES + (SURFACE_FEATURE,)):
+            raise ValueError(f"geometry.pair_features must be {list(PAIR_FEATURES)}, with or "
+                             f"without {SURFACE_FEATURE!r} last; got {list(names)}")
+        return names[-1] == SURFACE_FEATURE
+    flag = geometry.get("surface_feature", False)
+    if not isinstance(flag, bool):
+        raise ValueError(f"geometry.surface_feature must be true or false, got {flag!r}")
+    return flag
 
 
 def surface_gate(geometry: dict) -> bool:
@@ -622,6 +653,8 @@ class NBVPolicy(Policy):
         self.occluder_points, gate = whole_state_options(self.meta)
         # a serving choice, not a trained one: None takes policy.yaml's geometry.surface_gate
         self.surface = gate if surface is None else bool(surface)
+        # a trained input (both tasks): the network was fed SURFACE_FEATURE
+        self.surface_feature = surface_feature(self.meta["geometry"])
         self.spec = candidate_spec(self.meta)
         self.points = int(self.meta.get("state_points", 512))
         self.options = geometry_options(self.meta)
@@ -650,27 +683,32 @@ class NBVPolicy(Policy):
         self.stalled = []
 
     def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float,
-                 occluders: np.ndarray | None = None, surface: np.ndarray | None = None
-                 ) -> tuple[SlotGeometry, torch.Tensor]:
+                 occluders: np.ndarray | None = None, surface: np.ndarray | None = None,
+                 gate: bool = True) -> tuple[SlotGeometry, torch.Tensor]:
         """Slot geometry and predicted visibility of a state's points: both depend on the
         points only, which stay the same through an inspection, so they are computed once
-        per inspection (about 2 s); every later plan is one small forward pass. With
-        ``surface`` (a cloud), the visibility is gated by ``surface_visibility`` on it."""
-        key = xyz.tobytes() + repr((sensor, max_radius)).encode()
+        per inspection (about 2 s); every later plan is one small forward pass. ``surface``
+        (a cloud): the SURFACE_FEATURE's, where the network takes it, and with ``gate`` the
+        visibility is multiplied by ``surface_visibility`` on it."""
+        key = xyz.tobytes() + repr((sensor, max_radius, gate)).encode()
         for extra in (occluders, surface):
             key += b"|" + (b"" if extra is None else extra.tobytes())
         if self._geometry is None or self._geometry[0] != key:
             spec = CandidateSpec(self.spec.directions, self.spec.range_fractions,
                                  self.spec.offset_deg, max_radius)
-            geometry = SlotGeometry.of_state(xyz, sensor, spec, occluders=occluders,
-                                             **self.options)
+            geometry = SlotGeometry.of_state(
+                xyz, sensor, spec, occluders=occluders,
+                surface=surface if self.surface_feature else None, **self.options)
             with torch.no_grad():
                 visibility = self.net.visibility(*geometry.tensors())
-            if surface is not None:
-                positions = np.array([five_parameter_pose(*(float(v) for v in view)).position
-                                      for view in geometry.views])
-                gate = surface_visibility(surface, xyz, positions, geometry.in_range)
-                visibility = visibility * torch.from_numpy(gate).to(visibility.dtype)
+            if gate and surface is not None:
+                if self.surface_feature:  # the same ray casting, already an input
+                    on_surface = geometry.features[:, :, len(PAIR_FEATURES)] > 0
+                else:
+                    positions = np.array([five_parameter_pose(*(float(v) for v in view))
+                                          .position for view in geometry.views])
+                    on_surface = surface_visibility(surface, xyz, positions, geometry.in_range)
+                visibility = visibility * torch.from_numpy(on_surface).to(visibility.dtype)
             self._geometry = (key, geometry, visibility)
         return self._geometry[1], self._geometry[2]
 
@@ -694,10 +732,11 @@ class NBVPolicy(Policy):
                                         priority=required)]
         xyz = state[:, :3] - centre
         max_radius = min(self.spec.max_radius, float(request.box.high[2]))
-        surface = (whole_state(full, SURFACE_POINTS) - centre if self.surface and not roi_state
+        gate = self.surface and not roi_state
+        surface = (whole_state(full, SURFACE_POINTS) - centre if gate or self.surface_feature
                    else None)
         geometry, visibility = self.geometry(xyz, request.sensor, max_radius, occluders,
-                                             surface)
+                                             surface, gate)
         with torch.no_grad():
             tensor = torch.tensor(np.column_stack([xyz, state[:, 3]]), dtype=torch.float32)[None]
             scores = (self.net.expected(tensor, visibility[None]) if roi_state
@@ -719,7 +758,7 @@ class NBVPolicy(Policy):
             options = [slot]
             if roi_state and self.refine:  # the refined view, else the slot as it is
                 options.insert(0, self.refined(slot, view[:3], xyz, state[:, 3], request,
-                                               geometry, occluders))
+                                               geometry, occluders, surface))
             for local in options:
                 pose = CameraPose(local.position + centre, local.rotation)
                 if self.candidates is None or self.candidates.allows(pose):
@@ -757,7 +796,8 @@ class NBVPolicy(Policy):
 
     def refined(self, slot: CameraPose, around: list[float], xyz: np.ndarray, d: np.ndarray,
                 request: PlanningRequest, geometry: SlotGeometry,
-                occluders: np.ndarray | None = None) -> CameraPose:
+                occluders: np.ndarray | None = None, surface: np.ndarray | None = None
+                ) -> CameraPose:
         """The best of ``slot`` and the aimed views around its (φ, θ, r) ``around`` by
         expected unseen RoI points (object frame); ``slot`` itself where none is expected to
         see more."""
@@ -768,8 +808,9 @@ class NBVPolicy(Policy):
         poses = [slot] + aimed_views_around(*around, xyz[unseen].mean(axis=0),
                                             ROI_REFINE_OFFSETS_DEG, ROI_REFINE_RADIUS_SCALES,
                                             (low, high))
-        around = SlotGeometry.of_poses(xyz, poses, request.sensor, openness=geometry.openness,
-                                       occluders=occluders, **self.options)
+        around = SlotGeometry.of_poses(
+            xyz, poses, request.sensor, openness=geometry.openness, occluders=occluders,
+            surface=surface if self.surface_feature else None, **self.options)
         with torch.no_grad():
             visibility = self.net.visibility(*around.tensors())
             gains = self.net.expected(torch.tensor(np.column_stack([xyz, d]),
@@ -818,17 +859,23 @@ def label_object(spec, sensor: SensorModel, coverage: CoverageConfig, candidates
 
 def make_subset(obj_id: int, obj: LabelObject, points: int, rng: np.random.Generator,
                 sensor: SensorModel, candidates: CandidateSpec, options: dict,
-                occluders: int = 0) -> StateSubset:
+                occluders: int = 0, surface: int = 0) -> StateSubset:
     """A random state subset of ``points`` ground-truth points of ``obj``, with geometry;
     with ``occluders`` > ``points``, the z-buffer is splatted from that many (the subset and
-    more random ones), as the policy does from a larger V2 state."""
+    more random ones), as the policy does from a larger V2 state; with ``surface`` > 0, the
+    SURFACE_FEATURE comes from a surface of that many (the subset and more random ones)."""
     gt = obj.cache.gt_points
     index = exact_count_indices(obj.cache.num_points, points, rng)
-    dense = None
+    rest = np.setdiff1d(np.arange(len(gt)), index)
+    dense = cloud = None
     if occluders > points:
-        rest = np.setdiff1d(np.arange(len(gt)), index)
         dense = gt[rest[exact_count_indices(len(rest), occluders - points, rng)]]
-    geometry = SlotGeometry.of_state(gt[index], sensor, candidates, occluders=dense, **options)
+    if surface:
+        more = min(surface, len(gt)) - points  # the whole ground truth at most
+        extra = rest[exact_count_indices(len(rest), more, rng)] if more > 0 else index[:0]
+        cloud = gt[np.concatenate([index, extra])]
+    geometry = SlotGeometry.of_state(gt[index], sensor, candidates, occluders=dense,
+                                     surface=cloud, **options)
     return StateSubset(obj_id, index, geometry, obj.cache.masks()[:, index])
 
 
@@ -919,10 +966,11 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
             continue
         problems += unknown_key_problems(cfg[section], known, f"{section}.")
     if isinstance(cfg.get("geometry"), dict):  # written to policy.yaml as given
-        try:
-            surface_gate(cfg["geometry"])
-        except ValueError as exc:
-            problems.append(str(exc))
+        for check in (surface_gate, surface_feature):
+            try:
+                check(cfg["geometry"])
+            except ValueError as exc:
+                problems.append(str(exc))
     if problems:
         raise ConfigError(f"nbv config {source}: " + "; ".join(problems))
 
@@ -1125,7 +1173,8 @@ def _net_meta(cfg: dict, candidates: CandidateSpec) -> dict:
                          "occluder_points": int(geo["occluder_points"]),
                          # serving only: training and its validation never gate
                          "surface_gate": geo["surface_gate"],
-                         "pair_features": list(PAIR_FEATURES)},
+                         "pair_features": list(PAIR_FEATURES) + (
+                             [SURFACE_FEATURE] if surface_feature(geo) else [])},
             "candidates": {"directions": candidates.directions,
                            "range_fractions": list(candidates.range_fractions),
                            "offset_deg": candidates.offset_deg,
@@ -1213,10 +1262,11 @@ def train_nbv(cfg: dict, run_dir: str | Path, resume: bool = False, overwrite: b
         bar = tqdm(total=sum(per_object), desc="state geometry", unit="subset",
                    disable=not progress)
         occluders = whole_state_options(meta)[0]
+        surface = SURFACE_POINTS if surface_feature(meta["geometry"]) else 0
         for k, count in enumerate(per_object):
             for _ in range(count):
                 agg.subsets.append(make_subset(k, objects[k], points, sub_rng, sensor,
-                                               candidates, options, occluders))
+                                               candidates, options, occluders, surface))
                 bar.update(1)
         bar.close()
     train_ids = [i for i, s in enumerate(agg.subsets) if s.obj < n_train]
