@@ -23,11 +23,12 @@ ship() {  # ship RUN NAME WHICH MODE: a run's best/ or final/ policy and its ser
   echo "action_mode: $4  # chosen on validation motors (README, Shipped policies)" >> "$CK/$2/policy.yaml"
 }
 
-ungated() {  # runs/nbv_ungated: the shipped nbv network without its surface gate, as it was
-  # served before the gate (the ablations made then; README: Surface gate)
+ungated() {  # runs/nbv_ungated: the nbv network without the surface input (served for RoIs,
+  # the coverage network before) without its surface gate, as it was served before the gate
+  # (the ablations made then; README: Surface gate)
   mkdir -p runs/nbv_ungated
-  cp "$CK/nbv_coverage/policy.pt" runs/nbv_ungated/
-  sed 's/^  surface_gate: true$/  surface_gate: false/' "$CK/nbv_coverage/policy.yaml" \
+  cp "$CK/nbv_roi/policy.pt" runs/nbv_ungated/
+  sed 's/^  surface_gate: true$/  surface_gate: false/' "$CK/nbv_roi/policy.yaml" \
     > runs/nbv_ungated/policy.yaml
 }
 
@@ -46,10 +47,42 @@ fi
 if [[ $STEP == all || $STEP == nbv ]]; then
   # View-gain policy: DAgger on the cache oracle (about 10 min plus the label caches, which
   # are built once into the cache folder: about 20 min the first time).
-  viewplan train-nbv --overwrite --config nbv_coverage.yaml --run-dir runs/nbv_coverage
-  mkdir -p "$CK/nbv_coverage"
-  cp runs/nbv_coverage/{policy.pt,policy.yaml,config.yaml,validation.csv,training.json} \
-    "$CK/nbv_coverage/"
+  # Two networks: coverage with the surface input, RoIs without (README: Surface input).
+  for net in nbv_coverage nbv_roi; do
+    viewplan train-nbv --overwrite --config $net.yaml --run-dir runs/$net
+    mkdir -p "$CK/$net"
+    cp runs/$net/{policy.pt,policy.yaml,config.yaml,validation.csv,training.json} "$CK/$net/"
+  done
+  # the choice on validation objects: coverage (160 parts, 20 motors) and RoIs at the paper's
+  # size, both networks, the 2,048-point state the tracker sends (RoIs also at evaluate's 512)
+  SI="$REP/surface_input"; mkdir -p "$SI"
+  cp runs/nbv_coverage/validation.csv "$SI/nbv_coverage_validation.csv"
+  viewplan train-nbv --overwrite --config "$SI/nbv_coverage_seed1.yaml" \
+    --run-dir runs/nbv_coverage_seed1  # the same recipe, another seed
+  cp runs/nbv_coverage_seed1/validation.csv "$SI/nbv_coverage_seed1_validation.csv"
+  mkdir -p runs/nbv_coverage_ungated  # the same network served without the gate
+  cp runs/nbv_coverage/policy.pt runs/nbv_coverage_ungated/
+  sed 's/^  surface_gate: true$/  surface_gate: false/' runs/nbv_coverage/policy.yaml \
+    > runs/nbv_coverage_ungated/policy.yaml
+  for net in nbv_coverage nbv_coverage_seed1 nbv_coverage_ungated; do
+    ck=runs/$net/policy.pt
+    viewplan evaluate --task coverage --policy nbv --checkpoint $ck --split val --motors 0 \
+      --parts 160 --episodes 160 --state-points 2048 --out "$SI/val_parts160_$net.json"
+  done
+  for net in nbv_coverage nbv_roi; do
+    ck="$CK/$net/policy.pt"
+    viewplan evaluate --task coverage --policy nbv --checkpoint $ck --split val --motors 20 \
+      --episodes 20 --state-points 2048 --out "$SI/val_motors20_$net.json"
+    for sp in 512 2048; do
+      for n in 1 2 3; do
+        RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --gt-points 2048"
+        RV="$RV --policy nbv --checkpoint $ck --split val --state-points $sp"
+        $RV --motors 20 --episodes 20 --out "$SI/val_roi_paper_n${n}_motors_${net}_$sp.json"
+        $RV --motors 0 --parts 10 --episodes 10 \
+          --out "$SI/val_roi_paper_n${n}_parts_${net}_$sp.json"
+      done
+    done
+  done
 fi
 
 if [[ $STEP == all || $STEP == demo ]]; then

@@ -1,7 +1,8 @@
 # View-gain policy `nbv` (coverage task): a learned visibility model over (slot, state point)
-# pairs plus a PointNet head scores the 512 candidate slots; DAgger on the cache oracle.
-# `viewplan train-nbv --config nbv_coverage.yaml` (about 30 min on 2 shared cores, most of it
-# building the 56 full-resolution visibility caches; they are reused afterwards).
+# pairs plus a PointNet head scores the 512 candidate slots; DAgger on the cache oracle. Its
+# pairs' inputs include the visibility on a surface of the whole 2,048-point state (README:
+# Surface input). `viewplan train-nbv --config nbv_coverage.yaml` (10.5 min on 2 cores, plus
+# about 20 min building the 56 full-resolution visibility caches the first time).
 seed: 0
 torch_threads: 2
 state_points: 512                 # m of the state the network sees (larger states subsampled)
@@ -28,6 +29,8 @@ geometry:                         # per (slot, state point) features, mesh-free
   depth_tolerance: 1.5            # "in front" if at most this far behind the z-buffer
   surface_gate: true              # serving: gate by a surface of the whole state (README:
                                   # Surface gate); training and its validation never gate
+  surface_feature: true           # that surface's visibility as the pairs' 9th input, in
+                                  # training and serving (README: Surface input)
 net:
   encoder: pointnet               # build_encoder name (pointnet, pcn, pointnet2) of the head
   sizes: cpu

@@ -329,9 +329,12 @@ def _sl(options: PolicyOptions) -> Policy:
 
 
 def _nbv(options: PolicyOptions) -> Policy:
-    from ..learning.nbv import DEFAULT_NBV_CHECKPOINT, NBVPolicy  # torch: only when asked
+    from ..learning.nbv import (  # torch: only when asked
+        DEFAULT_NBV_CHECKPOINT, DEFAULT_NBV_ROI_CHECKPOINT, NBVPolicy,
+    )
 
-    return NBVPolicy(options.checkpoint or DEFAULT_NBV_CHECKPOINT)
+    shipped = DEFAULT_NBV_ROI_CHECKPOINT if options.task == "roi" else DEFAULT_NBV_CHECKPOINT
+    return NBVPolicy(options.checkpoint or shipped)
 
 
 def _greedy(options: PolicyOptions) -> Policy:
