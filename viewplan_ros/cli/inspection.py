@@ -19,7 +19,8 @@ def register(sub) -> None:
     inspect.add_argument("--policy", default=DEFAULT_POLICY, choices=POLICY_NAMES,
                          help="; ".join(f"{n}: {e.description}" for n, e in POLICIES.items())
                          + f" (default {DEFAULT_POLICY})")
-    inspect.add_argument("--checkpoint", default=None, help="rl/sl: weights (default: shipped)")
+    inspect.add_argument("--checkpoint", default=None,
+                         help="rl/sl/nbv: weights (default: shipped for the task)")
     inspect.add_argument("--action-mode", choices=RL_ACTION_MODES, default=None,
                          help="rl: how the policy acts (default: as the checkpoint says)")
     inspect.add_argument("--sl-mode", choices=SL_MODES, default=None,

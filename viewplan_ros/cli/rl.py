@@ -59,7 +59,8 @@ def register(sub) -> None:
                         "with --optimum also each object's set-cover optimum.")
     ev.add_argument("--policy", action="append", choices=POLICY_NAMES,
                     help="policy to evaluate (repeat for several; default rl)")
-    ev.add_argument("--checkpoint", default=None, help="rl: policy.pt (default: shipped)")
+    ev.add_argument("--checkpoint", default=None,
+                    help="rl/nbv: policy.pt (default: shipped for the task)")
     ev.add_argument("--checkpoint-sl", default=None, help="sl: model.pt (default: shipped)")
     ev.add_argument("--action-mode", choices=RL_ACTION_MODES, default=None,
                     help="rl: mean action, sample, or the candidate the critic values most "

@@ -92,7 +92,7 @@ class PlannerNode(Node):
         # reason on next_view (start-up) or refuses the change (run time)
         rules.declare("policy", DEFAULT_POLICY, "next-view policy: "
                       + "; ".join(f"{n} ({e.description})" for n, e in POLICIES.items()))
-        rules.declare("checkpoint", "", "rl/sl: weights to serve (empty: the shipped ones "
+        rules.declare("checkpoint", "", "rl/sl/nbv: weights to serve (empty: the shipped ones "
                       "for the task)")
         rules.declare("task", "coverage", "which shipped checkpoint by default", choices=TASKS)
         rules.declare("action_mode", "checkpoint", "rl: 'mean' action, 'sample' from the "
