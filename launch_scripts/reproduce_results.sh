@@ -69,6 +69,17 @@ if [[ $STEP == all || $STEP == nbv ]]; then
     viewplan evaluate --task coverage --policy nbv --checkpoint $ck --split val --motors 0 \
       --parts 160 --episodes 160 --state-points 2048 --out "$SI/val_parts160_$net.json"
   done
+  ST="$SI/tried"; mkdir -p "$ST"  # tried with the surface input, not shipped
+  viewplan train-nbv --overwrite --config "$ST/parts48.yaml" --run-dir runs/nbv_surface_parts48
+  rm -rf runs/nbv_surface_rounds6; cp -r runs/nbv_coverage runs/nbv_surface_rounds6
+  viewplan train-nbv --config "$ST/rounds6.yaml" --run-dir runs/nbv_surface_rounds6 --resume \
+    --threads 1  # two more DAgger rounds after the shipped run's four
+  for t in parts48 rounds6; do
+    cp runs/nbv_surface_$t/validation.csv "$ST/${t}_validation.csv"
+    viewplan evaluate --task coverage --policy nbv --checkpoint runs/nbv_surface_$t/policy.pt \
+      --split val --motors 0 --parts 160 --episodes 160 --state-points 2048 \
+      --out "$ST/val_parts160_$t.json"
+  done
   for net in nbv_coverage nbv_roi; do
     ck="$CK/$net/policy.pt"
     viewplan evaluate --task coverage --policy nbv --checkpoint $ck --split val --motors 20 \

@@ -632,7 +632,9 @@ class NBVPolicy(Policy):
     Coverage task, ``surface`` on (policy.yaml ``geometry.surface_gate``; on as shipped):
     the predicted visibility is multiplied by ``surface_visibility`` on a surface
     reconstructed from the whole V2 state the request brings (up to SURFACE_POINTS), so a
-    point behind that surface counts for no slot (README: Surface gate).
+    point behind that surface counts for no slot (README: Surface gate). A network trained
+    with that surface's visibility as an input (policy.yaml ``pair_features`` ending in
+    SURFACE_FEATURE; the shipped coverage one) is given it from the same cloud, both tasks.
 
     Coverage task, ``cavity`` on: a view that gained less than STALL_SHARE of the unseen
     points the model expected of it is a stall (the model takes the walls of a bore for

@@ -1,0 +1,4 @@
+# Tried with the surface input (README: Surface input), not shipped: twice the training parts.
+# `viewplan train-nbv --config viewplan_ros/checkpoints/reports/surface_input/tried/parts48.yaml`
+base: ../../../../config/nbv_coverage.yaml
+parts: {set_seed: 0, train: 48, val: 8}
