@@ -23,13 +23,14 @@ ship() {  # ship RUN NAME WHICH MODE: a run's best/ or final/ policy and its ser
   echo "action_mode: $4  # chosen on validation motors (README, Shipped policies)" >> "$CK/$2/policy.yaml"
 }
 
-ungated() {  # runs/nbv_ungated: the nbv network without the surface input (served for RoIs,
-  # the coverage network before) without its surface gate, as it was served before the gate
+ungated() {  # ungated [FROM TO]: a copy of the nbv network in folder FROM served without
+  # its surface gate, in runs/TO. Default: the network without the surface input (served for
+  # RoIs, the coverage network before) as it was served before the gate, runs/nbv_ungated
   # (the ablations made then; README: Surface gate)
-  mkdir -p runs/nbv_ungated
-  cp "$CK/nbv_roi/policy.pt" runs/nbv_ungated/
-  sed 's/^  surface_gate: true$/  surface_gate: false/' "$CK/nbv_roi/policy.yaml" \
-    > runs/nbv_ungated/policy.yaml
+  local from="${1:-$CK/nbv_roi}" to="runs/${2:-nbv_ungated}"
+  mkdir -p "$to"
+  cp "$from/policy.pt" "$to/"
+  sed 's/^  surface_gate: true$/  surface_gate: false/' "$from/policy.yaml" > "$to/policy.yaml"
 }
 
 if [[ $STEP == all || $STEP == train ]]; then
@@ -60,10 +61,7 @@ if [[ $STEP == all || $STEP == nbv ]]; then
   viewplan train-nbv --overwrite --config "$SI/nbv_coverage_seed1.yaml" \
     --run-dir runs/nbv_coverage_seed1  # the same recipe, another seed
   cp runs/nbv_coverage_seed1/validation.csv "$SI/nbv_coverage_seed1_validation.csv"
-  mkdir -p runs/nbv_coverage_ungated  # the same network served without the gate
-  cp runs/nbv_coverage/policy.pt runs/nbv_coverage_ungated/
-  sed 's/^  surface_gate: true$/  surface_gate: false/' runs/nbv_coverage/policy.yaml \
-    > runs/nbv_coverage_ungated/policy.yaml
+  ungated runs/nbv_coverage nbv_coverage_ungated  # the same network served without the gate
   for net in nbv_coverage nbv_coverage_seed1 nbv_coverage_ungated; do
     ck=runs/$net/policy.pt
     viewplan evaluate --task coverage --policy nbv --checkpoint $ck --split val --motors 0 \
