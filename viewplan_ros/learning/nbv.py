@@ -209,23 +209,11 @@ def surface_visibility(dense: np.ndarray, xyz: np.ndarray, positions: np.ndarray
     import open3d as o3d
 
     visible = np.zeros(in_range.shape, dtype=bool)
-    if len(dense) < 16:  # too few points for normals or a surface: nothing known to occlude
+    surface = _state_surface(np.asarray(dense, np.float64), tuple(radii))
+    if surface is None:  # no surface: nothing known to occlude
         visible[in_range] = True
         return visible
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(dense, np.float64)))
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(12))
-    spacing = float(np.mean(pcd.compute_nearest_neighbor_distance()))
-    try:  # orienting the normals triangulates (qhull): a flat or collinear cloud fails there
-        pcd.orient_normals_consistent_tangent_plane(12)
-        mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(
-            pcd, o3d.utility.DoubleVector([r * spacing for r in radii]))
-    except RuntimeError:
-        mesh = o3d.geometry.TriangleMesh()
-    if not len(mesh.triangles) or spacing <= 0.0:
-        visible[in_range] = True  # no surface: nothing known to occlude
-        return visible
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    scene, spacing = surface
     cam, point = np.nonzero(in_range)
     rays = xyz[point] - positions[cam]
     dist = np.linalg.norm(rays, axis=1)
@@ -233,6 +221,39 @@ def surface_visibility(dense: np.ndarray, xyz: np.ndarray, positions: np.ndarray
     hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
     visible[cam, point] = hit >= dist - tolerance * spacing
     return visible
+
+
+_SURFACE_MEMO: dict[bytes, tuple | None] = {}  # the last cloud's surface (one entry)
+
+
+def _state_surface(dense: np.ndarray, radii: tuple[float, ...]) -> tuple | None:
+    """(ray casting scene, mean neighbour distance) of the ball-pivoting surface of ``dense``,
+    or None where none fits (fewer than 16 points; flat or collinear: qhull fails). The last
+    cloud's is kept: an inspection casts against the same state again (RoI refinement, about
+    1 s a reconstruction)."""
+    import open3d as o3d
+
+    key = dense.tobytes() + repr(radii).encode()
+    if key in _SURFACE_MEMO:
+        return _SURFACE_MEMO[key]
+    surface = None
+    if len(dense) >= 16:  # fewer: too few points for normals or a surface
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(dense))
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(12))
+        spacing = float(np.mean(pcd.compute_nearest_neighbor_distance()))
+        try:  # orienting the normals triangulates (qhull): a flat or collinear cloud fails
+            pcd.orient_normals_consistent_tangent_plane(12)
+            mesh = o3d.geometry.TriangleMesh.create_from_point_cloud_ball_pivoting(
+                pcd, o3d.utility.DoubleVector([r * spacing for r in radii]))
+        except RuntimeError:
+            mesh = o3d.geometry.TriangleMesh()
+        if len(mesh.triangles) and spacing > 0.0:
+            scene = o3d.t.geometry.RaycastingScene()
+            scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+            surface = (scene, spacing)
+    _SURFACE_MEMO.clear()
+    _SURFACE_MEMO[key] = surface
+    return surface
 
 
 def _zbuffer(cam: np.ndarray, candidates: np.ndarray, width: int, height: int, fx: float,
