@@ -23,14 +23,26 @@ ship() {  # ship RUN NAME WHICH MODE: a run's best/ or final/ policy and its ser
   echo "action_mode: $4  # chosen on validation motors (README, Shipped policies)" >> "$CK/$2/policy.yaml"
 }
 
-ungated() {  # ungated [FROM TO]: a copy of the nbv network in folder FROM served without
-  # its surface gate, in runs/TO. Default: the network without the surface input (served for
-  # RoIs, the coverage network before) as it was served before the gate, runs/nbv_ungated
-  # (the ablations made then; README: Surface gate)
-  local from="${1:-$CK/nbv_roi}" to="runs/${2:-nbv_ungated}"
+served() {  # served FROM TO KEY=VALUE...: a copy of the nbv network in folder FROM in runs/TO,
+  # served with its policy.yaml's geometry KEY set to VALUE (YAML): serving choices only
+  local from="$1" to="runs/$2"; shift 2
   mkdir -p "$to"
   cp "$from/policy.pt" "$to/"
-  sed 's/^  surface_gate: true$/  surface_gate: false/' "$from/policy.yaml" > "$to/policy.yaml"
+  python - "$from/policy.yaml" "$to/policy.yaml" "$@" <<'PY'
+import sys
+import yaml
+meta = yaml.safe_load(open(sys.argv[1]))
+for item in sys.argv[3:]:
+    key, value = item.split("=", 1)
+    meta["geometry"][key] = yaml.safe_load(value)
+open(sys.argv[2], "w").write(yaml.safe_dump(meta, sort_keys=False))
+PY
+}
+
+ungated() {  # ungated [FROM TO]: the network without the surface input (served for RoIs, the
+  # coverage network before) as it was served before the gate, runs/nbv_ungated (the
+  # ablations made then; README: Surface gate), or the network in FROM so, in runs/TO
+  served "${1:-$CK/nbv_roi}" "${2:-nbv_ungated}" surface_gate=false
 }
 
 if [[ $STEP == all || $STEP == train ]]; then
@@ -61,11 +73,13 @@ if [[ $STEP == all || $STEP == nbv ]]; then
   viewplan train-nbv --overwrite --config "$SI/nbv_coverage_seed1.yaml" \
     --run-dir runs/nbv_coverage_seed1  # the same recipe, another seed
   cp runs/nbv_coverage_seed1/validation.csv "$SI/nbv_coverage_seed1_validation.csv"
-  ungated runs/nbv_coverage nbv_coverage_ungated  # the same network served without the gate
-  for net in nbv_coverage nbv_coverage_seed1 nbv_coverage_ungated; do
+  # as chosen then: before the evidence of the views taken (the shipped serving, below)
+  served runs/nbv_coverage nbv_coverage_chosen evidence_deg=0
+  ungated runs/nbv_coverage_chosen nbv_coverage_ungated  # the same network without the gate
+  for net in nbv_coverage_chosen nbv_coverage_seed1 nbv_coverage_ungated; do
     ck=runs/$net/policy.pt
     viewplan evaluate --task coverage --policy nbv --checkpoint $ck --split val --motors 0 \
-      --parts 160 --episodes 160 --state-points 2048 --out "$SI/val_parts160_$net.json"
+      --parts 160 --episodes 160 --state-points 2048 --out "$SI/val_parts160_${net%_chosen}.json"
   done
   ST="$SI/tried"; mkdir -p "$ST"  # tried with the surface input, not shipped
   viewplan train-nbv --overwrite --config "$ST/parts48.yaml" --run-dir runs/nbv_surface_parts48
@@ -79,8 +93,9 @@ if [[ $STEP == all || $STEP == nbv ]]; then
       --out "$ST/val_parts160_$t.json"
   done
   for net in nbv_coverage nbv_roi; do
-    ck="$CK/$net/policy.pt"
-    viewplan evaluate --task coverage --policy nbv --checkpoint $ck --split val --motors 20 \
+    ck="$CK/$net/policy.pt"  # RoIs: the evidence is a coverage rule, RoI plans never use it
+    cv=$ck; [[ $net == nbv_coverage ]] && cv=runs/nbv_coverage_chosen/policy.pt
+    viewplan evaluate --task coverage --policy nbv --checkpoint $cv --split val --motors 20 \
       --episodes 20 --state-points 2048 --out "$SI/val_motors20_$net.json"
     for sp in 512 2048; do
       for n in 1 2 3; do
@@ -92,6 +107,19 @@ if [[ $STEP == all || $STEP == nbv ]]; then
       done
     done
   done
+  # Evidence of the views taken (README): the kernel width chosen on the 160 validation parts
+  # (the surface input's choice above is the same network without it), the 20 validation
+  # motors as a check; nbv_coverage.yaml serves the chosen 35 degrees (about 30 min)
+  EV="$REP/evidence"; mkdir -p "$EV"
+  for deg in 20 35 50 70; do
+    served runs/nbv_coverage nbv_coverage_evidence$deg evidence_deg=$deg
+    viewplan evaluate --task coverage --policy nbv --split val --motors 0 --parts 160 \
+      --episodes 160 --state-points 2048 --checkpoint runs/nbv_coverage_evidence$deg/policy.pt \
+      --out "$EV/val_parts160_$deg.json"
+  done
+  viewplan evaluate --task coverage --policy nbv --split val --motors 20 --episodes 20 \
+    --state-points 2048 --checkpoint runs/nbv_coverage_evidence35/policy.pt \
+    --out "$EV/val_motors20_35.json"
 fi
 
 if [[ $STEP == all || $STEP == demo ]]; then

@@ -418,6 +418,8 @@ def test_broken_checkpoints_are_checkpoint_errors(tmp_path: Path) -> None:
             (d / "policy.yaml").read_text().replace("  - openness", "  - openness\n  - colour")),
         "negative occluders": lambda d: _edit_geometry(d, occluder_points=-5),
         "surface input as text": lambda d: _edit_geometry(d, pair_features="surface"),
+        "evidence as text": lambda d: _edit_geometry(d, evidence_deg="wide"),
+        "evidence past 180": lambda d: _edit_geometry(d, evidence_deg=200.0),
     }
     for name, damage in cases.items():
         folder = tmp_path / name.replace(" ", "_")
@@ -461,11 +463,16 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
     bad.write_text("geometry: {surface_feature: 1}\n")
     with pytest.raises(ConfigError, match="geometry.surface_feature must be true or false"):
         nbv.load_nbv_config(bad)
+    for bad_width in ("'wide'", "-1", "true"):
+        bad.write_text(f"geometry: {{evidence_deg: {bad_width}}}\n")
+        with pytest.raises(ConfigError, match="geometry.evidence_deg must be a number"):
+            nbv.load_nbv_config(bad)
     assert nbv.load_nbv_config("nbv_coverage.yaml")["net"]["encoder"] == "pointnet"
     # the shipped network is served as its config says (reproduce_results.sh copies it)
     config = nbv.full_config(nbv.load_nbv_config("nbv_coverage.yaml"))
     _, meta = nbv.load_nbv(nbv.DEFAULT_NBV_CHECKPOINT)
     assert nbv.whole_state_options(meta) == (0, config["geometry"]["surface_gate"]) == (0, True)
+    assert nbv.evidence_deg(meta["geometry"]) == config["geometry"]["evidence_deg"] == 35.0
 
 
 @pytest.mark.parametrize("task", ["coverage", "roi"])
@@ -609,3 +616,65 @@ def test_after_a_stall_nbv_looks_along_the_bore(sphere) -> None:
     policy.reset()
     assert policy.stalls == 0
     np.testing.assert_allclose(policy.plan(after(1, ~bore))[0].position, first.position)
+
+
+def _cap_request(sphere) -> tuple[np.ndarray, PlanningRequest]:
+    """512 sphere points, the cap facing +x unseen, one view taken."""
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
+    xyz = truth.points[np.random.default_rng(0).choice(len(truth), 512, replace=False)]
+    return xyz, replace(_request(xyz, xyz[:, 0] <= 0.05), views_taken=1)
+
+
+def test_evidence_discounts_the_slots_near_a_view_by_what_it_missed(sphere) -> None:
+    """A view taken is predicted as a slot would be: from a slot's own pose, the same
+    visibility. Every slot's visibility is then multiplied by 1 - kernel x that, per view
+    taken: at the view's own direction by 1 - p, far from it by 1; the same view twice (a
+    plan asked again) counts once; reset() forgets the views."""
+    xyz, _ = _cap_request(sphere)
+    policy = nbv.NBVPolicy(evidence=35.0)
+    geometry, visibility = policy.geometry(xyz, SENSOR, policy.spec.max_radius, surface=xyz)
+    slot = int(np.argmax(visibility.sum(dim=1).numpy()))
+    position = five_parameter_pose(*geometry.views[slot]).position
+    out = policy.with_evidence(visibility, geometry, xyz, SENSOR, position, surface=xyz,
+                               gate=True)
+    ((direction, seen),) = policy._seen_from.values()  # noqa: SLF001
+    np.testing.assert_allclose(seen.numpy(), visibility[slot].numpy(), atol=1e-6)
+    np.testing.assert_allclose(out[slot].numpy(),
+                               (visibility[slot] * (1.0 - visibility[slot])).numpy(), atol=1e-6)
+    far = geometry.directions @ direction < math.cos(math.radians(120.0))
+    assert far.sum() > 50
+    np.testing.assert_allclose(out[far].numpy(), visibility[far].numpy(), atol=1e-4)
+    assert bool((out <= visibility + 1e-7).all()) and float((visibility - out).sum()) > 1.0
+    again = policy.with_evidence(visibility, geometry, xyz, SENSOR, position, surface=xyz,
+                                 gate=True)
+    assert len(policy._seen_from) == 1  # noqa: SLF001
+    np.testing.assert_allclose(again.numpy(), out.numpy())
+    policy.reset()
+    assert policy._seen_from == {}  # noqa: SLF001
+
+
+def test_after_a_view_that_missed_points_nbv_looks_at_them_from_farther_away(sphere) -> None:
+    """The cap facing +x still unseen after the view the model likes best for it: the model
+    alone takes the next slot near that view; with the evidence the next view is farther
+    from it. RoI plans and evidence 0 keep no views; a plan asked again adds none."""
+    xyz, request = _cap_request(sphere)
+
+    def direction(pose: CameraPose) -> np.ndarray:
+        return pose.position / np.linalg.norm(pose.position)
+
+    plain, policy = nbv.NBVPolicy(evidence=0.0), nbv.NBVPolicy()  # shipped: policy.yaml's
+    assert policy.evidence_deg == 35.0
+    taken = plain.plan(request)[0]
+    request = replace(request, start_position=taken.position)
+    near = float(direction(plain.plan(request)[0]) @ direction(taken))
+    assert near > math.cos(math.radians(30.0))  # the model: next to the view that missed
+    assert float(direction(policy.plan(request)[0]) @ direction(taken)) < near - 0.05
+    assert len(policy._seen_from) == 1 and plain._seen_from == {}  # noqa: SLF001
+    policy.plan(request)  # asked again (a view the cell refused): the same view taken
+    assert len(policy._seen_from) == 1  # noqa: SLF001
+    roi = nbv.NBVPolicy()
+    d = np.where(xyz[:, 0] > 0.05, -1.0, 0.0)
+    roi.plan(replace(request, state=np.column_stack([xyz, d])))
+    assert roi._seen_from == {}  # noqa: SLF001
+    with pytest.raises(ValueError, match="evidence_deg"):
+        nbv.NBVPolicy(evidence=-3.0)

@@ -31,6 +31,8 @@ geometry:                         # per (slot, state point) features, mesh-free
                                   # Surface gate); training and its validation never gate
   surface_feature: true           # that surface's visibility as the pairs' 9th input, in
                                   # training and serving (README: Surface input)
+  evidence_deg: 35.0              # serving: slots near a view taken lose what it missed
+                                  # (README: Evidence of the views taken; 0: off)
 net:
   encoder: pointnet               # build_encoder name (pointnet, pcn, pointnet2) of the head
   sizes: cpu

@@ -7,3 +7,4 @@
 base: nbv_coverage.yaml
 geometry:
   surface_feature: false
+  evidence_deg: 0.0               # as served and evaluated (before the evidence existed)

@@ -60,8 +60,8 @@ from ..core.encodings import NOT_REQUIRED, UNSEEN, exact_count_indices, state_in
 from ..core.inspection import COVERAGE_MAX_RADIUS, INITIAL_VIEW
 from ..core.policies import PlanningRequest, Policy
 from ..core.poses import (
-    CameraPose, aimed_views_around, fibonacci_sphere, five_parameter_pose, outside_cones,
-    pose_to_five_parameters, spherical_pose,
+    CameraPose, aimed_views_around, angles_from_direction, fibonacci_sphere, five_parameter_pose,
+    outside_cones, pose_to_five_parameters, spherical_pose,
 )
 from ..core.sensor import SensorModel
 from ..core.visibility import CandidateSpec, VisibilityCache, build_cache
@@ -91,7 +91,8 @@ NBV_SCHEMA: dict[str, frozenset[str] | None] = {
     "labels": frozenset({"sensor_scale", "gt_points", "cache_dir", "target_coverage",
                          "max_views"}),
     "geometry": frozenset({"gammas", "zbuffer_width", "surfel_radius", "depth_tolerance",
-                           "occluder_points", "surface_gate", "surface_feature"}),
+                           "occluder_points", "surface_gate", "surface_feature",
+                           "evidence_deg"}),
     "net": frozenset({"encoder", "sizes", "head", "visibility", "residual", "xyz_scale"}),
     "dagger": frozenset({"rounds", "beta", "episodes_per_object", "subsets", "val_subsets",
                          "random_action"}),
@@ -106,7 +107,7 @@ DEFAULTS: dict = {
                "max_views": 10},
     "geometry": {"gammas": [1.5, 3.0], "zbuffer_width": 128, "surfel_radius": 0.7,
                  "depth_tolerance": 1.5, "occluder_points": 0, "surface_gate": False,
-                 "surface_feature": False},
+                 "surface_feature": False, "evidence_deg": 0.0},
     "net": {"encoder": "pointnet", "sizes": "cpu", "head": [64, 32], "visibility": [32, 16],
             "residual": True, "xyz_scale": 10.0},
     "dagger": {"rounds": 4, "beta": [1.0, 0.5, 0.25, 0.0], "episodes_per_object": 4,
@@ -552,6 +553,17 @@ def surface_gate(geometry: dict) -> bool:
     return gate
 
 
+def evidence_deg(geometry: dict) -> float:
+    """A ``geometry`` section's ``evidence_deg`` (NBVPolicy.with_evidence's kernel width in
+    degrees; 0, the default: off), a number in [0, 180]."""
+    width = geometry.get("evidence_deg", 0.0)
+    if (isinstance(width, bool) or not isinstance(width, (int, float))
+            or not 0.0 <= float(width) <= 180.0):
+        raise ValueError(f"geometry.evidence_deg must be a number of degrees in [0, 180] "
+                         f"(0: off), got {width!r}")
+    return float(width)
+
+
 def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
     """(network in eval mode, its description) from ``policy.pt`` + ``policy.yaml``;
     weights-only. A missing, corrupt or mismatched file is a CheckpointError (the planner
@@ -573,6 +585,7 @@ def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
         net = build_net(meta)
         geometry_options(meta)
         whole_state_options(meta)
+        evidence_deg(meta["geometry"])
     except (TypeError, ValueError, KeyError) as exc:
         raise CheckpointError(f"nbv checkpoint description {meta_file} does not describe a "
                               f"network: {exc!r}") from exc
@@ -657,6 +670,10 @@ class NBVPolicy(Policy):
     with that surface's visibility as an input (policy.yaml ``pair_features`` ending in
     SURFACE_FEATURE; the shipped coverage one) is given it from the same cloud, both tasks.
 
+    Coverage task, ``evidence`` (policy.yaml ``geometry.evidence_deg``; 35 as shipped, 0:
+    off): the visibility is discounted on the slots near each view taken by what that view
+    failed to see (``with_evidence``; README: Evidence of the views taken).
+
     Coverage task, ``cavity`` on: a view that gained less than STALL_SHARE of the unseen
     points the model expected of it is a stall (the model takes the walls of a bore for
     visible from the side; seen: a test part stuck at 79 %, each later view gaining nothing).
@@ -670,9 +687,15 @@ class NBVPolicy(Policy):
     name = "nbv"
 
     def __init__(self, checkpoint: str | Path = DEFAULT_NBV_CHECKPOINT,
-                 refine: bool = True, cavity: bool = True, surface: bool | None = None) -> None:
+                 refine: bool = True, cavity: bool = True, surface: bool | None = None,
+                 evidence: float | None = None) -> None:
         self.refine, self.cavity = bool(refine), bool(cavity)
         self.net, self.meta = load_nbv(checkpoint)
+        # a serving choice too: None takes policy.yaml's geometry.evidence_deg (0: off)
+        self.evidence_deg = (evidence_deg(self.meta["geometry"]) if evidence is None
+                             else evidence_deg({"evidence_deg": evidence}))
+        # this inspection's camera positions (object frame): direction, predicted visibility
+        self._seen_from: dict[bytes, tuple[np.ndarray, torch.Tensor]] = {}
         self.occluder_points, gate = whole_state_options(self.meta)
         # a serving choice, not a trained one: None takes policy.yaml's geometry.surface_gate
         self.surface = gate if surface is None else bool(surface)
@@ -704,6 +727,7 @@ class NBVPolicy(Policy):
         self._geometry = None
         self._expected = None
         self.stalled = []
+        self._seen_from = {}
 
     def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float,
                  occluders: np.ndarray | None = None, surface: np.ndarray | None = None,
@@ -760,6 +784,10 @@ class NBVPolicy(Policy):
                    else None)
         geometry, visibility = self.geometry(xyz, request.sensor, max_radius, occluders,
                                              surface, gate)
+        if not roi_state and self.evidence_deg > 0.0 and request.start_position is not None:
+            visibility = self.with_evidence(visibility, geometry, xyz, request.sensor,
+                                            request.start_position - centre, occluders,
+                                            surface, gate)
         with torch.no_grad():
             tensor = torch.tensor(np.column_stack([xyz, state[:, 3]]), dtype=torch.float32)[None]
             scores = (self.net.expected(tensor, visibility[None]) if roi_state
@@ -788,6 +816,47 @@ class NBVPolicy(Policy):
                     return [pose]
         raise ValueError("nbv policy: every candidate slot has been taken or is out of the "
                          "cell's reach")
+
+    def with_evidence(self, visibility: torch.Tensor, geometry: SlotGeometry, xyz: np.ndarray,
+                      sensor: SensorModel, position: np.ndarray,
+                      occluders: np.ndarray | None = None, surface: np.ndarray | None = None,
+                      gate: bool = False) -> torch.Tensor:
+        """``visibility`` discounted by what the views taken showed. The network sees where
+        the points are, not which were missed: a point still unseen after a view from which
+        the model gave it p is hidden with probability p from that view, and so, by a kernel
+        exp(-(angle / evidence_deg)^2) between view directions, from slots near it (factor
+        1 - kernel x p per view taken, on every slot). The views taken are the camera
+        positions the requests bring (``start_position``: where the camera is, the first
+        view's included), taken as looking at the centre; only unseen points count in any
+        gain, so the seen ones' factors do not matter."""
+        key = np.round(position, 6).tobytes()
+        r = float(np.linalg.norm(position))
+        if key not in self._seen_from and r > 1e-9:  # a plan asked again: the same view
+            phi, theta = angles_from_direction(position)
+            pose = spherical_pose(phi, theta, r)
+            seen = SlotGeometry.of_poses(xyz, [pose], sensor,
+                                         openness=geometry.openness, occluders=occluders,
+                                         surface=surface if self.surface_feature else None,
+                                         **self.options)
+            with torch.no_grad():
+                p = self.net.visibility(*seen.tensors())[0]
+            if gate and surface is not None:
+                if self.surface_feature:
+                    on_surface = seen.features[0, :, len(PAIR_FEATURES)] > 0
+                else:
+                    on_surface = surface_visibility(surface, xyz, pose.position[None],
+                                                    seen.in_range)[0]
+                p = p * torch.from_numpy(on_surface).to(p.dtype)
+            self._seen_from[key] = (position / r, p)
+        if not self._seen_from:
+            return visibility
+        directions = np.array([d for d, _ in self._seen_from.values()])
+        missed = torch.stack([p for _, p in self._seen_from.values()])         # (T, m)
+        cos = np.clip(geometry.directions @ directions.T, -1.0, 1.0)
+        kernel = torch.from_numpy(np.exp(-(np.degrees(np.arccos(cos)) / self.evidence_deg) ** 2)
+                                  ).to(visibility.dtype)                       # (N, T)
+        factor = torch.prod(1.0 - kernel[:, :, None] * missed[None], dim=1)    # (N, m)
+        return visibility * factor
 
     def after_stall(self, scores: np.ndarray, unseen: np.ndarray, geometry: SlotGeometry,
                     views_taken: int) -> np.ndarray:
@@ -989,7 +1058,7 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
             continue
         problems += unknown_key_problems(cfg[section], known, f"{section}.")
     if isinstance(cfg.get("geometry"), dict):  # written to policy.yaml as given
-        for check in (surface_gate, surface_feature):
+        for check in (surface_gate, surface_feature, evidence_deg):
             try:
                 check(cfg["geometry"])
             except ValueError as exc:
@@ -1196,6 +1265,7 @@ def _net_meta(cfg: dict, candidates: CandidateSpec) -> dict:
                          "occluder_points": int(geo["occluder_points"]),
                          # serving only: training and its validation never gate
                          "surface_gate": geo["surface_gate"],
+                         "evidence_deg": evidence_deg(geo),
                          "pair_features": list(PAIR_FEATURES) + (
                              [SURFACE_FEATURE] if surface_feature(geo) else [])},
             "candidates": {"directions": candidates.directions,

@@ -38,6 +38,7 @@ geometry:
   depth_tolerance: 1.5
   surface_gate: true
   surface_feature: true
+  evidence_deg: 35.0
 net:
   encoder: pointnet
   sizes: cpu

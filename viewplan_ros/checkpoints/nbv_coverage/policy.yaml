@@ -21,6 +21,7 @@ geometry:
   depth_tolerance: 1.5
   occluder_points: 0
   surface_gate: true
+  evidence_deg: 35.0
   pair_features:
   - hpr_low
   - hpr_high
