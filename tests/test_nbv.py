@@ -649,6 +649,9 @@ def test_evidence_discounts_the_slots_near_a_view_by_what_it_missed(sphere) -> N
                                  gate=True)
     assert len(policy._seen_from) == 1  # noqa: SLF001
     np.testing.assert_allclose(again.numpy(), out.numpy())
+    policy.geometry(xyz[:400], SENSOR, policy.spec.max_radius, surface=xyz[:400])
+    assert policy._seen_from == {}  # noqa: SLF001: another state, another object's views
+    policy.with_evidence(visibility, geometry, xyz, SENSOR, position, surface=xyz, gate=True)
     policy.reset()
     assert policy._seen_from == {}  # noqa: SLF001
 

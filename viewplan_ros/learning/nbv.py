@@ -741,6 +741,7 @@ class NBVPolicy(Policy):
         for extra in (occluders, surface):
             key += b"|" + (b"" if extra is None else extra.tobytes())
         if self._geometry is None or self._geometry[0] != key:
+            self._seen_from = {}  # other points: another object, its views are not these
             spec = CandidateSpec(self.spec.directions, self.spec.range_fractions,
                                  self.spec.offset_deg, max_radius)
             geometry = SlotGeometry.of_state(
