@@ -747,18 +747,25 @@ class NBVPolicy(Policy):
             geometry = SlotGeometry.of_state(
                 xyz, sensor, spec, occluders=occluders,
                 surface=surface if self.surface_feature else None, **self.options)
-            with torch.no_grad():
-                visibility = self.net.visibility(*geometry.tensors())
-            if gate and surface is not None:
-                if self.surface_feature:  # the same ray casting, already an input
-                    on_surface = geometry.features[:, :, len(PAIR_FEATURES)] > 0
-                else:
-                    positions = np.array([five_parameter_pose(*(float(v) for v in view))
-                                          .position for view in geometry.views])
-                    on_surface = surface_visibility(surface, xyz, positions, geometry.in_range)
-                visibility = visibility * torch.from_numpy(on_surface).to(visibility.dtype)
-            self._geometry = (key, geometry, visibility)
+            self._geometry = (key, geometry, self.visibility(geometry, xyz, surface, gate))
         return self._geometry[1], self._geometry[2]
+
+    def visibility(self, geometry: SlotGeometry, xyz: np.ndarray,
+                   surface: np.ndarray | None = None, gate: bool = False) -> torch.Tensor:
+        """The network's visibility of ``geometry``'s (view, point) pairs; with ``gate`` and
+        a ``surface`` cloud, times ``surface_visibility`` on it (a network that takes the
+        SURFACE_FEATURE already holds that ray casting: it is reused)."""
+        with torch.no_grad():
+            visibility = self.net.visibility(*geometry.tensors())
+        if gate and surface is not None:
+            if self.surface_feature:
+                on_surface = geometry.features[:, :, len(PAIR_FEATURES)] > 0
+            else:
+                positions = np.array([five_parameter_pose(*(float(v) for v in view)).position
+                                      for view in geometry.views])
+                on_surface = surface_visibility(surface, xyz, positions, geometry.in_range)
+            visibility = visibility * torch.from_numpy(on_surface).to(visibility.dtype)
+        return visibility
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         state = np.asarray(request.state, dtype=np.float64)
@@ -839,16 +846,7 @@ class NBVPolicy(Policy):
                                          openness=geometry.openness, occluders=occluders,
                                          surface=surface if self.surface_feature else None,
                                          **self.options)
-            with torch.no_grad():
-                p = self.net.visibility(*seen.tensors())[0]
-            if gate and surface is not None:
-                if self.surface_feature:
-                    on_surface = seen.features[0, :, len(PAIR_FEATURES)] > 0
-                else:
-                    on_surface = surface_visibility(surface, xyz, pose.position[None],
-                                                    seen.in_range)[0]
-                p = p * torch.from_numpy(on_surface).to(p.dtype)
-            self._seen_from[key] = (position / r, p)
+            self._seen_from[key] = (position / r, self.visibility(seen, xyz, surface, gate)[0])
         if not self._seen_from:
             return visibility
         directions = np.array([d for d, _ in self._seen_from.values()])
@@ -904,8 +902,8 @@ class NBVPolicy(Policy):
         around = SlotGeometry.of_poses(
             xyz, poses, request.sensor, openness=geometry.openness, occluders=occluders,
             surface=surface if self.surface_feature else None, **self.options)
+        visibility = self.visibility(around, xyz)  # RoIs: never gated
         with torch.no_grad():
-            visibility = self.net.visibility(*around.tensors())
             gains = self.net.expected(torch.tensor(np.column_stack([xyz, d]),
                                                    dtype=torch.float32)[None],
                                       visibility[None])[0].numpy()
