@@ -681,3 +681,24 @@ def test_after_a_view_that_missed_points_nbv_looks_at_them_from_farther_away(sph
     assert roi._seen_from == {}  # noqa: SLF001
     with pytest.raises(ValueError, match="evidence_deg"):
         nbv.NBVPolicy(evidence=-3.0)
+
+
+def test_the_planner_node_reports_a_bad_evidence_width_and_keeps_answering(
+        make_graph, tmp_path: Path) -> None:
+    """A policy.yaml whose evidence_deg is no angle: each next_view answers a plan error
+    naming the key (the node stays up), and the user's files are left as they were."""
+    from viewplan_ros.nodes import interfaces as ifc
+    from viewplan_ros.nodes.planner_node import PlannerNode
+
+    folder = tmp_path / "bad"
+    folder.mkdir()
+    shutil.copy(nbv.DEFAULT_NBV_CHECKPOINT, folder / "policy.pt")
+    shutil.copy(nbv.DEFAULT_NBV_CHECKPOINT.with_suffix(".yaml"), folder / "policy.yaml")
+    _edit_geometry(folder, evidence_deg="wide")
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    graph = make_graph({"policy": "nbv", "checkpoint": str(folder / "policy.pt")}, PlannerNode)
+    for _ in range(2):
+        plan = graph.next_view()
+        assert not plan.poses and plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX)
+        assert "evidence_deg" in plan.header.frame_id
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
