@@ -11,6 +11,9 @@ CK=viewplan_ros/checkpoints
 REP=$CK/reports
 STEP="${1:-all}"  # all, train, nbv, demo, sl, evaluate (= coverage + roi + limits), coverage, roi, limits
 # the shared real meshes (validation only, never trained on), for every step that evaluates
+# the state the reports made before 2026-12-21 were sent (then the CLI's default;
+# now it is the tracker node's 2048): their commands keep it, so they remake the same files
+OLD="--state-points 512"
 MESHES="--mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
   --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl"
 
@@ -138,18 +141,18 @@ if [[ $STEP == all || $STEP == demo ]]; then
   # critic draws on the stall rule's validation sets (README: Critic draws; 10 min)
   CD="$REP/critic_draws/validation"; mkdir -p "$CD"
   for d in 16 32 64 128 256; do
-    viewplan evaluate --task coverage --policy rl --critic-draws $d --split val --motors 20 \
+    viewplan evaluate $OLD --task coverage --policy rl --critic-draws $d --split val --motors 20 \
       --episodes 20 --out "$CD/coverage_motors_$d.json"
-    viewplan evaluate --task coverage --policy rl --critic-draws $d --split val --motors 0 \
+    viewplan evaluate $OLD --task coverage --policy rl --critic-draws $d --split val --motors 0 \
       --parts 60 --episodes 60 --out "$CD/coverage_parts_$d.json"
   done
   # the same choice on three policy seeds, each inspection drawing from the seed (5 min)
   CS="$REP/critic_draws/validation_seeds"; mkdir -p "$CS"
   for d in 16 32 64 128; do
     for s in 0 1 2; do
-      viewplan evaluate --task coverage --policy rl --critic-draws $d --policy-seed $s \
+      viewplan evaluate $OLD --task coverage --policy rl --critic-draws $d --policy-seed $s \
         --split val --motors 20 --episodes 20 --out "$CS/m_${d}_$s.json"
-      viewplan evaluate --task coverage --policy rl --critic-draws $d --policy-seed $s \
+      viewplan evaluate $OLD --task coverage --policy rl --critic-draws $d --policy-seed $s \
         --split val --motors 0 --parts 60 --episodes 60 --out "$CS/p_${d}_$s.json"
     done
   done
@@ -157,7 +160,7 @@ if [[ $STEP == all || $STEP == demo ]]; then
   for d in 16 64; do
     for s in 0 1 2; do
       for n in 1 3; do
-        RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --gt-points 2048 \
+        RV="viewplan evaluate $OLD --task roi --n-rois $n --roi-points 150 --gt-points 2048 \
           --policy rl --critic-draws $d --policy-seed $s --split val"
         $RV --motors 20 --episodes 20 --out "$CR/n${n}_${d}_motors_$s.json"
         $RV --motors 0 --parts 20 --episodes 20 --out "$CR/n${n}_${d}_parts_$s.json"
@@ -166,14 +169,15 @@ if [[ $STEP == all || $STEP == demo ]]; then
   done
   V2CK="--checkpoint $CK/sac_coverage_v2/policy.pt"
   for d in 16 32 64 128; do
-    viewplan evaluate --task coverage --policy rl $V2CK --critic-draws $d --split val \
+    viewplan evaluate $OLD --task coverage --policy rl $V2CK --critic-draws $d --split val \
       --motors 20 --episodes 20 --out "$CD/v2_coverage_motors_$d.json"
   done
   for d in 16 64; do
-    viewplan evaluate --task coverage --policy rl $V2CK --critic-draws $d --split val \
+    viewplan evaluate $OLD --task coverage --policy rl $V2CK --critic-draws $d --split val \
       --motors 0 --parts 60 --episodes 60 --out "$CD/v2_coverage_parts_$d.json"
     for n in 1 3; do
-      RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --gt-points 2048 --policy rl"
+      RV="viewplan evaluate $OLD --task roi --n-rois $n --roi-points 150 --gt-points 2048"
+      RV="$RV --policy rl"
       $RV --critic-draws $d --split val --motors 20 --episodes 20 --out "$CD/roi_n${n}_${d}_motors.json"
       $RV --critic-draws $d --split val --motors 0 --parts 20 --episodes 20 \
         --out "$CD/roi_n${n}_${d}_parts.json"
@@ -186,7 +190,7 @@ if [[ $STEP == all || $STEP == demo ]]; then
   RB="$REP/rl_dagger_branches"; mkdir -p "$RB"
   cp runs/sac_coverage_dagger_branches/{config.yaml,demonstrations.json,training.json} "$RB/"
   cp runs/sac_coverage_dagger_branches/{eval.csv,validation_critic.csv} "$RB/"
-  BR="viewplan evaluate --task coverage --policy rl --action-mode critic \
+  BR="viewplan evaluate $OLD --task coverage --policy rl --action-mode critic \
     --checkpoint runs/sac_coverage_dagger_branches/best_critic/policy.pt"
   for d in 16 64; do
     $BR --critic-draws $d --split val --motors 20 --episodes 20 --out "$RB/val_motors_$d.json"
@@ -206,7 +210,7 @@ if [[ $STEP == all || $STEP == demo ]]; then
   RD="$REP/rl_roi_demo"; mkdir -p "$RD"
   cp runs/sac_roi_demo/{config.yaml,demonstrations.json,training.json,validation_critic.csv} "$RD/"
   cp runs/sac_roi_demo/eval.csv "$RD/validation.csv"
-  RDE="viewplan evaluate --task roi --roi-points 150 --policy rl --action-mode critic \
+  RDE="viewplan evaluate $OLD --task roi --roi-points 150 --policy rl --action-mode critic \
     --checkpoint runs/sac_roi_demo/best_critic/policy.pt --policy heuristic"
   for n in 1 2 3; do  # the limits' episodes, the validation pick
     $RDE --gt-points 2048 --n-rois $n --motors 20 --episodes 20 --out "$RD/test_paper_n${n}_motors.json"
@@ -220,7 +224,8 @@ if [[ $STEP == all || $STEP == demo ]]; then
   # training seeds, more training parts; not shipped; about 20 min a run, 5 min a check)
   val3() {  # val3 CHECKPOINT PREFIX: critic serving at 64 draws on policy seeds 0 1 2
     # (final/ of a run validated in mean mode says no action_mode)
-    local CV="viewplan evaluate --task coverage --policy rl --checkpoint $1 --action-mode critic"
+    local CV="viewplan evaluate $OLD --task coverage --policy rl --checkpoint $1"
+    CV="$CV --action-mode critic"
     for s in 0 1 2; do
       $CV --critic-draws 64 --policy-seed $s --split val --motors 20 --episodes 20 \
         --out "${2}_motors_policyseed$s.json"
@@ -259,16 +264,16 @@ if [[ $STEP == all || $STEP == demo ]]; then
   done
   ungated
   for ck in runs/nbv_coverage_parts48 runs/nbv_ungated; do
-    NV="viewplan evaluate --task coverage --policy nbv --checkpoint $ck/policy.pt --split val"
+    NV="viewplan evaluate $OLD --task coverage --policy nbv --checkpoint $ck/policy.pt --split val"
     tag=nbv_shipped  # the shipped network as it was served then (no surface gate)
     if [[ $ck == runs/nbv_coverage_parts48 ]]; then tag=nbv; fi
     $NV --motors 20 --episodes 20 --out "$MP/${tag}_val_motors.json"
     $NV --motors 0 --parts 60 --episodes 60 --out "$MP/${tag}_val_parts.json"
   done
-  viewplan evaluate --task coverage --policy greedy --split val --motors 0 --parts 60 \
+  viewplan evaluate $OLD --task coverage --policy greedy --split val --motors 0 --parts 60 \
     --episodes 60 --out "$MP/greedy_val_parts.json"
   mkdir -p "$REP/val_parts160"
-  viewplan evaluate --task coverage --policy nbv --split val --motors 0 --parts 160 \
+  viewplan evaluate $OLD --task coverage --policy nbv --split val --motors 0 --parts 160 \
     --episodes 160 --checkpoint runs/nbv_coverage_parts48/policy.pt \
     --out "$REP/val_parts160/nbv_parts48.json"
   OC="$REP/occluders"; mkdir -p "$OC" runs/nbv_shipped_occluders  # README: Denser occluders
@@ -303,7 +308,7 @@ if [[ $STEP == all || $STEP == sl ]]; then
 fi
 
 mkdir -p "$REP"
-EV="viewplan evaluate --motors 20 --episodes 20"
+EV="viewplan evaluate $OLD --motors 20 --episodes 20"
 if [[ $STEP == all || $STEP == evaluate || $STEP == coverage ]]; then
   V2="--checkpoint $CK/sac_coverage_v2/policy.pt"  # the paper's setting (the default rl
   # is sac_coverage_demo: limits step)
@@ -316,13 +321,13 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == coverage ]]; then
     --out "$REP/coverage_v2_plain.json"
   $EV --task coverage --state v1 --policy rl --checkpoint "$CK/sac_coverage_v1/policy.pt" \
     --out "$REP/coverage_v1.json"
-  viewplan evaluate --task coverage --policy rl $V2 --policy greedy --policy heuristic \
+  viewplan evaluate $OLD --task coverage --policy rl $V2 --policy greedy --policy heuristic \
     --policy random --motors 0 $MESHES --episodes 8 --out "$REP/coverage_real_meshes.json"
   RS="$REP/rl_stall"; mkdir -p "$RS"  # sac_coverage_v2 on the limits' episodes (2 min)
   $EV --task coverage --policy rl $V2 --out "$RS/coverage_v2_motors.json"
-  viewplan evaluate --task coverage --policy rl $V2 --motors 0 --parts 10 --episodes 10 \
+  viewplan evaluate $OLD --task coverage --policy rl $V2 --motors 0 --parts 10 --episodes 10 \
     --out "$RS/coverage_v2_parts.json"
-  viewplan evaluate --task coverage --policy rl $V2 --motors 0 $MESHES --episodes 8 \
+  viewplan evaluate $OLD --task coverage --policy rl $V2 --motors 0 $MESHES --episodes 8 \
     --out "$RS/coverage_v2_meshes.json"
   viewplan plot --evals "$REP/coverage_v2.json" "$REP/coverage_v2_plain.json" \
     "$REP/coverage_v1.json" --out "$REP/coverage.png"
@@ -350,7 +355,7 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   # sl as served (search around the regression) per family, on the limits' episodes, and
   # what each sl_mode gives on the test motors (4 min)
   SLS="$REP/sl_search"; mkdir -p "$SLS"
-  SL="viewplan evaluate --task roi --roi-points 150 --policy sl"
+  SL="viewplan evaluate $OLD --task roi --roi-points 150 --policy sl"
   for size in paper 150; do
     GT=$([[ $size == paper ]] && echo "--gt-points 2048" || true)
     for n in 1 2 3; do
@@ -364,7 +369,7 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
     done
   done
   for m in 50 250; do
-    viewplan evaluate --task roi --n-rois 1 --roi-points $m --policy sl --motors 20 \
+    viewplan evaluate $OLD --task roi --n-rois 1 --roi-points $m --policy sl --motors 20 \
       --episodes 20 --out "$SLS/roi${m}_n1_motors.json"
   done
   # nbv as served (the refined RoI view) on the limits' parts and meshes episodes (8 min)
@@ -372,7 +377,8 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   for size in paper 150; do
     GT=$([[ $size == paper ]] && echo "--gt-points 2048" || true)
     for n in 1 2 3; do
-      NBV="viewplan evaluate --task roi --roi-points 150 --policy nbv $GT --n-rois $n --motors 0"
+      NBV="viewplan evaluate $OLD --task roi --roi-points 150 --policy nbv $GT --n-rois $n"
+      NBV="$NBV --motors 0"
       $NBV --parts 10 --episodes 10 --out "$NB/${size}_n${n}_parts.json"
       $NBV $MESHES --episodes 8 --out "$NB/${size}_n${n}_meshes.json"
     done
@@ -381,7 +387,7 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   # stall rule; 4 min)
   RS="$REP/rl_stall"; mkdir -p "$RS"
   for n in 1 2 3; do
-    R="viewplan evaluate --task roi --roi-points 150 --policy rl --n-rois $n"
+    R="viewplan evaluate $OLD --task roi --roi-points 150 --policy rl --n-rois $n"
     $R --gt-points 2048 --motors 20 --episodes 20 --out "$RS/paper_n${n}_motors.json"
     $R --gt-points 2048 --motors 0 --parts 10 --episodes 10 --out "$RS/paper_n${n}_parts.json"
     $R --gt-points 2048 --motors 0 $MESHES --episodes 8 --out "$RS/paper_n${n}_meshes.json"
@@ -398,14 +404,14 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
 fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
-  viewplan limits --motors 20 --parts 10 $MESHES --out "$REP/limits.json"
+  viewplan limits $OLD --motors 20 --parts 10 $MESHES --out "$REP/limits.json"
   RSD="$REP/rl_seeds"; mkdir -p "$RSD"  # the default rl's figures on other policy seeds
   for s in 0 1 2; do
-    viewplan evaluate --policy rl --policy-seed $s --motors 20 --episodes 20 \
+    viewplan evaluate $OLD --policy rl --policy-seed $s --motors 20 --episodes 20 \
       --out "$RSD/test_motors_$s.json"
-    viewplan evaluate --policy rl --policy-seed $s --motors 0 --parts 10 --episodes 10 \
+    viewplan evaluate $OLD --policy rl --policy-seed $s --motors 0 --parts 10 --episodes 10 \
       --out "$RSD/test_parts_$s.json"
-    viewplan evaluate --policy rl --policy-seed $s --motors 0 $MESHES --episodes 8 \
+    viewplan evaluate $OLD --policy rl --policy-seed $s --motors 0 $MESHES --episodes 8 \
       --out "$RSD/test_meshes_$s.json"
   done
   # nbv as served: on the tracker node's 2,048-point state, which its surface gate needs
@@ -431,10 +437,10 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
   $E --motors 0 --parts 10 --episodes 10 --out "$SG/test_parts10_ungated_2048.json"
   $E --motors 0 $MESHES --episodes 8 --out "$SG/meshes_ungated_2048.json"
   for n in 1 2 3; do  # RoIs at the paper's size against each object's optimum, per family
-    viewplan limits --task roi --n-rois $n --roi-points 150 --gt-points 2048 --motors 20 \
+    viewplan limits $OLD --task roi --n-rois $n --roi-points 150 --gt-points 2048 --motors 20 \
       --parts 10 $MESHES --policy greedy --policy heuristic --policy random --policy rl \
       --policy sl --policy nbv --out "$REP/limits_roi_paper_n${n}.json"
   done
-  viewplan limits --task roi --n-rois 1 --roi-points 150 --motors 20 --parts 10 $MESHES \
+  viewplan limits $OLD --task roi --n-rois 1 --roi-points 150 --motors 20 --parts 10 $MESHES \
     --policy greedy --policy rl --policy sl --policy nbv --out "$REP/limits_roi_150_n1.json"
 fi

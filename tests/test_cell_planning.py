@@ -385,6 +385,8 @@ def test_evaluation_and_report_cell_vs_free(tmp_path) -> None:
     assert table.count("| test_motors |") == 5  # two rows per policy and the verdict
     assert (tmp_path / "cell_coverage_test_motors.png").stat().st_size > 10_000
     assert json.loads(out.read_text())["cell"] == "ur5_turntable"
+    assert json.loads(out.read_text())["state_points"] == config.state_points
+    assert f"V2 state of {config.state_points} points" in table
 
 
 def test_planner_plans_feasible_views_and_keeps_its_cell(make_graph, sphere_path,

@@ -73,6 +73,9 @@ def test_limits_report_writes_json_table_and_plots(config, limits, tmp_path) -> 
     assert len(objects) == 2 and all(o["optimum_proven"] for o in objects.values())
     table = out.with_suffix(".md").read_text()
     assert table.count("| test_motors |") == 2
+    # the state size the figures depend on is said, in the file and in the table
+    assert saved["state_points"] == config.state_points == 256
+    assert f"V2 state of {config.state_points} points" in table
     assert (tmp_path / "limits_test_motors.png").stat().st_size > 10_000
     assert report["sets"]["test_motors"]["policies"]["greedy"]["mean_views_over_optimum"] >= 0
 

@@ -9,9 +9,12 @@ import numpy as np
 import pytest
 
 from viewplan_ros.cli import build_parser
+from viewplan_ros.cli.common import task_from_args
 from viewplan_ros.core.inspection import (
-    COVERAGE_MAX_RADIUS, ROI_GT_POINTS, ROI_MAX_RADIUS, InspectionEpisode, TaskConfig,
+    COVERAGE_MAX_RADIUS, ROI_GT_POINTS, ROI_MAX_RADIUS, STATE_POINTS, InspectionEpisode,
+    TaskConfig,
 )
+from viewplan_ros.nodes.graph_params import load_params_file, params_file
 from viewplan_ros.core.policies import (
     POLICIES, POLICY_NAMES, HeuristicPolicy, PlanningRequest, PolicyOptions, make_policy,
 )
@@ -34,6 +37,20 @@ def test_policy_names_exist_once_and_every_front_end_offers_them() -> None:
     assert _choices("bench", "policy") == POLICY_NAMES
     with pytest.raises(ValueError, match="telepathy.*rl"):
         make_policy("telepathy")
+
+
+def test_evaluate_and_limits_send_the_state_the_tracker_node_sends() -> None:
+    """They measure what the nodes serve: the same V2 state size unless told otherwise
+    (it was 512 against the tracker's 2048, and nbv's surface gate plans differently)."""
+    for task in ("coverage", "roi"):
+        assert load_params_file(params_file(task))["tracker_node"]["state_points"] == (
+            STATE_POINTS)
+    assert TaskConfig().state_points == TaskConfig.from_flat("roi").state_points == STATE_POINTS
+    parser = build_parser()
+    for command in ("evaluate", "limits"):
+        assert task_from_args(parser.parse_args([command])).state_points == STATE_POINTS
+        args = parser.parse_args([command, "--state-points", "512"])
+        assert task_from_args(args).state_points == 512
 
 
 def test_registry_builds_every_mesh_free_policy_and_says_what_greedy_needs() -> None:

@@ -130,20 +130,24 @@ def object_set(args: argparse.Namespace) -> list:
 
 def task_from_args(args: argparse.Namespace):
     """The TaskConfig of the task arguments (evaluate, cache, limits)."""
-    from ..core.inspection import TaskConfig
+    from ..core.inspection import STATE_POINTS, TaskConfig
 
     return TaskConfig.from_flat(args.task, state=getattr(args, "state", "v2"),
-                                state_points=getattr(args, "state_points", 512),
+                                state_points=getattr(args, "state_points", STATE_POINTS),
                                 gt_points=args.gt_points or 0, n_rois=args.n_rois,
                                 roi_points=args.roi_points, max_views=args.budget,
                                 target_coverage=args.target)
 
 
 def add_state_points_arg(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--state-points", type=positive_int, default=512,
+    from ..core.inspection import STATE_POINTS
+
+    parser.add_argument("--state-points", type=positive_int, default=STATE_POINTS,
                         help="m of the state every policy is sent (each subsamples it to its "
-                        "own m; an nbv network trained with geometry.occluder_points splats "
-                        "its z-buffer from up to that many of it; the tracker node sends 2048)")
+                        "own m; nbv's surface is made from up to 2048 of it); default: the "
+                        f"tracker node's {STATE_POINTS}, so the figures are those served "
+                        "(reports made before 2026-12-21 used 512: their commands "
+                        "say so)")
 
 
 def add_task_args(parser: argparse.ArgumentParser) -> None:

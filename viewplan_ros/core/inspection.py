@@ -33,6 +33,9 @@ ROI_GT_POINTS = 1024
 #: Largest view radius R around the object centre [m]: overall inspection, RoI inspection.
 COVERAGE_MAX_RADIUS = 1.0
 ROI_MAX_RADIUS = 0.5
+#: m of the V2 state every policy is sent: the tracker node's (graph YAML ``state_points``),
+#: and so the default of ``viewplan evaluate|limits``, which measure what the nodes serve.
+STATE_POINTS = 2048
 
 
 @dataclass(frozen=True)
@@ -41,7 +44,7 @@ class TaskConfig:
 
     task: str = "coverage"
     state: str = "v2"
-    state_points: int = 2048
+    state_points: int = STATE_POINTS
     num_rois: int = 1
     roi_points: int = 150
     max_radius: float = COVERAGE_MAX_RADIUS
@@ -82,7 +85,7 @@ class TaskConfig:
         )
 
     @classmethod
-    def from_flat(cls, task: str = "coverage", state: str = "v2", state_points: int = 2048,
+    def from_flat(cls, task: str = "coverage", state: str = "v2", state_points: int = STATE_POINTS,
                   gt_points: int = 0, n_rois: int = 1, roi_points: int = 150,
                   max_views: int | None = None, target_coverage: float | None = None,
                   sensor: SensorModel | None = None, **kwargs) -> "TaskConfig":

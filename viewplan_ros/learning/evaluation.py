@@ -245,6 +245,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
         "checkpoint": checkpoint,
         "task": config.task,
         "state": config.state,
+        "state_points": config.state_points,  # what the figures depend on: say it
         "episodes": episodes,
         "objects": sorted({o.name for o in objects}),
         "target_coverage": config.reward.target_coverage,

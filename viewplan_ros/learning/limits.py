@@ -16,7 +16,7 @@ import json
 import time
 from pathlib import Path
 
-from ..core.inspection import TaskConfig
+from ..core.inspection import STATE_POINTS, TaskConfig
 from .evaluation import Limits, evaluate_policy
 from .objects import ObjectSpec
 
@@ -37,7 +37,8 @@ def limits_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config
     limits = Limits(config, cache_dir, time_limit)
     out.parent.mkdir(parents=True, exist_ok=True)
     report = {"task": config.task, "target_coverage": config.reward.target_coverage,
-              "max_views": config.reward.max_views, "sets": {}}
+              "max_views": config.reward.max_views, "state_points": config.state_points,
+              "sets": {}}
     start = time.perf_counter()
     for set_name, objects in sets.items():
         results = []
@@ -70,10 +71,12 @@ def limits_table(report: dict) -> str:
     """Markdown: per set and policy, success, views, optimum, views over it, unreachable; for
     RoIs also the first view's RoI coverage next to the best any one candidate reaches."""
     roi = report.get("task") == "roi"
-    lines = ["| set | policy | success (reachable) | mean views | optimum (free) | over optimum "
-             "| unreachable | final coverage | reachable coverage |"
-             + (" first view RoI coverage (best) |" if roi else ""),
-             "|---|---|---|---|---|---|---|---|---|" + ("---|" if roi else "")]
+    state = _state_line(report)
+    lines = (state + [""] if state else []) + [
+        "| set | policy | success (reachable) | mean views | optimum (free) | over optimum "
+        "| unreachable | final coverage | reachable coverage |"
+        + (" first view RoI coverage (best) |" if roi else ""),
+        "|---|---|---|---|---|---|---|---|---|" + ("---|" if roi else "")]
     for set_name, data in report["sets"].items():
         for policy, r in data["policies"].items():
             lines.append(
@@ -85,6 +88,15 @@ def limits_table(report: dict) -> str:
                 + (f" {_num(r.get('mean_first_view_roi_coverage'), 1)} % "
                    f"({_num(r.get('mean_best_first_view_roi_coverage'), 1)} %) |" if roi else ""))
     return "\n".join(lines) + "\n"
+
+
+def _state_line(report: dict, lead: str = "") -> list[str]:
+    """The state size the figures were made with, where the report says (older ones do not):
+    the same policy plans differently on another."""
+    points = report.get("state_points")
+    return [] if points is None else [
+        f"{lead}Every policy was sent a V2 state of {points} points (the tracker node's: "
+        f"{STATE_POINTS})."]
 
 
 def _pct(value) -> str:
@@ -120,7 +132,8 @@ def cell_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config: 
     cell_limits = Limits(config, cache_dir, time_limit, cell=cell)
     out.parent.mkdir(parents=True, exist_ok=True)
     report = {"task": config.task, "target_coverage": config.reward.target_coverage,
-              "max_views": config.reward.max_views, "cell": cell.name,
+              "max_views": config.reward.max_views, "state_points": config.state_points,
+              "cell": cell.name,
               "cell_file": str(cell.path) if cell.path else None,
               "capture_time_s": cell.capture_time, "sets": {}}
     start = time.perf_counter()
@@ -175,7 +188,7 @@ def cell_table(report: dict) -> str:
              f"candidates reach together (free: all candidates); short: how far the final "
              f"coverage stays below min(target, reachable), mean / max over episodes. Free "
              f"space has no cycle time: the cell could take only the executable share of its "
-             f"views as proposed.", "",
+             f"views as proposed." + "".join(_state_line(report, " ")), "",
              "| set | policy | space | success | views | final coverage | reachable | "
              "optimum views | short of reachable | motion s | cycle s | joint path rad | "
              "replaced / executable |",
