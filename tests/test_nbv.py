@@ -533,6 +533,54 @@ def test_under_a_cell_nbv_takes_its_best_reachable_slot(sphere) -> None:
     assert 1 < NotBelow.asked < 512
 
 
+def test_fixture_visibility_hides_what_a_cells_body_covers() -> None:
+    """A plate between camera and point hides it; a point on the plate's top face or beside
+    it is seen; pairs out of range are never seen."""
+    plate = trimesh.creation.box(extents=(0.2, 0.2, 0.02))  # top face at z = 0.01
+    points = np.array([[0.0, 0.0, -0.05], [0.0, 0.0, 0.01], [0.3, 0.0, -0.05]])
+    cameras = np.array([[0.0, 0.0, 0.4], [0.0, 0.0, -0.4]])
+    seen = nbv.fixture_visibility(plate, points, cameras, np.ones((2, 3), bool))
+    np.testing.assert_array_equal(seen, [[False, True, True], [True, False, True]])
+    off = np.array([[True, False, False], [False, False, False]])
+    np.testing.assert_array_equal(nbv.fixture_visibility(plate, points, cameras, off),
+                                  [[False, False, False], [False, False, False]])
+
+
+def test_under_a_cell_nbv_knows_its_turntable_hides_what_it_covers(sphere) -> None:
+    """restrict() with a cell's candidates: the turntable (``Cell.occluders``, in the state's
+    frame) zeroes the visibility of every pair whose ray crosses it, and of no other; free
+    space keeps the network's. Views from below the plate's top see only what it leaves."""
+    from viewplan_ros.core.cell_planning import FeasibleCandidates, load_cell
+
+    cell = load_cell("default").with_object(sphere)
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
+    xyz = truth.points[np.random.default_rng(0).choice(len(truth), 512, replace=False)]
+    centre = np.array([0.01, -0.02, 0.03])  # the state frame is the object frame less it
+    free = nbv.NBVPolicy()
+    assert free.fixture(centre) is None
+    policy = nbv.NBVPolicy()
+    policy.restrict(FeasibleCandidates(cell, sphere, ""))
+    body = policy.fixture(centre)
+    np.testing.assert_allclose(body.bounds, cell.occluders().bounds - centre, atol=1e-9)
+    assert body.bounds[1, 2] < 0.0  # the plate lies under the object
+    geometry, plain = free.geometry(xyz, SENSOR, free.spec.max_radius, surface=xyz)
+    _, gated = policy.geometry(xyz, SENSOR, policy.spec.max_radius, surface=xyz,
+                               fixture=body)
+    clear = nbv.fixture_visibility(body, xyz, nbv._view_positions(geometry.views),  # noqa
+                                   geometry.in_range)
+    hidden = geometry.in_range & ~clear
+    assert hidden.sum() > 1000  # views from below look through the plate
+    assert float(gated.numpy()[hidden].max()) == 0.0
+    np.testing.assert_allclose(gated.numpy()[clear], plain.numpy()[clear], atol=1e-6)
+    below = geometry.directions[:, 2] < -0.5
+    assert gated[below].sum() < 0.5 * plain[below].sum()
+    # plan() serves it: a request in the object frame, the same points less its centre
+    state = np.column_stack([xyz + centre, np.where(xyz[:, 2] > 0.02, 1.0, -1.0)])
+    policy.plan(PlanningRequest(state=state, centre=centre))
+    served = policy._geometry[2].numpy()  # noqa: SLF001
+    assert float(served[hidden].max()) == 0.0 and float(served[clear].sum()) > 0.0
+
+
 def test_cavity_axis_is_the_axis_the_wall_normals_are_perpendicular_to() -> None:
     rng = np.random.default_rng(0)
     angle = rng.uniform(0.0, 2.0 * math.pi, 200)

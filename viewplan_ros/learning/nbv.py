@@ -224,6 +224,35 @@ def surface_visibility(dense: np.ndarray, xyz: np.ndarray, positions: np.ndarray
     return visible
 
 
+#: A cell fixture hit less than this far [m] before a state point does not hide it: the
+#: point may lie on the plate's top face.
+FIXTURE_TOLERANCE = 1e-3
+
+
+def fixture_visibility(fixture, xyz: np.ndarray, positions: np.ndarray,
+                       in_range: np.ndarray, tolerance: float = FIXTURE_TOLERANCE
+                       ) -> np.ndarray:
+    """(N, m) bool: the pairs ``in_range`` whose segment from the camera at ``positions``
+    (N, 3) to the point ``xyz`` no triangle of ``fixture`` crosses (a robot cell's fixed
+    bodies, a trimesh in the same frame; ray cast, open3d). The state's points know nothing
+    of the turntable under them: a view from below its plate sees the plate."""
+    import open3d as o3d
+
+    visible = np.zeros(in_range.shape, dtype=bool)
+    cam, point = np.nonzero(in_range)
+    if not len(cam):
+        return visible
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(np.asarray(fixture.vertices, dtype=np.float32)),
+                        o3d.core.Tensor(np.asarray(fixture.faces, dtype=np.uint32)))
+    rays = xyz[point] - positions[cam]
+    dist = np.linalg.norm(rays, axis=1)
+    rays = np.column_stack([positions[cam], rays / np.maximum(dist, 1e-12)[:, None]])
+    hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
+    visible[cam, point] = hit >= dist - tolerance
+    return visible
+
+
 _SURFACE_MEMO: dict[bytes, tuple | None] = {}  # the last cloud's surface (one entry)
 
 
@@ -601,6 +630,12 @@ def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
 # ---------------------------------------------------------------- the policy
 
 
+def _view_positions(views: np.ndarray) -> np.ndarray:
+    """(N, 3) camera positions of 5-parameter views (object frame)."""
+    return np.array([five_parameter_pose(*(float(v) for v in view)).position
+                     for view in views]).reshape(-1, 3)
+
+
 def choose_slot(scores: np.ndarray, tried: set[int]) -> int:
     """The best slot not proposed yet in this inspection (a repeated view gains nothing);
     the first of equal scores, i.e. the lowest index."""
@@ -710,6 +745,7 @@ class NBVPolicy(Policy):
         self._expected: tuple[float, int, int, int] | None = None
         self.stalled: list[int] = []  # this inspection's slots whose views stalled
         self.candidates = None  # a robot cell's FeasibleCandidates (restrict)
+        self._fixture = None  # (that cell, its fixed bodies in the object frame)
 
     @property
     def stalls(self) -> int:
@@ -731,14 +767,16 @@ class NBVPolicy(Policy):
 
     def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float,
                  occluders: np.ndarray | None = None, surface: np.ndarray | None = None,
-                 gate: bool = True) -> tuple[SlotGeometry, torch.Tensor]:
+                 gate: bool = True, fixture=None) -> tuple[SlotGeometry, torch.Tensor]:
         """Slot geometry and predicted visibility of a state's points: both depend on the
         points only, which stay the same through an inspection, so they are computed once
         per inspection (about 2 s); every later plan is one small forward pass. ``surface``
         (a cloud): the SURFACE_FEATURE's, where the network takes it, and with ``gate`` the
-        visibility is multiplied by ``surface_visibility`` on it."""
+        visibility is multiplied by ``surface_visibility`` on it; ``fixture``: see
+        ``visibility``."""
         key = xyz.tobytes() + repr((sensor, max_radius, gate)).encode()
-        for extra in (occluders, surface):
+        body = None if fixture is None else np.asarray(fixture.vertices, dtype=np.float64)
+        for extra in (occluders, surface, body):
             key += b"|" + (b"" if extra is None else extra.tobytes())
         if self._geometry is None or self._geometry[0] != key:
             self._seen_from = {}  # other points: another object, its views are not these
@@ -747,25 +785,46 @@ class NBVPolicy(Policy):
             geometry = SlotGeometry.of_state(
                 xyz, sensor, spec, occluders=occluders,
                 surface=surface if self.surface_feature else None, **self.options)
-            self._geometry = (key, geometry, self.visibility(geometry, xyz, surface, gate))
+            self._geometry = (key, geometry,
+                              self.visibility(geometry, xyz, surface, gate, fixture))
         return self._geometry[1], self._geometry[2]
 
     def visibility(self, geometry: SlotGeometry, xyz: np.ndarray,
-                   surface: np.ndarray | None = None, gate: bool = False) -> torch.Tensor:
+                   surface: np.ndarray | None = None, gate: bool = False,
+                   fixture=None) -> torch.Tensor:
         """The network's visibility of ``geometry``'s (view, point) pairs; with ``gate`` and
         a ``surface`` cloud, times ``surface_visibility`` on it (a network that takes the
-        SURFACE_FEATURE already holds that ray casting: it is reused)."""
+        SURFACE_FEATURE already holds that ray casting: it is reused); with a ``fixture``
+        (a cell's fixed bodies, ``fixture``), zero where that hides the point."""
         with torch.no_grad():
             visibility = self.net.visibility(*geometry.tensors())
+        positions = None
         if gate and surface is not None:
             if self.surface_feature:
                 on_surface = geometry.features[:, :, len(PAIR_FEATURES)] > 0
             else:
-                positions = np.array([five_parameter_pose(*(float(v) for v in view)).position
-                                      for view in geometry.views])
+                positions = _view_positions(geometry.views)
                 on_surface = surface_visibility(surface, xyz, positions, geometry.in_range)
             visibility = visibility * torch.from_numpy(on_surface).to(visibility.dtype)
+        if fixture is not None:
+            positions = _view_positions(geometry.views) if positions is None else positions
+            clear = fixture_visibility(fixture, xyz, positions, geometry.in_range)
+            visibility = visibility * torch.from_numpy(clear).to(visibility.dtype)
         return visibility
+
+    def fixture(self, centre: np.ndarray):
+        """The fixed bodies of the robot cell this policy is restricted to (``restrict``:
+        ``Cell.occluders``, the turntable), as a trimesh in the frame of the state points
+        (object frame less ``centre``); None in free space. The cell's own model, never the
+        object's shape."""
+        cell = getattr(self.candidates, "cell", None)
+        if cell is None:
+            return None
+        if self._fixture is None or self._fixture[0] is not cell:
+            self._fixture = (cell, cell.occluders())
+        body = self._fixture[1].copy()
+        body.apply_translation(-np.asarray(centre, dtype=np.float64))
+        return body
 
     def plan(self, request: PlanningRequest) -> list[CameraPose]:
         state = np.asarray(request.state, dtype=np.float64)
@@ -790,12 +849,13 @@ class NBVPolicy(Policy):
         gate = self.surface and not roi_state
         surface = (whole_state(full, SURFACE_POINTS) - centre if gate or self.surface_feature
                    else None)
+        fixture = self.fixture(centre)  # under a cell: its turntable hides what it covers
         geometry, visibility = self.geometry(xyz, request.sensor, max_radius, occluders,
-                                             surface, gate)
+                                             surface, gate, fixture)
         if not roi_state and self.evidence_deg > 0.0 and request.start_position is not None:
             visibility = self.with_evidence(visibility, geometry, xyz, request.sensor,
                                             request.start_position - centre, occluders,
-                                            surface, gate)
+                                            surface, gate, fixture)
         with torch.no_grad():
             tensor = torch.tensor(np.column_stack([xyz, state[:, 3]]), dtype=torch.float32)[None]
             scores = (self.net.expected(tensor, visibility[None]) if roi_state
@@ -817,7 +877,7 @@ class NBVPolicy(Policy):
             options = [slot]
             if roi_state and self.refine:  # the refined view, else the slot as it is
                 options.insert(0, self.refined(slot, view[:3], xyz, state[:, 3], request,
-                                               geometry, occluders, surface))
+                                               geometry, occluders, surface, fixture))
             for local in options:
                 pose = CameraPose(local.position + centre, local.rotation)
                 if self.candidates is None or self.candidates.allows(pose):
@@ -828,7 +888,7 @@ class NBVPolicy(Policy):
     def with_evidence(self, visibility: torch.Tensor, geometry: SlotGeometry, xyz: np.ndarray,
                       sensor: SensorModel, position: np.ndarray,
                       occluders: np.ndarray | None = None, surface: np.ndarray | None = None,
-                      gate: bool = False) -> torch.Tensor:
+                      gate: bool = False, fixture=None) -> torch.Tensor:
         """``visibility`` discounted by what the views taken showed. The network sees where
         the points are, not which were missed: a point still unseen after a view from which
         the model gave it p is hidden with probability p from that view, and so, by a kernel
@@ -846,7 +906,8 @@ class NBVPolicy(Policy):
                                          openness=geometry.openness, occluders=occluders,
                                          surface=surface if self.surface_feature else None,
                                          **self.options)
-            self._seen_from[key] = (position / r, self.visibility(seen, xyz, surface, gate)[0])
+            self._seen_from[key] = (position / r,
+                                    self.visibility(seen, xyz, surface, gate, fixture)[0])
         if not self._seen_from:
             return visibility
         directions = np.array([d for d, _ in self._seen_from.values()])
@@ -887,8 +948,8 @@ class NBVPolicy(Policy):
 
     def refined(self, slot: CameraPose, around: list[float], xyz: np.ndarray, d: np.ndarray,
                 request: PlanningRequest, geometry: SlotGeometry,
-                occluders: np.ndarray | None = None, surface: np.ndarray | None = None
-                ) -> CameraPose:
+                occluders: np.ndarray | None = None, surface: np.ndarray | None = None,
+                fixture=None) -> CameraPose:
         """The best of ``slot`` and the aimed views around its (φ, θ, r) ``around`` by
         expected unseen RoI points (object frame); ``slot`` itself where none is expected to
         see more."""
@@ -902,7 +963,7 @@ class NBVPolicy(Policy):
         around = SlotGeometry.of_poses(
             xyz, poses, request.sensor, openness=geometry.openness, occluders=occluders,
             surface=surface if self.surface_feature else None, **self.options)
-        visibility = self.visibility(around, xyz)  # RoIs: never gated
+        visibility = self.visibility(around, xyz, fixture=fixture)  # RoIs: never gated
         with torch.no_grad():
             gains = self.net.expected(torch.tensor(np.column_stack([xyz, d]),
                                                    dtype=torch.float32)[None],
