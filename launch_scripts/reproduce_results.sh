@@ -9,7 +9,9 @@ bash launch_scripts/setup.sh
 source launch_scripts/env.sh
 CK=viewplan_ros/checkpoints
 REP=$CK/reports
-STEP="${1:-all}"  # all, train, nbv, demo, sl, evaluate (= coverage + roi + limits), coverage, roi, limits
+# steps: all, train, nbv, demo, sl, evaluate (= coverage + roi + limits + cell), coverage, roi,
+# limits, cell
+STEP="${1:-all}"
 # the shared real meshes (validation only, never trained on), for every step that evaluates
 # the state the reports made before 2026-12-21 were sent (then the CLI's default;
 # now it is the tracker node's 2048): their commands keep it, so they remake the same files
@@ -443,4 +445,17 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
   done
   viewplan limits $OLD --task roi --n-rois 1 --roi-points 150 --motors 20 --parts 10 $MESHES \
     --policy greedy --policy rl --policy sl --policy nbv --out "$REP/limits_roi_150_n1.json"
+fi
+
+if [[ $STEP == all || $STEP == evaluate || $STEP == cell ]]; then
+  # under the shipped robot cell against free space, the same episodes (README: Cell against
+  # free space): coverage on 10 test motors, RoIs (one and three) on 4; about 10 min
+  CELL="--cell viewplan_ros/config/cells/ur5_turntable.yaml --parts 0"
+  viewplan limits $CELL --motors 10 --min-episodes 10 --policy greedy --policy heuristic \
+    --policy random --policy rl --policy nbv --out "$REP/cell_coverage.json"
+  for n in 1 3; do
+    out="$REP/cell_roi.json"; [[ $n == 3 ]] && out="$REP/cell_roi_n3.json"
+    viewplan limits $CELL --task roi --n-rois $n --motors 4 --min-episodes 4 --policy sl \
+      --policy greedy --policy heuristic --policy rl --policy nbv --out "$out"
+  done
 fi
