@@ -47,6 +47,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -68,6 +69,9 @@ from ..core.visibility import CandidateSpec, VisibilityCache, build_cache
 from .encoders import build_encoder, count_parameters, shared_mlp
 from .extractors import summarise_unseen
 from .policy_io import CHECKPOINT_DIR, CheckpointError
+
+if TYPE_CHECKING:  # annotations only: trimesh comes with the cell that gives a fixture
+    import trimesh
 
 DEFAULT_NBV_CHECKPOINT = CHECKPOINT_DIR / "nbv_coverage" / "policy.pt"
 #: The network the RoI task is served with unless told otherwise: the one without the surface
@@ -229,7 +233,7 @@ def surface_visibility(dense: np.ndarray, xyz: np.ndarray, positions: np.ndarray
 FIXTURE_TOLERANCE = 1e-3
 
 
-def fixture_visibility(fixture, xyz: np.ndarray, positions: np.ndarray,
+def fixture_visibility(fixture: trimesh.Trimesh, xyz: np.ndarray, positions: np.ndarray,
                        in_range: np.ndarray, tolerance: float = FIXTURE_TOLERANCE
                        ) -> np.ndarray:
     """(N, m) bool: the pairs ``in_range`` whose segment from the camera at ``positions``
@@ -767,7 +771,8 @@ class NBVPolicy(Policy):
 
     def geometry(self, xyz: np.ndarray, sensor: SensorModel, max_radius: float,
                  occluders: np.ndarray | None = None, surface: np.ndarray | None = None,
-                 gate: bool = True, fixture=None) -> tuple[SlotGeometry, torch.Tensor]:
+                 gate: bool = True, fixture: trimesh.Trimesh | None = None
+                 ) -> tuple[SlotGeometry, torch.Tensor]:
         """Slot geometry and predicted visibility of a state's points: both depend on the
         points only, which stay the same through an inspection, so they are computed once
         per inspection (about 2 s); every later plan is one small forward pass. ``surface``
@@ -791,11 +796,11 @@ class NBVPolicy(Policy):
 
     def visibility(self, geometry: SlotGeometry, xyz: np.ndarray,
                    surface: np.ndarray | None = None, gate: bool = False,
-                   fixture=None) -> torch.Tensor:
+                   fixture: trimesh.Trimesh | None = None) -> torch.Tensor:
         """The network's visibility of ``geometry``'s (view, point) pairs; with ``gate`` and
         a ``surface`` cloud, times ``surface_visibility`` on it (a network that takes the
-        SURFACE_FEATURE already holds that ray casting: it is reused); with a ``fixture``
-        (a cell's fixed bodies, ``fixture``), zero where that hides the point."""
+        SURFACE_FEATURE already holds that ray casting: it is reused); with a ``fixture`` (a
+        robot cell's fixed bodies, ``NBVPolicy.fixture``), zero where they hide the point."""
         with torch.no_grad():
             visibility = self.net.visibility(*geometry.tensors())
         positions = None
@@ -812,7 +817,7 @@ class NBVPolicy(Policy):
             visibility = visibility * torch.from_numpy(clear).to(visibility.dtype)
         return visibility
 
-    def fixture(self, centre: np.ndarray):
+    def fixture(self, centre: np.ndarray) -> trimesh.Trimesh | None:
         """The fixed bodies of the robot cell this policy is restricted to (``restrict``:
         ``Cell.occluders``, the turntable), as a trimesh in the frame of the state points
         (object frame less ``centre``); None in free space. The cell's own model, never the
@@ -888,7 +893,7 @@ class NBVPolicy(Policy):
     def with_evidence(self, visibility: torch.Tensor, geometry: SlotGeometry, xyz: np.ndarray,
                       sensor: SensorModel, position: np.ndarray,
                       occluders: np.ndarray | None = None, surface: np.ndarray | None = None,
-                      gate: bool = False, fixture=None) -> torch.Tensor:
+                      gate: bool = False, fixture: trimesh.Trimesh | None = None) -> torch.Tensor:
         """``visibility`` discounted by what the views taken showed. The network sees where
         the points are, not which were missed: a point still unseen after a view from which
         the model gave it p is hidden with probability p from that view, and so, by a kernel
@@ -949,7 +954,7 @@ class NBVPolicy(Policy):
     def refined(self, slot: CameraPose, around: list[float], xyz: np.ndarray, d: np.ndarray,
                 request: PlanningRequest, geometry: SlotGeometry,
                 occluders: np.ndarray | None = None, surface: np.ndarray | None = None,
-                fixture=None) -> CameraPose:
+                fixture: trimesh.Trimesh | None = None) -> CameraPose:
         """The best of ``slot`` and the aimed views around its (φ, θ, r) ``around`` by
         expected unseen RoI points (object frame); ``slot`` itself where none is expected to
         see more."""
