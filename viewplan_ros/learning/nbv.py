@@ -211,8 +211,6 @@ def surface_visibility(dense: np.ndarray, xyz: np.ndarray, positions: np.ndarray
     ``radii`` mean neighbour distances, open3d; ray cast to each point, visible where nothing
     is hit more than ``tolerance`` neighbour distances before it). Triangles close the gaps
     between sparse points through which a z-buffer of discs sees into bores."""
-    import open3d as o3d
-
     visible = np.zeros(in_range.shape, dtype=bool)
     surface = _state_surface(np.asarray(dense, np.float64), tuple(radii))
     if surface is None:  # no surface: nothing known to occlude
@@ -220,12 +218,21 @@ def surface_visibility(dense: np.ndarray, xyz: np.ndarray, positions: np.ndarray
         return visible
     scene, spacing = surface
     cam, point = np.nonzero(in_range)
-    rays = xyz[point] - positions[cam]
-    dist = np.linalg.norm(rays, axis=1)
-    rays = np.column_stack([positions[cam], rays / np.maximum(dist, 1e-12)[:, None]])
-    hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
+    hit, dist = _cast(scene, positions[cam], xyz[point])
     visible[cam, point] = hit >= dist - tolerance * spacing
     return visible
+
+
+def _cast(scene, origins: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distance to the first hit in the open3d ``scene``, distance to the target) of each
+    ray from ``origins`` towards ``targets`` (k, 3): the one ray cast both gates use."""
+    import open3d as o3d
+
+    rays = targets - origins
+    dist = np.linalg.norm(rays, axis=1)
+    rays = np.column_stack([origins, rays / np.maximum(dist, 1e-12)[:, None]])
+    hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
+    return hit, dist
 
 
 #: A cell fixture hit less than this far [m] before a state point does not hide it: the
@@ -249,10 +256,7 @@ def fixture_visibility(fixture: trimesh.Trimesh, xyz: np.ndarray, positions: np.
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(np.asarray(fixture.vertices, dtype=np.float32)),
                         o3d.core.Tensor(np.asarray(fixture.faces, dtype=np.uint32)))
-    rays = xyz[point] - positions[cam]
-    dist = np.linalg.norm(rays, axis=1)
-    rays = np.column_stack([positions[cam], rays / np.maximum(dist, 1e-12)[:, None]])
-    hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
+    hit, dist = _cast(scene, positions[cam], xyz[point])
     visible[cam, point] = hit >= dist - tolerance
     return visible
 
