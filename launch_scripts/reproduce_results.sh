@@ -403,6 +403,22 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
         --out "$SLS/paper_n${n}_${fam}_sl_nbv.png"
     done
   done
+  # sl and nbv on the tracker node's 2,048-point state, as the graph serves them (README: RoIs
+  # on the served state; about 12 min)
+  SV="$REP/served_state"; mkdir -p "$SV"
+  for size in paper 150; do
+    GT=$([[ $size == paper ]] && echo "--gt-points 2048" || true)
+    for n in 1 2 3; do
+      R="viewplan evaluate --task roi --roi-points 150 --policy sl $GT --n-rois $n"
+      $R --motors 20 --episodes 20 --out "$SV/sl_${size}_n${n}_motors.json"
+      $R --motors 0 --parts 10 --episodes 10 --out "$SV/sl_${size}_n${n}_parts.json"
+      $R --motors 0 $MESHES --episodes 8 --out "$SV/sl_${size}_n${n}_meshes.json"
+    done
+  done
+  for n in 1 2 3; do
+    viewplan evaluate --task roi --roi-points 150 --gt-points 2048 --n-rois $n --policy nbv \
+      --motors 20 --episodes 20 --out "$SV/nbv_paper_n${n}_motors.json"
+  done
 fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == limits ]]; then
