@@ -334,6 +334,13 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == coverage ]]; then
   viewplan plot --evals "$REP/coverage_v2.json" "$REP/coverage_v2_plain.json" \
     "$REP/coverage_v1.json" --out "$REP/coverage.png"
   viewplan plot --evals "$REP/coverage_real_meshes.json" --out "$REP/coverage_real_meshes.png"
+  # the default rl on the tracker node's 2,048-point state, as the graph serves it (README:
+  # rl on the served state; 2 min)
+  SV="$REP/served_state"; mkdir -p "$SV"
+  viewplan evaluate --policy rl --motors 20 --episodes 20 --out "$SV/rl_coverage_motors.json"
+  viewplan evaluate --policy rl --motors 0 --parts 10 --episodes 10 \
+    --out "$SV/rl_coverage_parts.json"
+  viewplan evaluate --policy rl --motors 0 $MESHES --episodes 8 --out "$SV/rl_coverage_meshes.json"
 fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
