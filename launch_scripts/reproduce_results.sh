@@ -12,10 +12,10 @@ REP=$CK/reports
 # steps: all, train, nbv, demo, sl, evaluate (= coverage + roi + limits + cell), coverage, roi,
 # limits, cell
 STEP="${1:-all}"
-# the shared real meshes (validation only, never trained on), for every step that evaluates
-# the state the reports made before 2026-12-21 were sent (then the CLI's default;
-# now it is the tracker node's 2048): their commands keep it, so they remake the same files
+# the state the reports made before 2026-12-21 were sent (then the CLI's default; now it is
+# the tracker node's 2048): their commands keep it, so they remake the same figures
 OLD="--state-points 512"
+# the shared real meshes (validation only, never trained on), for every step that evaluates
 MESHES="--mesh ../shared/meshes/featuretype.STL --mesh ../shared/meshes/idler_riser.STL \
   --mesh ../shared/meshes/plate_holes.STL --mesh ../shared/meshes/teapot.stl"
 
@@ -335,7 +335,7 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == coverage ]]; then
     "$REP/coverage_v1.json" --out "$REP/coverage.png"
   viewplan plot --evals "$REP/coverage_real_meshes.json" --out "$REP/coverage_real_meshes.png"
   # the default rl on the tracker node's 2,048-point state, as the graph serves it (README:
-  # rl on the served state; 2 min)
+  # RoIs on the served state, its last sentences; 2 min)
   SV="$REP/served_state"; mkdir -p "$SV"
   viewplan evaluate --policy rl --motors 20 --episodes 20 --out "$SV/rl_coverage_motors.json"
   viewplan evaluate --policy rl --motors 0 --parts 10 --episodes 10 \

@@ -550,7 +550,7 @@ def test_under_a_cell_nbv_knows_its_turntable_hides_what_it_covers(sphere) -> No
     """restrict() with a cell's candidates: the turntable (``Cell.occluders``, in the state's
     frame) zeroes the visibility of every pair whose ray crosses it, and of no other; free
     space keeps the network's. Views from below the plate's top see only what it leaves."""
-    from viewplan_ros.core.cell_planning import FeasibleCandidates, load_cell
+    from viewplan_ros.core.cell_planning import CellPolicy, FeasibleCandidates, load_cell
 
     cell = load_cell("default").with_object(sphere)
     truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
@@ -562,7 +562,11 @@ def test_under_a_cell_nbv_knows_its_turntable_hides_what_it_covers(sphere) -> No
     policy.restrict(FeasibleCandidates(cell, sphere, ""))
     body = policy.fixture(centre)
     np.testing.assert_allclose(body.bounds, cell.occluders().bounds - centre, atol=1e-9)
-    assert body.bounds[1, 2] < 0.0  # the plate lies under the object
+    # the object rests on the plate (rest: true): its top is the object's lowest point
+    assert body.bounds[1, 2] == pytest.approx(sphere.bounds[0, 2] - centre[2], abs=1e-6)
+    served = nbv.NBVPolicy()  # as evaluate and the planner node wrap it
+    CellPolicy(served, cell, FeasibleCandidates(cell, sphere, ""))
+    assert served.fixture(centre) is not None
     geometry, plain = free.geometry(xyz, SENSOR, free.spec.max_radius, surface=xyz)
     _, gated = policy.geometry(xyz, SENSOR, policy.spec.max_radius, surface=xyz,
                                fixture=body)

@@ -14,12 +14,12 @@ from viewplan_ros.core.inspection import (
     COVERAGE_MAX_RADIUS, ROI_GT_POINTS, ROI_MAX_RADIUS, STATE_POINTS, InspectionEpisode,
     TaskConfig,
 )
-from viewplan_ros.nodes.graph_params import load_params_file, params_file
 from viewplan_ros.core.policies import (
     POLICIES, POLICY_NAMES, HeuristicPolicy, PlanningRequest, PolicyOptions, make_policy,
 )
 from viewplan_ros.core.reward import roi_view_budget
 from viewplan_ros.core.sensor import ROI_RANGE, SensorModel
+from viewplan_ros.nodes.graph_params import load_params_file, params_file
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -144,7 +144,7 @@ def add_state_points_arg(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--state-points", type=positive_int, default=STATE_POINTS,
                         help="m of the state every policy is sent (each subsamples it to its "
-                        "own m; nbv's surface is made from up to 2048 of it); default: the "
+                        "own m; nbv's surface gate reads more of it); default: the "
                         f"tracker node's {STATE_POINTS}, so the figures are those served "
                         "(reports made before 2026-12-21 used 512: their commands "
                         "say so)")

@@ -47,7 +47,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -223,7 +223,8 @@ def surface_visibility(dense: np.ndarray, xyz: np.ndarray, positions: np.ndarray
     return visible
 
 
-def _cast(scene, origins: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _cast(scene: Any, origins: np.ndarray, targets: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray]:
     """(distance to the first hit in the open3d ``scene``, distance to the target) of each
     ray from ``origins`` towards ``targets`` (k, 3): the one ray cast both gates use."""
     import open3d as o3d
@@ -753,7 +754,8 @@ class NBVPolicy(Policy):
         self._expected: tuple[float, int, int, int] | None = None
         self.stalled: list[int] = []  # this inspection's slots whose views stalled
         self.candidates = None  # a robot cell's FeasibleCandidates (restrict)
-        self._fixture = None  # (that cell, its fixed bodies in the object frame)
+        # (that cell, its fixed bodies in the object frame)
+        self._fixture: tuple[Any, trimesh.Trimesh] | None = None
 
     @property
     def stalls(self) -> int:
