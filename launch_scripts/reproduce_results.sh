@@ -44,6 +44,14 @@ open(sys.argv[2], "w").write(yaml.safe_dump(meta, sort_keys=False))
 PY
 }
 
+per_family() {  # per_family OUT CMD...: CMD on the 20 test motors, 10 test parts and 8
+  # shared meshes of the limits' episodes, into OUT_motors.json, OUT_parts.json, OUT_meshes.json
+  local out="$1"; shift
+  "$@" --motors 20 --episodes 20 --out "${out}_motors.json"
+  "$@" --motors 0 --parts 10 --episodes 10 --out "${out}_parts.json"
+  "$@" --motors 0 $MESHES --episodes 8 --out "${out}_meshes.json"
+}
+
 ungated() {  # ungated [FROM TO]: the network without the surface input (served for RoIs, the
   # coverage network before) as it was served before the gate, runs/nbv_ungated (the
   # ablations made then; README: Surface gate), or the network in FROM so, in runs/TO
@@ -368,9 +376,7 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   for size in paper 150; do
     GT=$([[ $size == paper ]] && echo "--gt-points 2048" || true)
     for n in 1 2 3; do
-      $SL $GT --n-rois $n --motors 20 --episodes 20 --out "$SLS/${size}_n${n}_motors.json"
-      $SL $GT --n-rois $n --motors 0 --parts 10 --episodes 10 --out "$SLS/${size}_n${n}_parts.json"
-      $SL $GT --n-rois $n --motors 0 $MESHES --episodes 8 --out "$SLS/${size}_n${n}_meshes.json"
+      per_family "$SLS/${size}_n${n}" $SL $GT --n-rois $n
     done
     for mode in regress aim; do
       $SL $GT --n-rois 1 --motors 20 --episodes 20 --sl-mode $mode \
@@ -416,10 +422,8 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
   for size in paper 150; do
     GT=$([[ $size == paper ]] && echo "--gt-points 2048" || true)
     for n in 1 2 3; do
-      R="viewplan evaluate --task roi --roi-points 150 --policy sl $GT --n-rois $n"
-      $R --motors 20 --episodes 20 --out "$SV/sl_${size}_n${n}_motors.json"
-      $R --motors 0 --parts 10 --episodes 10 --out "$SV/sl_${size}_n${n}_parts.json"
-      $R --motors 0 $MESHES --episodes 8 --out "$SV/sl_${size}_n${n}_meshes.json"
+      per_family "$SV/sl_${size}_n${n}" viewplan evaluate --task roi --roi-points 150 \
+        --policy sl $GT --n-rois $n
     done
   done
   for n in 1 2 3; do

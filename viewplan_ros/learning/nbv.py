@@ -254,12 +254,20 @@ def fixture_visibility(fixture: trimesh.Trimesh, xyz: np.ndarray, positions: np.
     cam, point = np.nonzero(in_range)
     if not len(cam):
         return visible
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(fixture.vertices, dtype=np.float32)),
-                        o3d.core.Tensor(np.asarray(fixture.faces, dtype=np.uint32)))
-    hit, dist = _cast(scene, positions[cam], xyz[point])
+    vertices = np.asarray(fixture.vertices, dtype=np.float32)
+    faces = np.asarray(fixture.faces, dtype=np.uint32)
+    key = vertices.tobytes() + faces.tobytes()
+    if key not in _FIXTURE_MEMO:  # an inspection casts against the same body again
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(vertices), o3d.core.Tensor(faces))
+        _FIXTURE_MEMO.clear()
+        _FIXTURE_MEMO[key] = scene
+    hit, dist = _cast(_FIXTURE_MEMO[key], positions[cam], xyz[point])
     visible[cam, point] = hit >= dist - tolerance
     return visible
+
+
+_FIXTURE_MEMO: dict[bytes, Any] = {}  # the last fixture's ray casting scene (one entry)
 
 
 _SURFACE_MEMO: dict[bytes, tuple | None] = {}  # the last cloud's surface (one entry)

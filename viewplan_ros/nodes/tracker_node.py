@@ -13,7 +13,9 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float32, Header
 from std_srvs.srv import Trigger
 
-from ..core.inspection import STATES, TASKS, InspectionEpisode, TaskConfig, subsample
+from ..core.inspection import (
+    STATE_POINTS, STATES, TASKS, InspectionEpisode, TaskConfig, subsample,
+)
 from ..core.poses import CameraPose, InvalidPoseError
 from ..core.rois import rois_from_points
 from ..core.sensor import MAX_PIXELS
@@ -51,7 +53,7 @@ class TrackerNode(Node):
                       choices=TASKS)
         rules.declare("state", "v2", "policy state encoding: v1 (P_cov, m x 3) or v2 (m x 4)",
                       choices=STATES)
-        rules.declare("state_points", 2048, "m: points in the policy state",
+        rules.declare("state_points", STATE_POINTS, "m: points in the policy state",
                       range=(1, 200_000))
         rules.declare("gt_points", 0, "ground-truth points sampled on the surface (0: the "
                       "task's default, 8192 coverage, 1024 roi)", range=(0, 1_000_000),
