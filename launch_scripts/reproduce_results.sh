@@ -133,6 +133,24 @@ if [[ $STEP == all || $STEP == nbv ]]; then
   viewplan evaluate --task coverage --policy nbv --split val --motors 20 --episodes 20 \
     --state-points 2048 --checkpoint runs/nbv_coverage_evidence35/policy.pt \
     --out "$EV/val_motors20_35.json"
+  # the same for the RoI network (README: Evidence of the views taken, RoIs): the width on
+  # the validation RoIs at the paper's size (40 motors, 30 parts, n = 1 / 2 / 3), a check at
+  # 150 of 1,024; nbv_roi.yaml serves the chosen 60 degrees (about 70 min, or two at a time)
+  EVR="$EV/roi"; mkdir -p "$EVR"
+  for deg in 0 20 35 60; do
+    served runs/nbv_roi nbv_roi_evidence$deg evidence_deg=$deg
+    for n in 1 2 3; do
+      RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --policy nbv --split val"
+      RV="$RV --checkpoint runs/nbv_roi_evidence$deg/policy.pt"
+      $RV --gt-points 2048 --motors 40 --episodes 40 --out "$EVR/paper_n${n}_motors_$deg.json"
+      $RV --gt-points 2048 --motors 0 --parts 30 --episodes 30 \
+        --out "$EVR/paper_n${n}_parts_$deg.json"
+      if [[ $deg == 0 || $deg == 60 ]]; then
+        $RV --motors 40 --episodes 40 --out "$EVR/150_n${n}_motors_$deg.json"
+        $RV --motors 0 --parts 30 --episodes 30 --out "$EVR/150_n${n}_parts_$deg.json"
+      fi
+    done
+  done
 fi
 
 if [[ $STEP == all || $STEP == demo ]]; then
@@ -417,18 +435,16 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then
     done
   done
   # sl and nbv on the tracker node's 2,048-point state, as the graph serves them (README: RoIs
-  # on the served state; about 12 min)
+  # on the served state; about 26 min)
   SV="$REP/served_state"; mkdir -p "$SV"
-  for size in paper 150; do
-    GT=$([[ $size == paper ]] && echo "--gt-points 2048" || true)
-    for n in 1 2 3; do
-      per_family "$SV/sl_${size}_n${n}" viewplan evaluate --task roi --roi-points 150 \
-        --policy sl $GT --n-rois $n
+  for policy in sl nbv; do
+    for size in paper 150; do
+      GT=$([[ $size == paper ]] && echo "--gt-points 2048" || true)
+      for n in 1 2 3; do
+        per_family "$SV/${policy}_${size}_n${n}" viewplan evaluate --task roi --roi-points 150 \
+          --policy $policy $GT --n-rois $n
+      done
     done
-  done
-  for n in 1 2 3; do
-    viewplan evaluate --task roi --roi-points 150 --gt-points 2048 --n-rois $n --policy nbv \
-      --motors 20 --episodes 20 --out "$SV/nbv_paper_n${n}_motors.json"
   done
 fi
 

@@ -19,7 +19,7 @@ from scipy.spatial import cKDTree
 
 from viewplan_ros.core.coverage import CoverageConfig, GroundTruth
 from viewplan_ros.core.policies import PlanningRequest, PolicyOptions, make_policy
-from viewplan_ros.core.poses import CameraPose, five_parameter_pose
+from viewplan_ros.core.poses import CameraPose, five_parameter_pose, pose_to_five_parameters
 from viewplan_ros.core.sensor import SensorModel
 from viewplan_ros.core.visibility import VisibilityCache
 from viewplan_ros.learning import nbv
@@ -473,6 +473,9 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
     _, meta = nbv.load_nbv(nbv.DEFAULT_NBV_CHECKPOINT)
     assert nbv.whole_state_options(meta) == (0, config["geometry"]["surface_gate"]) == (0, True)
     assert nbv.evidence_deg(meta["geometry"]) == config["geometry"]["evidence_deg"] == 35.0
+    roi = nbv.full_config(nbv.load_nbv_config("nbv_roi.yaml"))
+    _, meta = nbv.load_nbv(nbv.DEFAULT_NBV_ROI_CHECKPOINT)
+    assert nbv.evidence_deg(meta["geometry"]) == roi["geometry"]["evidence_deg"] == 60.0
 
 
 @pytest.mark.parametrize("task", ["coverage", "roi"])
@@ -711,7 +714,7 @@ def test_evidence_discounts_the_slots_near_a_view_by_what_it_missed(sphere) -> N
 def test_after_a_view_that_missed_points_nbv_looks_at_them_from_farther_away(sphere) -> None:
     """The cap facing +x still unseen after the view the model likes best for it: the model
     alone takes the next slot near that view; with the evidence the next view is farther
-    from it. RoI plans and evidence 0 keep no views; a plan asked again adds none."""
+    from it. Evidence 0 keeps no views; a plan asked again adds none."""
     xyz, request = _cap_request(sphere)
 
     def direction(pose: CameraPose) -> np.ndarray:
@@ -727,12 +730,39 @@ def test_after_a_view_that_missed_points_nbv_looks_at_them_from_farther_away(sph
     assert len(policy._seen_from) == 1 and plain._seen_from == {}  # noqa: SLF001
     policy.plan(request)  # asked again (a view the cell refused): the same view taken
     assert len(policy._seen_from) == 1  # noqa: SLF001
-    roi = nbv.NBVPolicy()
-    d = np.where(xyz[:, 0] > 0.05, -1.0, 0.0)
-    roi.plan(replace(request, state=np.column_stack([xyz, d])))
-    assert roi._seen_from == {}  # noqa: SLF001
     with pytest.raises(ValueError, match="evidence_deg"):
         nbv.NBVPolicy(evidence=-3.0)
+
+
+def test_after_a_view_that_missed_the_roi_nbv_looks_at_it_from_farther_away(sphere) -> None:
+    """The RoI network as served (evidence on in its policy.yaml): before any view there is
+    no evidence (an RoI inspection has no fixed first view, and the camera's start is no
+    view taken); after a view that saw none of the RoI, the next view (refined around the
+    best slot) is far from it, where without the evidence it stays next to it."""
+    xyz, _ = _cap_request(sphere)
+    request = PlanningRequest(state=np.column_stack([xyz, np.where(xyz[:, 0] > 0.05, -1.0,
+                                                                   0.0)]))
+    plain = nbv.NBVPolicy(nbv.DEFAULT_NBV_ROI_CHECKPOINT, evidence=0.0)
+    policy = nbv.NBVPolicy(nbv.DEFAULT_NBV_ROI_CHECKPOINT)
+    assert policy.evidence_deg == 60.0
+    taken = policy.plan(replace(request, start_position=np.array([0.0, 0.0, 0.4])))[0]
+    assert policy._seen_from == {}  # noqa: SLF001: views_taken 0, the start is no view
+    np.testing.assert_allclose(plain.plan(request)[0].position, taken.position)
+    missed = replace(request, views_taken=1, start_position=taken.position)
+    unit = [pose.position / np.linalg.norm(pose.position)
+            for pose in (taken, plain.plan(missed)[0], policy.plan(missed)[0])]
+    cos = [float(unit[0] @ unit[1]), float(unit[0] @ unit[2])]
+    assert cos[0] > math.cos(math.radians(30.0)) and cos[1] < math.cos(math.radians(40.0)), cos
+    assert len(policy._seen_from) == 1  # noqa: SLF001
+    # the refinement too: around the view taken, that view itself without the evidence, an
+    # aimed neighbour away from it with the evidence
+    around = [float(v) for v in pose_to_five_parameters(taken)[:3]]
+    geometry = policy._geometry[1]  # noqa: SLF001: this state's slots
+    d = missed.state[:, 3]
+    kept = policy.refined(taken, around, xyz, d, missed, geometry)
+    moved = policy.refined(taken, around, xyz, d, missed, geometry, evidence=True)
+    np.testing.assert_allclose(kept.position, taken.position, atol=1e-9)
+    assert np.linalg.norm(moved.position - taken.position) > 0.05
 
 
 def test_the_planner_node_reports_a_bad_evidence_width_and_keeps_answering(

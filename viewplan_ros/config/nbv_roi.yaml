@@ -7,4 +7,5 @@
 base: nbv_coverage.yaml
 geometry:
   surface_feature: false
-  evidence_deg: 0.0               # as served and evaluated (before the evidence existed)
+  evidence_deg: 60.0              # serving: chosen on the validation RoIs (README: Evidence
+                                  # of the views taken, RoIs; 0 before)

@@ -722,9 +722,10 @@ class NBVPolicy(Policy):
     with that surface's visibility as an input (policy.yaml ``pair_features`` ending in
     SURFACE_FEATURE; the shipped coverage one) is given it from the same cloud, both tasks.
 
-    Coverage task, ``evidence`` (policy.yaml ``geometry.evidence_deg``; 35 as shipped, 0:
-    off): the visibility is discounted on the slots near each view taken by what that view
-    failed to see (``with_evidence``; README: Evidence of the views taken).
+    Both tasks, ``evidence`` (policy.yaml ``geometry.evidence_deg``; 35 as shipped for
+    coverage, 60 for RoIs, 0: off): from the first view taken on, the visibility is
+    discounted on the slots (and on an RoI's refined views) near each view taken by what
+    that view failed to see (``with_evidence``; README: Evidence of the views taken).
 
     Coverage task, ``cavity`` on: a view that gained less than STALL_SHARE of the unseen
     points the model expected of it is a stall (the model takes the walls of a bore for
@@ -871,7 +872,10 @@ class NBVPolicy(Policy):
         fixture = self.fixture(centre)  # under a cell: its turntable hides what it covers
         geometry, visibility = self.geometry(xyz, request.sensor, max_radius, occluders,
                                              surface, gate, fixture)
-        if not roi_state and self.evidence_deg > 0.0 and request.start_position is not None:
+        # the views taken so far (none before an RoI inspection's first: no fixed view)
+        evidence = (self.evidence_deg > 0.0 and request.start_position is not None
+                    and request.views_taken > 0)
+        if evidence:
             visibility = self.with_evidence(visibility, geometry, xyz, request.sensor,
                                             request.start_position - centre, occluders,
                                             surface, gate, fixture)
@@ -896,7 +900,8 @@ class NBVPolicy(Policy):
             options = [slot]
             if roi_state and self.refine:  # the refined view, else the slot as it is
                 options.insert(0, self.refined(slot, view[:3], xyz, state[:, 3], request,
-                                               geometry, occluders, surface, fixture))
+                                               geometry, occluders, surface, fixture,
+                                               evidence))
             for local in options:
                 pose = CameraPose(local.position + centre, local.rotation)
                 if self.candidates is None or self.candidates.allows(pose):
@@ -927,11 +932,16 @@ class NBVPolicy(Policy):
                                          **self.options)
             self._seen_from[key] = (position / r,
                                     self.visibility(seen, xyz, surface, gate, fixture)[0])
+        return self.discounted(visibility, geometry.directions)
+
+    def discounted(self, visibility: torch.Tensor, directions: np.ndarray) -> torch.Tensor:
+        """``visibility`` of views in ``directions`` (N, 3) times the evidence factor of the
+        views registered by ``with_evidence`` in this inspection (unchanged where none)."""
         if not self._seen_from:
             return visibility
-        directions = np.array([d for d, _ in self._seen_from.values()])
+        taken = np.array([d for d, _ in self._seen_from.values()])
         missed = torch.stack([p for _, p in self._seen_from.values()])         # (T, m)
-        cos = np.clip(geometry.directions @ directions.T, -1.0, 1.0)
+        cos = np.clip(directions @ taken.T, -1.0, 1.0)
         kernel = torch.from_numpy(np.exp(-(np.degrees(np.arccos(cos)) / self.evidence_deg) ** 2)
                                   ).to(visibility.dtype)                       # (N, T)
         factor = torch.prod(1.0 - kernel[:, :, None] * missed[None], dim=1)    # (N, m)
@@ -968,10 +978,11 @@ class NBVPolicy(Policy):
     def refined(self, slot: CameraPose, around: list[float], xyz: np.ndarray, d: np.ndarray,
                 request: PlanningRequest, geometry: SlotGeometry,
                 occluders: np.ndarray | None = None, surface: np.ndarray | None = None,
-                fixture: trimesh.Trimesh | None = None) -> CameraPose:
+                fixture: trimesh.Trimesh | None = None, evidence: bool = False
+                ) -> CameraPose:
         """The best of ``slot`` and the aimed views around its (φ, θ, r) ``around`` by
-        expected unseen RoI points (object frame); ``slot`` itself where none is expected to
-        see more."""
+        expected unseen RoI points (object frame), with ``evidence`` discounted by the views
+        taken as the slots are; ``slot`` itself where none is expected to see more."""
         unseen = d < -0.5
         if not unseen.any():
             return slot
@@ -983,6 +994,8 @@ class NBVPolicy(Policy):
             xyz, poses, request.sensor, openness=geometry.openness, occluders=occluders,
             surface=surface if self.surface_feature else None, **self.options)
         visibility = self.visibility(around, xyz, fixture=fixture)  # RoIs: never gated
+        if evidence:
+            visibility = self.discounted(visibility, around.directions)
         with torch.no_grad():
             gains = self.net.expected(torch.tensor(np.column_stack([xyz, d]),
                                                    dtype=torch.float32)[None],

@@ -20,6 +20,7 @@ geometry:
   surfel_radius: 0.7
   depth_tolerance: 1.5
   surface_gate: true
+  evidence_deg: 60.0
   pair_features:
   - hpr_low
   - hpr_high
