@@ -447,8 +447,9 @@ def test_each_task_is_served_its_shipped_network_unless_one_is_given() -> None:
         folder = nbv.CHECKPOINT_DIR / name
         shipped = nbv.full_config(yaml.safe_load((folder / "config.yaml").read_text()))
         config = nbv.full_config(nbv.load_nbv_config(f"{name}.yaml"))
-        shipped["geometry"].pop("surface_gate")  # a serving choice, set in policy.yaml
-        config["geometry"].pop("surface_gate")
+        for serving in ("surface_gate", "evidence_deg"):  # set in policy.yaml (checked below)
+            shipped["geometry"].pop(serving)
+            config["geometry"].pop(serving)
         assert shipped == config, name
 
 
