@@ -53,9 +53,10 @@ per_family() {  # per_family OUT CMD...: CMD on the 20 test motors, 10 test part
 }
 
 ungated() {  # ungated [FROM TO]: the network without the surface input (served for RoIs, the
-  # coverage network before) as it was served before the gate, runs/nbv_ungated (the
-  # ablations made then; README: Surface gate), or the network in FROM so, in runs/TO
-  served "${1:-$CK/nbv_roi}" "${2:-nbv_ungated}" surface_gate=false
+  # coverage network before) as it was served before the gate and the evidence,
+  # runs/nbv_ungated (the ablations made then; README: Surface gate), or the network in FROM
+  # so, in runs/TO
+  served "${1:-$CK/nbv_roi}" "${2:-nbv_ungated}" surface_gate=false evidence_deg=0
 }
 
 if [[ $STEP == all || $STEP == train ]]; then
@@ -106,9 +107,11 @@ if [[ $STEP == all || $STEP == nbv ]]; then
       --out "$ST/val_parts160_$t.json"
   done
   for net in nbv_coverage nbv_roi; do
-    ck="$CK/$net/policy.pt"  # RoIs: the evidence is a coverage rule, RoI plans never use it
-    cv=$ck; [[ $net == nbv_coverage ]] && cv=runs/nbv_coverage_chosen/policy.pt
-    viewplan evaluate --task coverage --policy nbv --checkpoint $cv --split val --motors 20 \
+    # as chosen then: without the evidence of the views taken (RoI plans use it since
+    # 2026-12-21, below), for coverage the same as nbv_coverage_chosen
+    served runs/$net ${net}_without_evidence evidence_deg=0
+    ck=runs/${net}_without_evidence/policy.pt
+    viewplan evaluate --task coverage --policy nbv --checkpoint $ck --split val --motors 20 \
       --episodes 20 --state-points 2048 --out "$SI/val_motors20_$net.json"
     for sp in 512 2048; do
       for n in 1 2 3; do
