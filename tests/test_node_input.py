@@ -461,3 +461,57 @@ def test_a_node_process_stops_cleanly_when_its_executor_raises_while_shut_down(
     monkeypatch.setattr(common, "SingleThreadedExecutor", Faulty)
     assert common.spin_node(lambda: Node("faulty_node"), args=[]) == 1
     assert "fatal: RuntimeError: Unable to convert" in capsys.readouterr().err
+
+
+_STUCK_NODE = """
+import sys, time
+from rclpy.node import Node
+from viewplan_ros.nodes import common
+
+
+class Stuck(Node):  # a teardown that never ends (as a DDS participant's can under load)
+    def __init__(self):
+        super().__init__("stuck_node")
+        print("up", flush=True)
+
+    def destroy_node(self):
+        print("tearing down", flush=True)
+        time.sleep(600)
+
+
+sys.exit(common.spin_node(Stuck, args=[], teardown_s=1.0))
+"""
+
+
+def test_a_node_process_whose_teardown_hangs_still_stops_when_asked(ros_domain) -> None:
+    """A node process asked to stop (SIGINT) whose teardown hangs exits within its bound
+    with the stop's exit code, saying why and where it hung (the stacks, in its log); a
+    SIGUSR1 first writes its stacks without stopping it (NodeGraph.stop asks before it
+    kills)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.Popen([sys.executable, "-c", _STUCK_NODE], env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert proc.stdout.readline() == "up\n", proc.communicate()  # built, about to spin
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(0.5)
+        assert proc.poll() is None, proc.communicate()
+        start = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20.0)
+        took = time.monotonic() - start
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "tearing down" in out
+    assert err.count("Thread 0x") >= 2  # the stacks on SIGUSR1, then at the cut
+    assert "the teardown did not finish within 1 s" in err
+    assert "destroy_node" in err.split("the teardown did not finish")[1]  # where it hung
+    assert took < 10.0, took

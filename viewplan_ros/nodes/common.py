@@ -2,9 +2,12 @@
 callbacks, service calls with timeouts, clean spinning."""
 from __future__ import annotations
 
+import faulthandler
 import functools
 import json
 import math
+import os
+import signal
 import sys
 import threading
 import time
@@ -325,9 +328,47 @@ def _shut_down_within(timeout: float) -> bool:
     return True
 
 
-def spin_node(factory: Callable[[], Node], threads: int = 1, args: list[str] | None = None) -> int:
-    """Run one node until SIGINT/SIGTERM; returns the process exit code (0 on clean stop)."""
+#: Seconds a node's teardown may take once its context is shut down (SIGINT/SIGTERM, or
+#: after a failed start) before the process exits without it. Seen in CI under load: a
+#: tracker node whose inspection had ended still alive 10 s after SIGINT and SIGTERM, with
+#: nothing in its log, then killed; the graph's grace per signal is 5 s.
+TEARDOWN_S = 3.0
+
+
+def _bounded_teardown(outcome: dict[str, int], done: threading.Event, limit: float) -> None:
+    """Daemon thread: once the default context is shut down, wait ``limit`` seconds for
+    ``done`` (the teardown finished); a process whose teardown has not finished then writes
+    every thread's stack and the reason to stderr and exits with ``outcome['code']`` (the
+    code the node's stop would have returned)."""
+    while rclpy.ok() and not done.is_set():
+        done.wait(0.1)
+    if done.wait(limit):
+        return
+    print(f"stopped: the teardown did not finish within {limit:g} s of the shutdown; "
+          f"exiting without it (stacks follow)", file=sys.stderr, flush=True)
+    try:
+        faulthandler.dump_traceback(file=sys.__stderr__, all_threads=True)
+    except (AttributeError, ValueError, OSError):
+        pass
+    sys.stdout.flush()
+    os._exit(outcome["code"])
+
+
+def spin_node(factory: Callable[[], Node], threads: int = 1, args: list[str] | None = None,
+              teardown_s: float = TEARDOWN_S) -> int:
+    """Run one node until SIGINT/SIGTERM; returns the process exit code (0 on clean stop).
+    A stop always ends the process: a teardown (node and DDS participant destruction) that
+    takes longer than ``teardown_s`` is cut short, said in stderr (``_bounded_teardown``).
+    SIGUSR1 writes every thread's stack to stderr (the node's log): what a node that does not
+    stop is doing (``NodeGraph.stop`` asks before it kills)."""
+    try:  # the process's own stderr (a node's log), also where sys.stderr is replaced
+        faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=True)
+    except (AttributeError, ValueError, OSError):  # no stderr with a file descriptor
+        pass
     rclpy.init(args=args if args is not None else sys.argv)
+    outcome, done = {"code": 0}, threading.Event()
+    threading.Thread(target=_bounded_teardown, args=(outcome, done, teardown_s), daemon=True,
+                     name="bounded_teardown").start()
     node = None
     code = 0
     try:
@@ -349,8 +390,10 @@ def spin_node(factory: Callable[[], Node], threads: int = 1, args: list[str] | N
         else:
             print(f"fatal: {type(exc).__name__}: {exc}", file=sys.stderr)
             code = 1
+            outcome["code"] = code
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        done.set()
     return code

@@ -219,6 +219,11 @@ class NodeGraph:
         codes = {}
         live = {n: p for n, p in self.processes.items() if p.poll() is None}
         for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, grace), (signal.SIGKILL, 5)):
+            if sig == signal.SIGKILL:  # their stacks into their logs first (spin_node)
+                for proc in live.values():
+                    if proc.poll() is None:
+                        proc.send_signal(signal.SIGUSR1)
+                time.sleep(1.0)
             for proc in live.values():
                 if proc.poll() is None:
                     proc.send_signal(sig)
