@@ -87,8 +87,11 @@ if [[ $STEP == all || $STEP == nbv ]]; then
   viewplan train-nbv --overwrite --config "$SI/nbv_coverage_seed1.yaml" \
     --run-dir runs/nbv_coverage_seed1  # the same recipe, another seed
   cp runs/nbv_coverage_seed1/validation.csv "$SI/nbv_coverage_seed1_validation.csv"
-  # as chosen then: before the evidence of the views taken (the shipped serving, below)
-  served runs/nbv_coverage nbv_coverage_chosen evidence_deg=0
+  # as chosen then: before the evidence of the views taken (the shipped serving, below; RoI
+  # plans use it since 2026-12-21)
+  for net in nbv_coverage nbv_roi; do
+    served runs/$net ${net}_chosen evidence_deg=0
+  done
   ungated runs/nbv_coverage_chosen nbv_coverage_ungated  # the same network without the gate
   for net in nbv_coverage_chosen nbv_coverage_seed1 nbv_coverage_ungated; do
     ck=runs/$net/policy.pt
@@ -107,10 +110,7 @@ if [[ $STEP == all || $STEP == nbv ]]; then
       --out "$ST/val_parts160_$t.json"
   done
   for net in nbv_coverage nbv_roi; do
-    # as chosen then: without the evidence of the views taken (RoI plans use it since
-    # 2026-12-21, below), for coverage the same as nbv_coverage_chosen
-    served runs/$net ${net}_without_evidence evidence_deg=0
-    ck=runs/${net}_without_evidence/policy.pt
+    ck=runs/${net}_chosen/policy.pt  # as chosen then, without the evidence
     viewplan evaluate --task coverage --policy nbv --checkpoint $ck --split val --motors 20 \
       --episodes 20 --state-points 2048 --out "$SI/val_motors20_$net.json"
     for sp in 512 2048; do
@@ -366,10 +366,7 @@ if [[ $STEP == all || $STEP == evaluate || $STEP == coverage ]]; then
   # the default rl on the tracker node's 2,048-point state, as the graph serves it (README:
   # RoIs on the served state, its last sentences; 2 min)
   SV="$REP/served_state"; mkdir -p "$SV"
-  viewplan evaluate --policy rl --motors 20 --episodes 20 --out "$SV/rl_coverage_motors.json"
-  viewplan evaluate --policy rl --motors 0 --parts 10 --episodes 10 \
-    --out "$SV/rl_coverage_parts.json"
-  viewplan evaluate --policy rl --motors 0 $MESHES --episodes 8 --out "$SV/rl_coverage_meshes.json"
+  per_family "$SV/rl_coverage" viewplan evaluate --policy rl
 fi
 
 if [[ $STEP == all || $STEP == evaluate || $STEP == roi ]]; then

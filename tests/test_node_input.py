@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -488,11 +492,6 @@ def test_a_node_process_whose_teardown_hangs_still_stops_when_asked(ros_domain) 
     with the stop's exit code, saying why and where it hung (the stacks, in its log); a
     SIGUSR1 first writes its stacks without stopping it (NodeGraph.stop asks before it
     kills)."""
-    import os
-    import signal
-    import subprocess
-    import sys
-
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     proc = subprocess.Popen([sys.executable, "-c", _STUCK_NODE], env=env, text=True,
