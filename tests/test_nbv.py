@@ -420,6 +420,8 @@ def test_broken_checkpoints_are_checkpoint_errors(tmp_path: Path) -> None:
         "surface input as text": lambda d: _edit_geometry(d, pair_features="surface"),
         "evidence as text": lambda d: _edit_geometry(d, evidence_deg="wide"),
         "evidence past 180": lambda d: _edit_geometry(d, evidence_deg=200.0),
+        "serve points as text": lambda d: _edit_geometry(d, serve_points="all"),
+        "negative serve points": lambda d: _edit_geometry(d, serve_points=-1),
     }
     for name, damage in cases.items():
         folder = tmp_path / name.replace(" ", "_")
@@ -447,7 +449,7 @@ def test_each_task_is_served_its_shipped_network_unless_one_is_given() -> None:
         folder = nbv.CHECKPOINT_DIR / name
         shipped = nbv.full_config(yaml.safe_load((folder / "config.yaml").read_text()))
         config = nbv.full_config(nbv.load_nbv_config(f"{name}.yaml"))
-        for serving in ("surface_gate", "evidence_deg"):  # set in policy.yaml (checked below)
+        for serving in ("surface_gate", "evidence_deg", "serve_points"):  # policy.yaml's
             shipped["geometry"].pop(serving)
             config["geometry"].pop(serving)
         assert shipped == config, name
@@ -468,6 +470,10 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
         bad.write_text(f"geometry: {{evidence_deg: {bad_width}}}\n")
         with pytest.raises(ConfigError, match="geometry.evidence_deg must be a number"):
             nbv.load_nbv_config(bad)
+    for bad_points in ("'all'", "-1", "true", "1.5"):
+        bad.write_text(f"geometry: {{serve_points: {bad_points}}}\n")
+        with pytest.raises(ConfigError, match="geometry.serve_points must be a whole number"):
+            nbv.load_nbv_config(bad)
     assert nbv.load_nbv_config("nbv_coverage.yaml")["net"]["encoder"] == "pointnet"
     # the shipped network is served as its config says (reproduce_results.sh copies it)
     config = nbv.full_config(nbv.load_nbv_config("nbv_coverage.yaml"))
@@ -477,6 +483,25 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
     roi = nbv.full_config(nbv.load_nbv_config("nbv_roi.yaml"))
     _, meta = nbv.load_nbv(nbv.DEFAULT_NBV_ROI_CHECKPOINT)
     assert nbv.evidence_deg(meta["geometry"]) == roi["geometry"]["evidence_deg"] == 60.0
+    assert nbv.serve_points(meta["geometry"]) == roi["geometry"]["serve_points"] == 2048
+    assert config["geometry"]["serve_points"] == 0  # coverage: the trained 512
+
+
+def test_the_roi_network_is_served_on_the_whole_state_up_to_its_serve_points(sphere) -> None:
+    """policy.yaml's serve_points: the RoI network sees all of a 2,048-point state, a
+    smaller state as it is (not resampled up), and with 0 the trained 512 as before."""
+    truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
+    xyz = truth.points
+    d = np.where(xyz[:, 0] > 0.05, -1.0, 0.0)
+    served = nbv.NBVPolicy(nbv.DEFAULT_NBV_ROI_CHECKPOINT)
+    trained = nbv.NBVPolicy(nbv.DEFAULT_NBV_ROI_CHECKPOINT)
+    trained.serve_points = 0
+    for policy, state, points in ((served, xyz, 2048), (served, xyz[:300], 300),
+                                  (trained, xyz, 512)):
+        keep = d[: len(state)]
+        policy.plan(PlanningRequest(state=np.column_stack([state, keep])))
+        geometry = policy._geometry[1]  # noqa: SLF001: the state the network saw
+        assert geometry.in_range.shape[1] == points
 
 
 @pytest.mark.parametrize("task", ["coverage", "roi"])

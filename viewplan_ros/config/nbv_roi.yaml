@@ -9,3 +9,6 @@ geometry:
   surface_feature: false
   evidence_deg: 60.0              # serving: chosen on the validation RoIs (README: Evidence
                                   # of the views taken, RoIs; 0 before)
+  serve_points: 2048              # serving: the network on up to 2,048 state points, the
+                                  # tracker's whole state (0: the trained 512; chosen on the
+                                  # validation RoIs, README: The network on the whole state)

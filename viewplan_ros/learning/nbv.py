@@ -96,7 +96,7 @@ NBV_SCHEMA: dict[str, frozenset[str] | None] = {
                          "max_views"}),
     "geometry": frozenset({"gammas", "zbuffer_width", "surfel_radius", "depth_tolerance",
                            "occluder_points", "surface_gate", "surface_feature",
-                           "evidence_deg"}),
+                           "evidence_deg", "serve_points"}),
     "net": frozenset({"encoder", "sizes", "head", "visibility", "residual", "xyz_scale"}),
     "dagger": frozenset({"rounds", "beta", "episodes_per_object", "subsets", "val_subsets",
                          "random_action"}),
@@ -111,7 +111,7 @@ DEFAULTS: dict = {
                "max_views": 10},
     "geometry": {"gammas": [1.5, 3.0], "zbuffer_width": 128, "surfel_radius": 0.7,
                  "depth_tolerance": 1.5, "occluder_points": 0, "surface_gate": False,
-                 "surface_feature": False, "evidence_deg": 0.0},
+                 "surface_feature": False, "evidence_deg": 0.0, "serve_points": 0},
     "net": {"encoder": "pointnet", "sizes": "cpu", "head": [64, 32], "visibility": [32, 16],
             "residual": True, "xyz_scale": 10.0},
     "dagger": {"rounds": 4, "beta": [1.0, 0.5, 0.25, 0.0], "episodes_per_object": 4,
@@ -610,6 +610,17 @@ def evidence_deg(geometry: dict) -> float:
     return float(width)
 
 
+def serve_points(geometry: dict) -> int:
+    """A ``geometry`` section's ``serve_points``: how many of a request's state points the
+    network is served on, at most (a serving choice; 0, the default: the ``state_points``
+    it was trained on, the state resampled to that many), a whole number >= 0."""
+    points = geometry.get("serve_points", 0)
+    if isinstance(points, bool) or not isinstance(points, int) or points < 0:
+        raise ValueError(f"geometry.serve_points must be a whole number >= 0 (0: the "
+                         f"trained state_points), got {points!r}")
+    return points
+
+
 def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
     """(network in eval mode, its description) from ``policy.pt`` + ``policy.yaml``;
     weights-only. A missing, corrupt or mismatched file is a CheckpointError (the planner
@@ -632,6 +643,7 @@ def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
         geometry_options(meta)
         whole_state_options(meta)
         evidence_deg(meta["geometry"])
+        serve_points(meta["geometry"])
     except (TypeError, ValueError, KeyError) as exc:
         raise CheckpointError(f"nbv checkpoint description {meta_file} does not describe a "
                               f"network: {exc!r}") from exc
@@ -727,6 +739,11 @@ class NBVPolicy(Policy):
     discounted on the slots (and on an RoI's refined views) near each view taken by what
     that view failed to see (``with_evidence``; README: Evidence of the views taken).
 
+    Both tasks, ``serve_points`` (policy.yaml ``geometry.serve_points``; 2,048 as shipped
+    for RoIs, 0 for coverage: the trained 512): the network is served on up to that many of
+    the request's state points (RoI points first) instead of a resample to the number it was
+    trained on (README: The network on the whole state, RoIs).
+
     Coverage task, ``cavity`` on: a view that gained less than STALL_SHARE of the unseen
     points the model expected of it is a stall (the model takes the walls of a bore for
     visible from the side; seen: a test part stuck at 79 %, each later view gaining nothing).
@@ -755,7 +772,10 @@ class NBVPolicy(Policy):
         # a trained input (both tasks): the network was fed SURFACE_FEATURE
         self.surface_feature = surface_feature(self.meta["geometry"])
         self.spec = candidate_spec(self.meta)
-        self.points = int(self.meta.get("state_points", 512))
+        self.points = int(self.meta.get("state_points", 512))  # as trained
+        # a serving choice (policy.yaml geometry.serve_points): at most this many of the
+        # request's points instead (0: the trained number)
+        self.serve_points = serve_points(self.meta["geometry"])
         self.options = geometry_options(self.meta)
         self._tried: set[int] = set()
         self._geometry: tuple[bytes, SlotGeometry, torch.Tensor] | None = None
@@ -861,8 +881,9 @@ class NBVPolicy(Policy):
         full = state  # the request's whole state, before the network's subsample
         occluders = (whole_state(full, self.occluder_points) - centre if self.occluder_points
                      else None)
-        if len(state) != self.points:  # RoI points kept first
-            state = state[state_indices(len(state), self.points, np.random.default_rng(0),
+        points = min(len(state), self.serve_points) if self.serve_points else self.points
+        if len(state) != points:  # RoI points kept first
+            state = state[state_indices(len(state), points, np.random.default_rng(0),
                                         priority=required)]
         xyz = state[:, :3] - centre
         max_radius = min(self.spec.max_radius, float(request.box.high[2]))
@@ -1150,7 +1171,7 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
             continue
         problems += unknown_key_problems(cfg[section], known, f"{section}.")
     if isinstance(cfg.get("geometry"), dict):  # written to policy.yaml as given
-        for check in (surface_gate, surface_feature, evidence_deg):
+        for check in (surface_gate, surface_feature, evidence_deg, serve_points):
             try:
                 check(cfg["geometry"])
             except ValueError as exc:
@@ -1358,6 +1379,7 @@ def _net_meta(cfg: dict, candidates: CandidateSpec) -> dict:
                          # serving only: training and its validation never gate
                          "surface_gate": geo["surface_gate"],
                          "evidence_deg": evidence_deg(geo),
+                         "serve_points": serve_points(geo),
                          "pair_features": list(PAIR_FEATURES) + (
                              [SURFACE_FEATURE] if surface_feature(geo) else [])},
             "candidates": {"directions": candidates.directions,

@@ -21,6 +21,7 @@ geometry:
   depth_tolerance: 1.5
   surface_gate: true
   evidence_deg: 60.0
+  serve_points: 2048
   pair_features:
   - hpr_low
   - hpr_high
