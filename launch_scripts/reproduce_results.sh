@@ -56,7 +56,8 @@ ungated() {  # ungated [FROM TO]: the network without the surface input (served 
   # coverage network before) as it was served before the gate and the evidence,
   # runs/nbv_ungated (the ablations made then; README: Surface gate), or the network in FROM
   # so, in runs/TO
-  served "${1:-$CK/nbv_roi}" "${2:-nbv_ungated}" surface_gate=false evidence_deg=0
+  served "${1:-$CK/nbv_roi}" "${2:-nbv_ungated}" surface_gate=false evidence_deg=0 \
+    serve_points=0
 }
 
 if [[ $STEP == all || $STEP == train ]]; then
@@ -87,10 +88,10 @@ if [[ $STEP == all || $STEP == nbv ]]; then
   viewplan train-nbv --overwrite --config "$SI/nbv_coverage_seed1.yaml" \
     --run-dir runs/nbv_coverage_seed1  # the same recipe, another seed
   cp runs/nbv_coverage_seed1/validation.csv "$SI/nbv_coverage_seed1_validation.csv"
-  # as chosen then: before the evidence of the views taken (the shipped serving, below; RoI
-  # plans use it since 2026-12-21)
+  # as chosen then: before the evidence of the views taken and the RoI network on the whole
+  # state (the shipped serving, below; RoI plans use both since 2026-12-21)
   for net in nbv_coverage nbv_roi; do
-    served runs/$net ${net}_chosen evidence_deg=0
+    served runs/$net ${net}_chosen evidence_deg=0 serve_points=0
   done
   ungated runs/nbv_coverage_chosen nbv_coverage_ungated  # the same network without the gate
   for net in nbv_coverage_chosen nbv_coverage_seed1 nbv_coverage_ungated; do
@@ -141,7 +142,7 @@ if [[ $STEP == all || $STEP == nbv ]]; then
   # 150 of 1,024; nbv_roi.yaml serves the chosen 60 degrees (about 70 min, or two at a time)
   EVR="$EV/roi"; mkdir -p "$EVR"
   for deg in 0 20 35 60; do
-    served runs/nbv_roi nbv_roi_evidence$deg evidence_deg=$deg
+    served runs/nbv_roi nbv_roi_evidence$deg evidence_deg=$deg serve_points=0
     for n in 1 2 3; do
       RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --policy nbv --split val"
       RV="$RV --checkpoint runs/nbv_roi_evidence$deg/policy.pt"
@@ -153,6 +154,19 @@ if [[ $STEP == all || $STEP == nbv ]]; then
         $RV --motors 0 --parts 30 --episodes 30 --out "$EVR/150_n${n}_parts_$deg.json"
       fi
     done
+  done
+  # the RoI network on up to 2,048 state points, the tracker's whole state, against the
+  # trained 512 (the evidence at 60 degrees above), the same validation RoIs; nbv_roi.yaml
+  # serves it (README: The network on the whole state, RoIs; about 60 min)
+  WS="$REP/serve_points"; mkdir -p "$WS"
+  for n in 1 2 3; do
+    RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --policy nbv --split val"
+    RV="$RV --checkpoint runs/nbv_roi/policy.pt"
+    $RV --gt-points 2048 --motors 40 --episodes 40 --out "$WS/paper_n${n}_motors_2048.json"
+    $RV --gt-points 2048 --motors 0 --parts 30 --episodes 30 \
+      --out "$WS/paper_n${n}_parts_2048.json"
+    $RV --motors 40 --episodes 40 --out "$WS/150_n${n}_motors_2048.json"
+    $RV --motors 0 --parts 30 --episodes 30 --out "$WS/150_n${n}_parts_2048.json"
   done
 fi
 

@@ -489,16 +489,18 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
 
 def test_the_roi_network_is_served_on_the_whole_state_up_to_its_serve_points(sphere) -> None:
     """policy.yaml's serve_points: the RoI network sees all of a 2,048-point state, a
-    smaller state as it is (not resampled up), and with 0 the trained 512 as before."""
+    smaller state as it is (not resampled up), a state with repeated rows once each, and
+    with 0 the trained 512 as before."""
     truth = GroundTruth.from_mesh(sphere, CoverageConfig(gt_points=2048))
     xyz = truth.points
     d = np.where(xyz[:, 0] > 0.05, -1.0, 0.0)
     served = nbv.NBVPolicy(nbv.DEFAULT_NBV_ROI_CHECKPOINT)
     trained = nbv.NBVPolicy(nbv.DEFAULT_NBV_ROI_CHECKPOINT)
     trained.serve_points = 0
-    for policy, state, points in ((served, xyz, 2048), (served, xyz[:300], 300),
-                                  (trained, xyz, 512)):
-        keep = d[: len(state)]
+    repeats = np.concatenate([np.arange(1024), np.arange(1024)])  # 150 of 1,024: repeats
+    for policy, rows, points in ((served, np.arange(2048), 2048), (served, np.arange(300), 300),
+                                 (served, repeats, 1024), (trained, np.arange(2048), 512)):
+        state, keep = xyz[rows], d[rows]
         policy.plan(PlanningRequest(state=np.column_stack([state, keep])))
         geometry = policy._geometry[1]  # noqa: SLF001: the state the network saw
         assert geometry.in_range.shape[1] == points

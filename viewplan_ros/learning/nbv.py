@@ -881,7 +881,14 @@ class NBVPolicy(Policy):
         full = state  # the request's whole state, before the network's subsample
         occluders = (whole_state(full, self.occluder_points) - centre if self.occluder_points
                      else None)
-        points = min(len(state), self.serve_points) if self.serve_points else self.points
+        points = self.points
+        if self.serve_points:  # the request's distinct points (a state with more rows than
+            # its ground truth repeats some: no more to see), at most serve_points of them
+            _, first = np.unique(state[:, :3], axis=0, return_index=True)
+            if len(first) < len(state):
+                state = state[np.sort(first)]
+                required = state[:, 3] != NOT_REQUIRED
+            points = min(len(state), self.serve_points)
         if len(state) != points:  # RoI points kept first
             state = state[state_indices(len(state), points, np.random.default_rng(0),
                                         priority=required)]
