@@ -52,6 +52,22 @@ per_family() {  # per_family OUT CMD...: CMD on the 20 test motors, 10 test part
   "$@" --motors 0 $MESHES --episodes 8 --out "${out}_meshes.json"
 }
 
+val_rois() {  # val_rois CHECKPOINT DIR TAG [150]: nbv on the validation RoIs (40 motors, 30
+  # parts, n = 1 / 2 / 3) at the paper's size, with 150 also at 150 of 1,024, into DIR/*_TAG.json
+  local ck="$1" dir="$2" tag="$3" small="${4:-}" n rv
+  for n in 1 2 3; do
+    rv="viewplan evaluate --task roi --n-rois $n --roi-points 150 --policy nbv --split val"
+    rv="$rv --checkpoint $ck"
+    $rv --gt-points 2048 --motors 40 --episodes 40 --out "$dir/paper_n${n}_motors_$tag.json"
+    $rv --gt-points 2048 --motors 0 --parts 30 --episodes 30 \
+      --out "$dir/paper_n${n}_parts_$tag.json"
+    if [[ -n $small ]]; then
+      $rv --motors 40 --episodes 40 --out "$dir/150_n${n}_motors_$tag.json"
+      $rv --motors 0 --parts 30 --episodes 30 --out "$dir/150_n${n}_parts_$tag.json"
+    fi
+  done
+}
+
 ungated() {  # ungated [FROM TO]: the network without the surface input (served for RoIs, the
   # coverage network before) as it was served before the gate and the evidence,
   # runs/nbv_ungated (the ablations made then; README: Surface gate), or the network in FROM
@@ -143,30 +159,19 @@ if [[ $STEP == all || $STEP == nbv ]]; then
   EVR="$EV/roi"; mkdir -p "$EVR"
   for deg in 0 20 35 60; do
     served runs/nbv_roi nbv_roi_evidence$deg evidence_deg=$deg serve_points=0
-    for n in 1 2 3; do
-      RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --policy nbv --split val"
-      RV="$RV --checkpoint runs/nbv_roi_evidence$deg/policy.pt"
-      $RV --gt-points 2048 --motors 40 --episodes 40 --out "$EVR/paper_n${n}_motors_$deg.json"
-      $RV --gt-points 2048 --motors 0 --parts 30 --episodes 30 \
-        --out "$EVR/paper_n${n}_parts_$deg.json"
-      if [[ $deg == 0 || $deg == 60 ]]; then
-        $RV --motors 40 --episodes 40 --out "$EVR/150_n${n}_motors_$deg.json"
-        $RV --motors 0 --parts 30 --episodes 30 --out "$EVR/150_n${n}_parts_$deg.json"
-      fi
-    done
+    val_rois runs/nbv_roi_evidence$deg/policy.pt "$EVR" $deg \
+      $([[ $deg == 0 || $deg == 60 ]] && echo 150)
   done
   # the RoI network on up to 2,048 state points, the tracker's whole state, against the
   # trained 512 (the evidence at 60 degrees above), the same validation RoIs; nbv_roi.yaml
   # serves it (README: The network on the whole state, RoIs; about 60 min)
-  WS="$REP/serve_points"; mkdir -p "$WS"
-  for n in 1 2 3; do
-    RV="viewplan evaluate --task roi --n-rois $n --roi-points 150 --policy nbv --split val"
-    RV="$RV --checkpoint runs/nbv_roi/policy.pt"
-    $RV --gt-points 2048 --motors 40 --episodes 40 --out "$WS/paper_n${n}_motors_2048.json"
-    $RV --gt-points 2048 --motors 0 --parts 30 --episodes 30 \
-      --out "$WS/paper_n${n}_parts_2048.json"
-    $RV --motors 40 --episodes 40 --out "$WS/150_n${n}_motors_2048.json"
-    $RV --motors 0 --parts 30 --episodes 30 --out "$WS/150_n${n}_parts_2048.json"
+  mkdir -p "$REP/serve_points/tried"
+  val_rois runs/nbv_roi/policy.pt "$REP/serve_points" 2048 150
+  for sp in 1024 2048; do  # tried: the coverage network on more of the state (not kept)
+    served runs/nbv_coverage nbv_coverage_serve$sp serve_points=$sp
+    viewplan evaluate --task coverage --policy nbv --split val --motors 0 --parts 160 \
+      --episodes 160 --state-points 2048 --checkpoint runs/nbv_coverage_serve$sp/policy.pt \
+      --out "$REP/serve_points/tried/val_parts160_sp$sp.json"
   done
 fi
 

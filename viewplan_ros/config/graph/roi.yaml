@@ -42,5 +42,7 @@ inspector_node:
     initial_acquisition: false
     target_coverage: 90.0
     max_views: 4
-    step_timeout: 10.0
+    step_timeout: 30.0      # [s] nbv's first RoI plan computes its slots over the whole
+                            # 2,048-point state: 7.8 s on 2 cores (README: The network on
+                            # the whole state, RoIs)
     resend_interval: 1.0
