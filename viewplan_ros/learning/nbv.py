@@ -741,8 +741,8 @@ class NBVPolicy(Policy):
 
     Both tasks, ``serve_points`` (policy.yaml ``geometry.serve_points``; 2,048 as shipped
     for RoIs, 0 for coverage: the trained 512): the network is served on up to that many of
-    the request's state points (RoI points first) instead of a resample to the number it was
-    trained on (README: The network on the whole state, RoIs).
+    the request's distinct state points (RoI points first) instead of a resample to the
+    number it was trained on (README: The network on the whole state, RoIs).
 
     Coverage task, ``cavity`` on: a view that gained less than STALL_SHARE of the unseen
     points the model expected of it is a stall (the model takes the walls of a bore for
