@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Remake the shipped policies and their evaluation reports (about 9 h on 2 CPU cores; less
+# Remake the shipped policies and their evaluation reports (more than 9 h on 2 CPU cores; less
 # on a GPU with --device cuda). Each step can also be run alone; see README "Shipped
 # policies". Outputs: runs/ (training), viewplan_ros/checkpoints/ (what ships).
 set -euo pipefail
