@@ -793,10 +793,12 @@ def test_after_a_view_that_missed_the_roi_nbv_looks_at_it_from_farther_away(sphe
     assert np.linalg.norm(moved.position - taken.position) > 0.05
 
 
-def test_the_planner_node_reports_a_bad_evidence_width_and_keeps_answering(
-        make_graph, tmp_path: Path) -> None:
-    """A policy.yaml whose evidence_deg is no angle: each next_view answers a plan error
-    naming the key (the node stays up), and the user's files are left as they were."""
+@pytest.mark.parametrize("key, value", [("evidence_deg", "wide"), ("serve_points", -512)])
+def test_the_planner_node_reports_a_bad_serving_choice_and_keeps_answering(
+        key: str, value, make_graph, tmp_path: Path) -> None:
+    """A policy.yaml whose evidence_deg is no angle, or whose serve_points is no count: each
+    next_view answers a plan error naming the key (the node stays up), and the user's files
+    are left as they were."""
     from viewplan_ros.nodes import interfaces as ifc
     from viewplan_ros.nodes.planner_node import PlannerNode
 
@@ -804,11 +806,11 @@ def test_the_planner_node_reports_a_bad_evidence_width_and_keeps_answering(
     folder.mkdir()
     shutil.copy(nbv.DEFAULT_NBV_CHECKPOINT, folder / "policy.pt")
     shutil.copy(nbv.DEFAULT_NBV_CHECKPOINT.with_suffix(".yaml"), folder / "policy.yaml")
-    _edit_geometry(folder, evidence_deg="wide")
+    _edit_geometry(folder, **{key: value})
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
     graph = make_graph({"policy": "nbv", "checkpoint": str(folder / "policy.pt")}, PlannerNode)
     for _ in range(2):
         plan = graph.next_view()
         assert not plan.poses and plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX)
-        assert "evidence_deg" in plan.header.frame_id
+        assert key in plan.header.frame_id
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before

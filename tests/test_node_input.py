@@ -514,3 +514,40 @@ def test_a_node_process_whose_teardown_hangs_still_stops_when_asked(ros_domain) 
     assert "the teardown did not finish within 1 s" in err
     assert "destroy_node" in err.split("the teardown did not finish")[1]  # where it hung
     assert took < 10.0, took
+
+
+_DEAF_NODE = """
+import faulthandler, signal, sys, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+faulthandler.register(signal.SIGUSR1, file=sys.__stderr__, all_threads=True)  # as spin_node
+print("up", flush=True)
+
+
+def deaf_to_stops():
+    while True:
+        time.sleep(0.01)
+
+
+deaf_to_stops()
+"""
+
+
+def test_a_node_that_ignores_every_stop_is_killed_after_its_stacks_are_in_its_log(
+        tmp_path) -> None:
+    """NodeGraph.stop on a node deaf to SIGINT and SIGTERM: it asks for the stacks
+    (SIGUSR1), waits for them in the node's log, then kills; the log says where it was."""
+    from viewplan_ros.nodes.graph import GraphConfig, NodeGraph
+
+    class Deaf(NodeGraph):
+        def command(self, name: str) -> list[str]:
+            return [sys.executable, "-c", _DEAF_NODE]
+
+    graph = Deaf(GraphConfig(policy="heuristic"), log_dir=tmp_path)
+    graph.start_node("deaf_node")
+    log = tmp_path / "deaf_node.log"
+    wait_until(lambda: log.read_text().startswith("up"), 20.0, "the node to start")
+    codes = graph.stop(grace=0.3)
+    assert codes == {"deaf_node": -signal.SIGKILL}
+    text = log.read_text(errors="replace")
+    assert "most recent call first" in text and "deaf_to_stops" in text, text

@@ -340,6 +340,8 @@ def _bounded_teardown(outcome: dict[str, int], done: threading.Event, limit: flo
     ``done`` (the teardown finished); a process whose teardown has not finished then writes
     every thread's stack and the reason to stderr and exits with ``outcome['code']`` (the
     code the node's stop would have returned)."""
+    # polled: SIGINT/SIGTERM shut the context down in rclpy's C signal handler, which runs no
+    # Context.on_shutdown callback (tried: none fires on SIGINT, nor in try_shutdown after it)
     while rclpy.ok() and not done.is_set():
         done.wait(0.1)
     if done.wait(limit):

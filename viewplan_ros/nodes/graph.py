@@ -31,6 +31,8 @@ from . import interfaces as ifc
 from .common import call_service
 from .graph_params import FASTDDS_PROFILE, ROUTES, graph_nodes, graph_parameters
 
+#: The longest a stop waits for a stuck node's stacks (SIGUSR1) before it kills it.
+STACK_DUMP_S = 1.0
 #: The physical side first (camera, tracker, robot), then planner and executive.
 START_WAVES = (("scanner_node", "tracker_node", "robot_node"), ("planner_node", "inspector_node"))
 #: A node is ready once this service of it has a server matched by the launcher's client
@@ -220,10 +222,7 @@ class NodeGraph:
         live = {n: p for n, p in self.processes.items() if p.poll() is None}
         for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, grace), (signal.SIGKILL, 5)):
             if sig == signal.SIGKILL:  # their stacks into their logs first (spin_node)
-                for proc in live.values():
-                    if proc.poll() is None:
-                        proc.send_signal(signal.SIGUSR1)
-                time.sleep(1.0)
+                self._dump_stacks(live)
             for proc in live.values():
                 if proc.poll() is None:
                     proc.send_signal(sig)
@@ -244,6 +243,33 @@ class NodeGraph:
         if self._own_log_dir and not self.keep_logs and all(c == 0 for c in codes.values()):
             shutil.rmtree(self.log_dir, ignore_errors=True)
         return codes
+
+    def _dump_stacks(self, live: dict[str, subprocess.Popen], limit: float = STACK_DUMP_S,
+                     poll: float = 0.05) -> None:
+        """SIGUSR1 to each live node (faulthandler writes every thread's stack to its log),
+        then wait until each log has grown and been quiet for one poll: a node about to be
+        killed says what it was doing, and the kill waits no longer than the writing. At
+        most ``limit`` seconds: a process without that handler writes nothing."""
+        logs = {}  # name: (bytes at the last poll, grown since the request)
+        for name, proc in live.items():
+            if proc.poll() is None:
+                logs[name] = (self._log_size(name), False)
+                proc.send_signal(signal.SIGUSR1)
+        deadline = time.monotonic() + limit
+        while logs and time.monotonic() < deadline:
+            time.sleep(poll)
+            for name, (last, grown) in list(logs.items()):
+                now = self._log_size(name)
+                if live[name].poll() is not None or (grown and now == last):
+                    logs.pop(name)
+                else:
+                    logs[name] = (now, grown or now > last)
+
+    def _log_size(self, name: str) -> int:
+        try:
+            return (self.log_dir / f"{name}.log").stat().st_size
+        except OSError:
+            return 0
 
     def dead_nodes(self) -> dict[str, int]:
         """Nodes whose process has exited, with their exit codes."""
