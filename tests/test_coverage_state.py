@@ -69,6 +69,20 @@ def test_incremental_coverage_equals_exact_union(sphere, truth) -> None:
     assert dist.max() <= tracker.voxel_size * math.sqrt(3)
 
 
+def test_a_scan_that_cannot_be_booked_leaves_the_tracker_as_it_was(sphere, truth) -> None:
+    """A scan spanning more voxels than Open3D can index (a finite no-return value of
+    3.4e38 m) is refused naming why, and nothing of it is booked: no point seen, no view."""
+    scan = Scanner(sphere).scan(spherical_pose(0.0, 1.2, 0.4)).points
+    tracker = CoverageTracker(truth)
+    tracker.update(scan[: len(scan) // 2])
+    seen, views, covered = tracker.seen.copy(), tracker.num_views, tracker.covered_cloud.copy()
+    with pytest.raises(ValueError, match="too wide for .* voxels"):
+        tracker.update(np.vstack([scan, [[3.4e38, 0.0, 0.0]]]))
+    assert np.array_equal(tracker.seen, seen) and tracker.num_views == views
+    assert np.array_equal(tracker.covered_cloud, covered)
+    assert tracker.update(scan).gain > 0  # the same scan, without the bad point, counts
+
+
 def test_exact_count_indices_and_determinism() -> None:
     def rng() -> np.random.Generator:
         return np.random.default_rng(7)

@@ -177,12 +177,12 @@ class CoverageTracker:
             points = points[np.all(np.isfinite(points), axis=1)]
         before = self.coverage
         newly = self.seen_by(points, np.flatnonzero(~self.seen))
+        # all that can fail first: a scan refused half-way must leave nothing booked
+        covered = (voxel_downsample(np.concatenate([self._covered, points]), self.voxel_size)
+                   if len(points) else self._covered)
         self.seen[newly] = True
         self.num_views += 1
-        if len(points):
-            self._covered = voxel_downsample(
-                np.concatenate([self._covered, points]), self.voxel_size
-            )
+        self._covered = covered
         after = self.coverage
         return CoverageUpdate(after, after - before, int(len(newly)), int(len(points)))
 
@@ -213,7 +213,13 @@ def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
     if len(points) == 0:
         return np.zeros((0, 3))
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
-    return np.asarray(cloud.voxel_down_sample(voxel_size).points)
+    try:
+        return np.asarray(cloud.voxel_down_sample(voxel_size).points)
+    except RuntimeError as exc:  # "voxel_size is too small": the voxel index is a C int
+        span = float(np.ptp(points, axis=0).max())
+        raise ValueError(f"the cloud spans {span:.3g} m, too wide for {voxel_size:g} m voxels "
+                         f"(points far from the object: a driver's no-return values?)"
+                         ) from exc
 
 
 def chamfer(a: np.ndarray, b: np.ndarray) -> float:
