@@ -25,7 +25,12 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from test_nodes_inprocess import FAST_TRACKER, TIMEOUT, scan_points, view_pose, wait_until
+from test_nodes_inprocess import (
+    FAST_TRACKER, TIMEOUT, TrackerIO, scan_points, view_pose, wait_until,
+)
+from viewplan_ros.core.coverage import CoverageTracker
+from viewplan_ros.core.poses import CameraPose
+from viewplan_ros.core.rois import rois_from_points
 from viewplan_ros.core.sensor import SensorModel
 from viewplan_ros.nodes import interfaces as ifc
 from viewplan_ros.nodes.conversions import cloud_to_msg, pose_stamped, stamp_key
@@ -224,6 +229,99 @@ def test_tracker_refuses_an_roi_cloud_with_a_label_per_point(make_graph, sphere_
     detector.publish(good)
     wait_until(lambda: taken, TIMEOUT, "the one-label RoI cloud taken")
     assert taken == [1] and time.monotonic() - start < 3.0  # the 5,000 labels never were
+
+
+def test_tracker_drops_far_capture_points_and_books_the_rest(make_graph, sphere_path) -> None:
+    """A capture with a driver's finite no-return value (3.4e38 m): that point is dropped,
+    said in the log, and the capture counts as it would without it, once."""
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, TrackerNode)
+    io = TrackerIO(graph)
+    points = scan_points(sphere_path, view_pose())
+    expected = CoverageTracker(graph.nodes[0].episode.ground_truth).update(points).coverage
+    bad = cloud_to_msg(np.vstack([points, [[3.4e38, 0.0, 0.0]]]),
+                       Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME))
+    for _ in range(2):  # re-sent: the stamp counts once
+        io.send(bad)
+    report = graph.report()
+    assert report["views"] == 1 and report["points"] == len(points)
+    assert expected > 0 and report["coverage"] == pytest.approx(expected, abs=1e-4)
+
+
+def test_tracker_ignores_capture_poses_in_another_frame(make_graph, sphere_path) -> None:
+    """A capture pose in a frame that is not the world (an arm's base frame, no tf here) is
+    never used to place a camera-frame cloud: the cloud waits for the world-frame pose."""
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, TrackerNode)
+    tracker = graph.nodes[0]
+    io = TrackerIO(graph)
+    pose = view_pose(2.0, 1.9, 0.45)
+    points = scan_points(sphere_path, pose)
+    stamp = graph.now()
+    io.clouds.publish(cloud_to_msg((points - pose.position) @ pose.rotation,
+                                   Header(stamp=stamp, frame_id=ifc.CAMERA_FRAME)))
+    key = stamp_key(stamp)
+    wait_until(lambda: key in tracker._pending, TIMEOUT, "the camera cloud held back")
+    shifted = CameraPose(pose.position + [0.05, 0.0, 0.0], pose.rotation)
+    io.poses.publish(pose_stamped(shifted, Header(stamp=stamp, frame_id="base_link")))
+    assert io.state.stays_empty(lambda m: stamp_key(m.header.stamp) == key)
+    assert graph.report()["views"] == 0 and key in tracker._pending
+    io.poses.publish(pose_stamped(pose, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    io.state.wait_stamp(stamp, what="the state once the world-frame pose came")
+    assert graph.report()["views"] == 1 and graph.report()["coverage"] > 10
+
+
+def test_tracker_places_roi_clouds_by_their_frame_and_keeps_them_through_a_rebuild(
+        make_graph, sphere_path) -> None:
+    """RoI clouds: in the world frame as they are, in the camera frame with the pose of the
+    capture of their stamp, in any other frame (or a camera frame without that pose) refused
+    by name; a parameter change that rebuilds the episode keeps the detector's RoIs."""
+    graph = make_graph({"mesh": sphere_path, "task": "roi", **FAST_TRACKER}, TrackerNode)
+    tracker = graph.nodes[0]
+    io = TrackerIO(graph)
+    detector = graph.publisher(PointCloud2, ifc.TRACKER_ROI_INPUT, ifc.COMMANDS)
+    cap = tracker.episode.ground_truth.points[:40]
+    expected = rois_from_points(tracker.episode.ground_truth.points, cap,
+                                tracker.episode.ground_truth.seen_threshold)
+    resets: list[int] = []
+    reset = tracker._reset_locked
+    tracker._reset_locked = lambda rois=None, seed=None: (resets.append(len(rois or [])),
+                                                          reset(rois, seed))
+    pose = view_pose()
+    unposed, stamp = Time(sec=3), graph.now()
+    in_camera = (cap - pose.position) @ pose.rotation
+    io.poses.publish(pose_stamped(pose, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    wait_until(lambda: stamp_key(stamp) in tracker._poses, TIMEOUT, "the capture pose")
+    part = cap[:10]  # on the object as world points: taken if its frame were not read
+    detector.publish(cloud_to_msg(part, Header(stamp=stamp, frame_id="base_link")))
+    detector.publish(cloud_to_msg(in_camera, Header(stamp=unposed, frame_id=ifc.CAMERA_FRAME)))
+    detector.publish(cloud_to_msg(in_camera, Header(stamp=stamp, frame_id=ifc.CAMERA_FRAME)))
+    wait_until(lambda: tracker.episode.rois_given and len(tracker.episode.rois[0]) == len(
+        expected), TIMEOUT, "the camera-frame RoI cloud taken")
+    assert resets == [1]  # in order on one topic: the two before it were refused
+    np.testing.assert_array_equal(np.sort(tracker.episode.rois[0]), np.sort(expected))
+    result = tracker.set_parameters([Parameter("depth_noise_std", value=0.0002)])[0]
+    assert result.successful, result.reason
+    assert tracker.episode.rois_given and graph.report()["rois"] == [len(expected)]
+    np.testing.assert_array_equal(np.sort(tracker.episode.rois[0]), np.sort(expected))
+
+
+def test_inspector_fails_an_inspection_whose_tracker_is_reset_under_it(make_graph,
+                                                                       sphere_path) -> None:
+    """Another client resets the tracker during an inspection (a detector's RoI cloud does
+    too): the inspection fails saying so instead of mixing two inspections' views."""
+    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", "target_coverage": 100.0,
+                        "max_views": 8, **FAST_TRACKER},
+                       ScannerNode, TrackerNode, PlannerNode, InspectorNode)
+    progress = graph.subscribe(String, ifc.INSPECTOR_PROGRESS, ifc.PROGRESS)
+    answer: dict = {}
+    worker = threading.Thread(target=lambda: answer.update(
+        zip(("ok", "message"), graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0))))
+    worker.start()
+    progress.wait(what="the first view's progress")
+    assert graph.trigger(ifc.TRACKER_RESET)[0]
+    worker.join(timeout=130.0)
+    assert answer.get("ok") is False, answer
+    error = json.loads(answer["message"])["error"]
+    assert "tracker was reset during the inspection" in error, error
 
 
 def test_planner_refuses_a_free_space_view_to_realise_out_of_its_box(make_graph, sphere_path

@@ -47,7 +47,7 @@ FLOAT_PARAMETERS = frozenset({
     "target_size", "fov_x_deg", "fov_y_deg", "near", "far", "depth_noise_std",
     "max_pose_distance", "roi_radius", "target_coverage", "max_radius", "tracker_timeout",
     "step_timeout", "resend_interval", "robot_timeout", "robot_state_timeout", "max_pose_age",
-    "speedup", "state_rate", "rl_stall_cone_deg", "rl_stall_gain"})
+    "speedup", "state_rate", "rl_stall_cone_deg", "rl_stall_gain", "max_point_distance"})
 #: Parameters that are text whatever they look like (a mesh called 1234.stl, an object 7).
 STRING_PARAMETERS = frozenset({
     "mesh", "policy", "checkpoint", "action_mode", "sl_mode", "task", "state", "object_name",

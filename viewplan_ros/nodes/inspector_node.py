@@ -216,6 +216,7 @@ class InspectorNode(Node):
                                 idempotent=True)
             if not report.success:
                 raise InspectionFailed(f"tracker refused the reset: {report.message}")
+            inspection = _inspection_id(report.message)  # None from a tracker without one
             pending = ([spherical_pose(*self.get_parameter("initial_view").value)]
                        if self.get_parameter("initial_acquisition").value else [])
             if robot and pending:
@@ -223,7 +224,11 @@ class InspectorNode(Node):
             while len(summary.views) < summary.max_views:
                 start = time.perf_counter()
                 if not pending:
-                    pending = self._next_views(path)
+                    try:
+                        pending = self._next_views(path)
+                    except InspectionFailed:  # a reset under it is the cause, if there was one
+                        _same_inspection(inspection, self._report(), len(summary.views) + 1)
+                        raise
                     if not pending:
                         break
                 pose = pending.pop(0)
@@ -241,6 +246,7 @@ class InspectorNode(Node):
                     self.cycle.add(status)
                     pose = reached
                 tracker = self._capture(pose, len(summary.views) + 1)
+                _same_inspection(inspection, tracker, len(summary.views) + 1)
                 summary.task = tracker.get("task", summary.task)
                 record = ViewRecord.make(len(summary.views) + 1, pose, tracker["coverage"],
                                          tracker["gain"], tracker.get("points", 0),
@@ -301,11 +307,14 @@ class InspectorNode(Node):
                     f"view {index}: no tracker state for the capture within {timeout} s "
                     f"(are scanner_node and tracker_node running, with the same "
                     f"world_frame? tracker_node logs why it ignored a cloud)")
-        report = json.loads(self._call(self.report_client, Trigger.Request(),
-                                       "tracker report", idempotent=True).message)
+        report = self._report()
         if tuple(report.get("stamp", ())) < stamp:
             raise InspectionFailed(f"view {index}: tracker report is older than the capture")
         return report
+
+    def _report(self) -> dict:
+        return json.loads(self._call(self.report_client, Trigger.Request(), "tracker report",
+                                     idempotent=True).message)
 
     def _move(self, pose: CameraPose, index: int) -> tuple[CameraPose | None, dict]:
         """Send ``pose`` to robot_node as a camera goal and wait for the end of it.
@@ -407,6 +416,26 @@ class InspectorNode(Node):
             self.frusta_pub.publish(frusta_markers(path, self._camera_info))
         except ValueError as exc:
             self.get_logger().warning(f"frusta not drawn: {exc}")
+
+
+def _inspection_id(message: str) -> list | None:
+    """The inspection a tracker's reset reply names (its ``inspection``), None if it names
+    none (a tracker of another make): the check after each capture is then skipped."""
+    try:
+        reply = json.loads(message)
+    except ValueError:
+        return None
+    return reply.get("inspection") if isinstance(reply, dict) else None
+
+
+def _same_inspection(inspection: list | None, report: dict, index: int) -> None:
+    """Raise InspectionFailed when the tracker's report is of another inspection than the
+    one this inspection reset it to (another client reset it, or a new RoI cloud did)."""
+    if inspection is not None and report.get("inspection") != inspection:
+        raise InspectionFailed(
+            f"view {index}: the tracker was reset during the inspection (by another client, "
+            f"or a new RoI cloud): its inspection is {report.get('inspection')}, this one's "
+            f"{inspection}; the views so far are not all of one inspection")
 
 
 def camera_info_problem(info: CameraInfo) -> str | None:

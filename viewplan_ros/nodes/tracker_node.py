@@ -26,7 +26,8 @@ from .common import (
     spin_node, trigger_json,
 )
 from .conversions import (
-    CloudFormatError, cloud_to_msg, msg_to_fields, msg_to_points, msg_to_pose, stamp_key,
+    CloudFormatError, check_frame, cloud_to_msg, msg_to_fields, msg_to_points, msg_to_pose,
+    stamp_key,
 )
 from .interfaces import SENSOR_QOS
 
@@ -76,12 +77,18 @@ class TrackerNode(Node):
                       range=(1, 10 * MAX_PIXELS))
         rules.declare("max_roi_points", 100_000, "RoI inputs with more points are refused",
                       range=(1, 10_000_000))
+        rules.declare("max_point_distance", 20.0, "capture points farther than this from the "
+                      "world origin are dropped, said in the log (a driver's no-return "
+                      "values; 20 m: beyond a 5 m pose plus a 10 m range) [m]",
+                      range=(0.01, 1000.0))
         self._lock = threading.Lock()
         self.episode: InspectionEpisode | None = None
         self._poses: OrderedDict[tuple[int, int], CameraPose] = OrderedDict()
         self._pending: OrderedDict[tuple[int, int], PointCloud2] = OrderedDict()
         self._booked: set[tuple[int, int]] = set()
         self._reset_stamp = (0, 0)
+        #: the detector's RoI points (world frame, one array per RoI): kept through a rebuild
+        self._roi_input: list[np.ndarray] | None = None
         self._last: dict = {"views": 0, "coverage": 0.0, "stamp": [0, 0]}
         self.coverage_pub = self.create_publisher(Float32, ifc.TRACKER_COVERAGE, ifc.LATCHED)
         self.state_pub = self.create_publisher(PointCloud2, ifc.TRACKER_STATE, ifc.LATCHED)
@@ -113,11 +120,33 @@ class TrackerNode(Node):
         mesh, name = object_from_parameters(self, overrides)
         seed = int(getter(self, overrides)("seed"))
         episode = InspectionEpisode.from_mesh(mesh, config, seed=seed)
+        radius = float(getter(self, overrides)("roi_radius"))
         with self._lock:
+            rois, kept = None, ""
+            if self._roi_input is not None and config.task == "roi":
+                rois = [r for r in self._rois_on(episode, self._roi_input, radius) if len(r)]
+                if rois:
+                    kept = f", the detector's {len(rois)} RoI(s) kept"
+                else:
+                    self.get_logger().warning(
+                        "the detector's RoIs do not lie on the rebuilt object: RoIs grown "
+                        "instead (send them again)")
+                    self._roi_input, rois = None, None
+            elif config.task != "roi":
+                self._roi_input = None
             self.episode, self.object_name = episode, name
-            self._reset_locked(seed=seed)
+            self._reset_locked(rois, seed=seed)
         self.get_logger().info(f"tracking {name}: {len(episode.ground_truth)} ground-truth "
-                               f"points, task {config.task}, state {config.state}")
+                               f"points, task {config.task}, state {config.state}{kept}")
+
+    @staticmethod
+    def _rois_on(episode: InspectionEpisode, inputs: list[np.ndarray], radius: float
+                 ) -> list[np.ndarray]:
+        """The ground-truth indices of each input RoI (within ``radius``, 0: the seen
+        threshold); empty for an RoI that misses the object."""
+        radius = radius or episode.ground_truth.seen_threshold
+        return [rois_from_points(episode.ground_truth.points, points, radius)
+                for points in inputs]
 
     #: Parameters that define ground truth, RoIs or state: changing one rebuilds the episode.
     _REBUILD = {"mesh", "motor_seed", "target_size", *SENSOR_PARAMETERS, "task", "state",
@@ -158,7 +187,8 @@ class TrackerNode(Node):
     # -- inputs ---------------------------------------------------------------------------
     @guarded("capture pose")
     def _on_pose(self, msg: PoseStamped) -> None:
-        try:
+        try:  # in the world frame, as clouds are transformed into it (no tf here)
+            check_frame(msg.header, self.get_parameter("world_frame").value, "the capture pose")
             pose = msg_to_pose(msg.pose)
         except InvalidPoseError as exc:
             self.get_logger().error(f"capture pose ignored: {exc}")
@@ -203,6 +233,7 @@ class TrackerNode(Node):
                     f"cloud ignored: frame {msg.header.frame_id!r} is neither {world!r} nor "
                     f"{camera!r} (no tf here)")
                 return
+            points = self._near_points(points, key)
             step = self.episode.record(pose, points)
             self._booked.add(key)
             self._last = {
@@ -213,6 +244,19 @@ class TrackerNode(Node):
             }
             self._publish_locked(Header(stamp=msg.header.stamp, frame_id=world))
 
+    def _near_points(self, points: np.ndarray, key: tuple[int, int]) -> np.ndarray:
+        """The capture's points within ``max_point_distance`` of the world origin; the rest
+        (finite no-return values of some drivers, e.g. 3.4e38) dropped, said in the log."""
+        limit = float(self.get_parameter("max_point_distance").value)
+        points = np.asarray(points, dtype=np.float64)  # float32 squares overflow at 3.4e38
+        far = np.einsum("ij,ij->i", points, points) > limit * limit  # NaN rows: the core's
+        if far.any():
+            self.get_logger().warning(
+                f"capture {key}: {int(far.sum())} of {len(points)} points lie farther than "
+                f"max_point_distance ({limit:g} m) from the world origin: dropped")
+            points = points[~far]
+        return points
+
     @guarded("RoI cloud")
     def _on_roi_points(self, msg: PointCloud2) -> None:
         """RoIs from an upstream detector; an ``roi`` field splits them into several RoIs."""
@@ -222,12 +266,27 @@ class TrackerNode(Node):
         except CloudFormatError as exc:
             self.get_logger().error(f"RoI cloud ignored: {exc}")
             return
+        world = self.get_parameter("world_frame").value
+        camera = self.get_parameter("camera_frame").value
         with self._lock:
             if self.episode.config.task != "roi":
                 self.get_logger().error("RoI cloud ignored: tracker runs task 'coverage' "
                                         "(set task:=roi)")
                 return
             points = np.stack([fields["x"], fields["y"], fields["z"]], axis=1)
+            if msg.header.frame_id == camera:  # a detector on a capture: that capture's pose
+                pose = self._poses.get(stamp_key(msg.header.stamp))
+                if pose is None:
+                    self.get_logger().error(
+                        f"RoI cloud ignored: it is in {camera!r}, and no capture pose has its "
+                        f"stamp {stamp_key(msg.header.stamp)} (the last 100 are kept)")
+                    return
+                points = points @ pose.rotation.T + pose.position
+            elif msg.header.frame_id != world:
+                self.get_logger().error(
+                    f"RoI cloud ignored: frame {msg.header.frame_id!r} is neither {world!r} "
+                    f"nor {camera!r} (no tf here)")
+                return
             labels = fields.get("roi", np.zeros(len(points)))
             distinct = np.unique(labels)
             if len(distinct) > MAX_ROIS:
@@ -235,14 +294,19 @@ class TrackerNode(Node):
                     f"RoI cloud ignored: its roi field holds {len(distinct)} labels, at most "
                     f"{MAX_ROIS} RoIs are tracked (one label per RoI, not per point)")
                 return
-            radius = float(self.get_parameter("roi_radius").value) or (
-                self.episode.ground_truth.seen_threshold)
-            rois = [rois_from_points(self.episode.ground_truth.points, points[labels == label],
-                                     radius) for label in distinct]
-            rois = [r for r in rois if len(r)]
-            if not rois:
+            inputs = [points[labels == label] for label in distinct]
+            found = self._rois_on(self.episode, inputs, float(
+                self.get_parameter("roi_radius").value))
+            on = [i for i, roi in enumerate(found) if len(roi)]
+            if not on:
                 self.get_logger().error("RoI cloud ignored: no point lies on the object")
                 return
+            if len(on) < len(inputs):
+                self.get_logger().warning(
+                    f"{len(inputs) - len(on)} of the {len(inputs)} RoIs in the RoI cloud lie "
+                    f"off the object: left out")
+            rois = [found[i] for i in on]
+            self._roi_input = [inputs[i] for i in on]
             self._reset_locked(rois)
         self.get_logger().info(f"{len(rois)} RoI(s) received: new RoI inspection")
 
