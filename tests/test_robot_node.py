@@ -743,12 +743,18 @@ def test_planner_excludes_a_view_the_robot_refused_and_realises_the_initial_view
     goals = graph.publisher(PoseStamped, ifc.ROBOT_CAMERA_GOAL, ifc.COMMANDS)
     status = graph.client.create_publisher(String, ifc.ROBOT_STATUS, ifc.PROGRESS)
     wait_until(lambda: status.get_subscription_count() > 0, TIMEOUT, "planner on status")
-    stamp = graph.now()
-    goals.publish(pose_stamped(realised, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
-    status.publish(String(data=json.dumps({"kind": "goal", "goal": list(stamp_key(stamp)),
-                                           "state": "failed", "reason": "no collision-free "
-                                           "path: test"})))
-    wait_until(lambda: len(planner.policy.excluded) == 1, TIMEOUT, "the refused view excluded")
+    def refuse(view, frame: str) -> None:
+        stamp = graph.now()
+        goals.publish(pose_stamped(view, Header(stamp=stamp, frame_id=frame)))
+        status.publish(String(data=json.dumps({"kind": "goal", "goal": list(stamp_key(stamp)),
+                                               "state": "failed", "reason": "no collision-"
+                                               "free path: test"})))
+
+    refuse(spherical_pose(1.0, 1.0, 0.4), "base_link")  # not a view of this planner's frame
+    refuse(realised, ifc.WORLD_FRAME)
+    wait_until(lambda: any(np.allclose(v.position, realised.position)
+                           for v in planner.policy.excluded), TIMEOUT, "the refused view excluded")
+    assert len(planner.policy.excluded) == 1  # the other frame's goal excluded nothing
     plan = graph.call(GetPlan, ifc.PLANNER_NEXT_VIEW, request, timeout=60.0).plan
     other = msg_to_pose(plan.poses[0].pose)
     assert np.linalg.norm(other.position - realised.position) > 0.01

@@ -226,7 +226,10 @@ class PlannerNode(Node):
 
     @guarded("robot camera goal")
     def _on_camera_goal(self, msg: PoseStamped) -> None:
-        """Remember the goal, so a ``failed`` answer names the view to exclude."""
+        """Remember the goal, so a ``failed`` answer names the view to exclude. A goal in
+        another frame is not one of this planner's views: its failure excludes nothing."""
+        if msg.header.frame_id != self.get_parameter("world_frame").value:
+            return
         view = msg_to_pose(msg.pose)
         key = stamp_key(msg.header.stamp)
         with self._goals:
