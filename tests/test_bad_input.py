@@ -47,6 +47,10 @@ def test_missing_empty_and_garbage_mesh_files_name_the_file(tmp_path) -> None:
         load_mesh(garbage)
     with pytest.raises(MeshLoadError, match="not a file"):
         load_mesh(tmp_path)
+    good = tmp_path / "cube.stl"
+    trimesh.creation.box().export(good)
+    with pytest.raises(MeshLoadError, match="target size must be .* >= 0.01"):
+        load_mesh(good, target_size=1e-12)
 
 
 def test_real_meshes_load_centred_and_scaled(shared_meshes) -> None:

@@ -72,6 +72,11 @@ def test_malformed_clouds_and_oversized_rois_never_kill_a_node(tmp_path) -> None
         _publisher(graph, PointCloud2, ifc.TRACKER_ROI_INPUT, ifc.COMMANDS).publish(big)
         _wait(lambda: _log_has(graph, "tracker_node", "more than the 500"), 10,
               "the tracker to refuse an oversized RoI cloud")
+        no_return = cloud_to_msg(np.array([[0.01, 0.0, 0.0], [3.4e38, 0.0, 0.0]]),
+                                 Header(stamp=now, frame_id=ifc.WORLD_FRAME))
+        _publisher(graph, PointCloud2, ifc.SCANNER_POINTS, ifc.SENSOR_DATA).publish(no_return)
+        _wait(lambda: _log_has(graph, "tracker_node", "1 of 2 points lie farther than"), 10,
+              "the tracker to drop a driver's no-return point")
         assert graph.dead_nodes() == {}, {n: graph.log_tail(n) for n in graph.dead_nodes()}
         summary = graph.inspect(timeout=120)  # the graph still inspects
         assert summary["success"] and summary["final_coverage"] >= 90.0, summary

@@ -63,6 +63,8 @@ REFUSED = [
     (TrackerNode, "roi_points", 0),
     (TrackerNode, "state", "v3"),
     (TrackerNode, "depth_noise_std", -0.01),
+    (TrackerNode, "target_size", 1e-12),  # a ground truth of one point
+    (ScannerNode, "target_size", 0.005),
     (ScannerNode, "depth_noise_std", -0.01),
     (ScannerNode, "cloud_frame", "bogus"),
     (ScannerNode, "width", 100_000),

@@ -7,6 +7,11 @@ import numpy as np
 import trimesh
 
 
+#: The smallest object a target size may scale to [m]: below it the ground truth holds a
+#: handful of points and the sensor's noise is the object's size.
+MIN_TARGET_SIZE = 0.01
+
+
 class MeshLoadError(ValueError):
     """A mesh file that is missing, unreadable or holds no triangles."""
 
@@ -53,8 +58,9 @@ def prepare_mesh(
     if centre:
         out.apply_translation(-out.bounds.mean(axis=0))
     if target_size is not None:
-        if not (np.isfinite(target_size) and target_size > 0):
-            raise MeshLoadError(f"target size must be a positive number of metres: {target_size}")
+        if not (np.isfinite(target_size) and target_size >= MIN_TARGET_SIZE):
+            raise MeshLoadError(f"target size must be a number of metres >= "
+                                f"{MIN_TARGET_SIZE:g}: {target_size}")
         extent = float(out.extents.max())
         if extent <= 0:
             raise MeshLoadError(f"{name} has zero extent and cannot be scaled")
