@@ -6,7 +6,8 @@ target: tracker/roi_points
 kind: topic
 description: >-
   Three RoI points in metres in frame "world" (x, y, z float32, unorganised: height 1,
-  width 3, 12-byte points, little-endian).
+  width 3, 12-byte points, little-endian). A detector working on a capture may send them in
+  the camera frame with that capture's stamp instead; any other frame is refused.
 command: >-
   ros2 topic pub --once /tracker/roi_points sensor_msgs/msg/PointCloud2
   "{header: {frame_id: world}, height: 1, width: 3,
