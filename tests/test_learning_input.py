@@ -85,6 +85,21 @@ def test_resume_without_a_checkpoint_is_an_error(tmp_path) -> None:
 
 
 
+def test_resume_with_another_config_is_refused_naming_the_keys(tmp_path) -> None:
+    """A resume whose config changes the network or the seed would export a policy.yaml of
+    the new config over the old weights: refused before anything is touched, naming the
+    keys; the run's config.yaml stays as it was."""
+    cfg = _tiny_config()
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "sac_50_steps.zip").write_bytes(b"a checkpoint")
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    before = _snapshot(tmp_path)
+    other = dict(cfg, seed=5, net_arch=[64, 64], total_timesteps=80, torch_threads=2)
+    with pytest.raises(ValueError, match=r"these keys differ: net_arch, seed\. Only"):
+        train(other, tmp_path, device="cpu", resume=True, progress=False)
+    assert _snapshot(tmp_path) == before
+
+
 def test_train_seed_overrides_the_config_and_is_refused_with_resume(tmp_path, monkeypatch,
                                                                     capsys) -> None:
     """``viewplan train --seed`` trains the config with another seed (the config file

@@ -517,6 +517,8 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
     run = Path(run_dir)
     algo = cfg.get("algo", "sac")
     latest = prepare_run_folder(run, resume, overwrite)
+    if latest is not None:
+        check_resumed_config(run, cfg)
     run.mkdir(parents=True, exist_ok=True)
     total = int(total_timesteps or cfg.get("total_timesteps", 10_000))
     seed = int(cfg.get("seed", 0))
@@ -602,6 +604,29 @@ def check_run_flags(run: Path, resume: bool, overwrite: bool) -> None:
     if resume and overwrite:
         raise RunFolderError("resume and overwrite exclude each other: --resume continues "
                              f"the run in {run}, --overwrite discards it")
+
+
+#: Top-level config keys a resumed run may change: how long and on how many threads it runs,
+#: and how it is validated. Anything else would describe another model than the one loaded.
+RESUME_MAY_CHANGE = ("total_timesteps", "torch_threads", "eval")
+
+
+def check_resumed_config(run: Path, cfg: dict) -> None:
+    """Refuse (RunFolderError) a resume whose config differs from the run's ``config.yaml``
+    beyond ``RESUME_MAY_CHANGE``: the exported policy.yaml would describe the new config
+    (another network, seed or task) over the old weights, and config.yaml would be lost."""
+    saved_file = run / "config.yaml"
+    if not saved_file.is_file():
+        return
+    saved = yaml.safe_load(saved_file.read_text()) or {}
+    cfg = yaml.safe_load(yaml.safe_dump(cfg, sort_keys=False))  # as it would be saved
+    differ = sorted(k for k in set(saved) | set(cfg) if k not in RESUME_MAY_CHANGE
+                    and saved.get(k) != cfg.get(k))
+    if differ:
+        raise RunFolderError(
+            f"run folder {run} was trained with another config ({saved_file}); these keys "
+            f"differ: {', '.join(differ)}. Only {', '.join(RESUME_MAY_CHANGE)} may change on "
+            f"--resume: resume with that config, or start a new run")
 
 
 def prepare_run_folder(run: Path, resume: bool, overwrite: bool) -> Path | None:
