@@ -343,7 +343,7 @@ fi
 if [[ $STEP == all || $STEP == sl ]]; then
   viewplan dataset --motors 30 --samples 4000 --out datasets/sl_train
   viewplan dataset --split test --motors 10 --samples 500 --seed 1 --out datasets/sl_test
-  viewplan sl-report --data datasets/sl_train --test-data datasets/sl_test --out runs/sl_report --epochs 12
+  viewplan sl-report --overwrite --data datasets/sl_train --test-data datasets/sl_test --out runs/sl_report --epochs 12
   mkdir -p "$REP" "$CK/sl_pointnet" "$CK/sl_pcn"
   cp runs/sl_report/report.md runs/sl_report/report.json "$REP/"
   mv "$REP/report.md" "$REP/sl_table.md"; mv "$REP/report.json" "$REP/sl_table.json"
@@ -351,7 +351,7 @@ if [[ $STEP == all || $STEP == sl ]]; then
   cp runs/sl_report/pcn_run0/{model.pt,model.yaml,log.csv,metrics.json} "$CK/sl_pcn/"
   # The wider object set (30 motors + 30 parts, 8,000 samples): reported, not shipped
   viewplan dataset --motors 30 --parts 30 --samples 8000 --out datasets/sl_train_wide
-  viewplan sl-report --data datasets/sl_train_wide --test-data datasets/sl_test \
+  viewplan sl-report --overwrite --data datasets/sl_train_wide --test-data datasets/sl_test \
     --out runs/sl_report_wide --epochs 12 --encoders pointnet pcn
   cp runs/sl_report_wide/report.md "$REP/sl_table_wide.md"
   cp runs/sl_report_wide/report.json "$REP/sl_table_wide.json"

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 import torch
 
 from viewplan_ros.core.coverage import CoverageConfig, seen_mask
@@ -103,6 +104,24 @@ def test_tiny_training_beats_predicting_the_mean(dataset, tmp_path) -> None:
     err_mean = np.abs(mean - data["labels"]).mean()
     assert err_model < 0.9 * err_mean, (err_model, err_mean)
     assert metrics["parameters"] > 0 and (tmp_path / "log.csv").exists()
+
+
+def test_train_sl_keeps_a_trained_model_unless_told_to_overwrite(dataset, tmp_path) -> None:
+    """A second run into a folder with a model is refused naming what is there, before
+    anything is touched; with overwrite it replaces those files only, and no partial
+    weights are left behind."""
+    run = tmp_path / "run"
+    tiny = {"epochs": 1, "torch_threads": 1}
+    train_sl(dataset, "pcn", run, tiny, progress=False)
+    (run / "notes.txt").write_text("mine\n")
+    before = {p.name: p.read_bytes() for p in run.iterdir()}
+    with pytest.raises(ValueError, match=r"already holds results \(model\.pt, model\.yaml"):
+        train_sl(dataset, "pointnet", run, tiny, progress=False)
+    assert {p.name: p.read_bytes() for p in run.iterdir()} == before
+    train_sl(dataset, "pointnet", run, tiny, progress=False, overwrite=True)
+    assert yaml.safe_load((run / "model.yaml").read_text())["encoder"] == "pointnet"
+    assert (run / "notes.txt").read_text() == "mine\n" and not (run / "model.pt.part").exists()
+    load_regressor(run / "model.pt")
 
 
 def test_nearest_neighbour_and_two_opt_order() -> None:

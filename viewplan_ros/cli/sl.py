@@ -38,6 +38,8 @@ def register(sub) -> None:
     tsl.add_argument("--data", default=None, help="dataset folder (overrides the config)")
     tsl.add_argument("--run-dir", default=None)
     tsl.add_argument("--seed", type=seed_int, default=None)
+    tsl.add_argument("--overwrite", action="store_true",
+                     help="replace the model already in --run-dir (refused without)")
     tsl.add_argument("--json", action="store_true")
     tsl.add_argument("--quiet", action="store_true")
     tsl.set_defaults(func=run_train_sl)
@@ -53,6 +55,8 @@ def register(sub) -> None:
     rep.add_argument("--roi-motors", type=positive_int, default=10,
                      help="test motors for RoI metrics")
     rep.add_argument("--out", required=True)
+    rep.add_argument("--overwrite", action="store_true",
+                     help="replace the report and runs already in --out (refused without)")
     rep.add_argument("--quiet", action="store_true")
     rep.set_defaults(func=run_sl_report)
 
@@ -82,7 +86,8 @@ def run_train_sl(args: argparse.Namespace) -> int:
     if args.seed is not None:
         cfg["seed"] = args.seed
     run = args.run_dir or str(Path("runs") / f"sl_{args.encoder}")
-    metrics = train_sl(data, args.encoder, run, cfg, progress=not args.quiet)
+    metrics = train_sl(data, args.encoder, run, cfg, progress=not args.quiet,
+                       overwrite=args.overwrite)
     print(json.dumps(metrics) if args.json else
           "\n".join(f"{k}: {v}" for k, v in metrics.items()))
     return 0
@@ -98,6 +103,7 @@ def run_sl_report(args: argparse.Namespace) -> int:
     if args.epochs:
         cfg["epochs"] = args.epochs
     report = sl_report(Path(args.data), Path(args.test_data), Path(args.out), args.encoders,
-                       args.runs, cfg, roi_motors=args.roi_motors, progress=not args.quiet)
+                       args.runs, cfg, roi_motors=args.roi_motors, progress=not args.quiet,
+                       overwrite=args.overwrite)
     print((Path(args.out) / "report.md").read_text())
     return 0 if report else 1

@@ -174,10 +174,16 @@ def _remove_partial_shards(out: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def load_dataset(folder: str | Path) -> dict[str, np.ndarray]:
-    """All shards concatenated (clouds, labels, poses, motors, seen_thresholds, sample_ids)."""
+def dataset_shards(folder: str | Path) -> list[Path]:
+    """The shard files of a dataset folder; FileNotFoundError naming it when there are none."""
     shards = sorted(Path(folder).glob("shard_*[0-9].npz"))
     if not shards:
         raise FileNotFoundError(f"no dataset shards in {folder}")
+    return shards
+
+
+def load_dataset(folder: str | Path) -> dict[str, np.ndarray]:
+    """All shards concatenated (clouds, labels, poses, motors, seen_thresholds, sample_ids)."""
+    shards = dataset_shards(folder)
     parts = [dict(np.load(s)) for s in shards]
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}

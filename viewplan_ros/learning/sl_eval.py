@@ -18,9 +18,9 @@ from ..core.coverage import chamfer, seen_mask
 from ..core.inspection import TaskConfig
 from ..core.rois import grow_rois
 from .objects import motor_split, object_assets
-from .sl_dataset import load_dataset
+from .sl_dataset import dataset_shards, load_dataset
 from .sl_policy import SLPolicy
-from .sl_training import pose_errors, predict, train_sl
+from .sl_training import pose_errors, predict, sl_outputs, train_sl
 
 
 def roi_metrics(model_path: Path, motors: int = 10, rois_per_motor: int = 3,
@@ -49,16 +49,26 @@ def roi_metrics(model_path: Path, motors: int = 10, rois_per_motor: int = 3,
 
 
 def sl_report(data: Path, test_data: Path, out: Path, encoders: list[str], runs: int = 3,
-              config: dict | None = None, roi_motors: int = 10, progress: bool = True) -> dict:
-    """Train every encoder ``runs`` times and evaluate; writes report.json and report.md."""
-    out.mkdir(parents=True, exist_ok=True)
+              config: dict | None = None, roi_motors: int = 10, progress: bool = True,
+              overwrite: bool = False) -> dict:
+    """Train every encoder ``runs`` times and evaluate; writes report.json and report.md.
+    An ``out`` with an earlier report or run in it is refused unless ``overwrite``."""
+    from .training import check_run_flags, clear_run_outputs
+
+    check_run_flags(out, False, overwrite)
+    dataset_shards(data)  # both datasets are found before anything is removed
     test = load_dataset(test_data)
+    runs_in = [out / f"{e}_run{r}" for e in encoders for r in range(runs)]
+    earlier = [p for p in (out / "report.json", out / "report.md") if p.exists()]
+    earlier += [p for run in runs_in for p in sl_outputs(run)]
+    clear_run_outputs(out, earlier, overwrite, resumable=False)
+    out.mkdir(parents=True, exist_ok=True)
     rows: dict[str, list[dict]] = {}
     for encoder in encoders:
         for run in range(runs):
             run_dir = out / f"{encoder}_run{run}"
             metrics = train_sl(data, encoder, run_dir, {**(config or {}), "seed": run},
-                               progress=progress)
+                               progress=progress)  # its folder was cleared above
             from .sl_training import load_regressor
 
             model, _ = load_regressor(run_dir / "model.pt")

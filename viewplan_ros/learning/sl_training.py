@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from ..core.poses import five_parameter_pose, position_error, rotation_error
 from .encoders import build_encoder, count_parameters
-from .sl_dataset import LABEL_BOX, load_dataset
+from .sl_dataset import LABEL_BOX, dataset_shards, load_dataset
 
 #: Every key an SL config may set (plus ``data``, the dataset folder, read by the command).
 DEFAULTS = {"phi_encoding": "sincos", "points": 0, "bf16": False, "epochs": 12,
@@ -103,16 +103,33 @@ def label_params(unit: np.ndarray) -> np.ndarray:
     return np.stack([LABEL_BOX.to_params(u) for u in np.atleast_2d(unit)])
 
 
+#: What an SL run writes into its folder: a folder holding any of them is refused unless
+#: ``overwrite`` (which removes those, and only those, first).
+SL_OUTPUTS = ("model.pt", "model.yaml", "log.csv", "metrics.json", "model.pt.part")
+
+
+def sl_outputs(run: Path) -> list[Path]:
+    """The outputs of an earlier SL run present in ``run`` (empty for a new folder)."""
+    return [run / n for n in SL_OUTPUTS if (run / n).exists()] if run.is_dir() else []
+
+
 def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: dict | None = None,
-             progress: bool = True) -> dict:
-    """Train one regressor; returns the metrics (also written to metrics.json)."""
+             progress: bool = True, overwrite: bool = False) -> dict:
+    """Train one regressor; returns the metrics (also written to metrics.json). A folder
+    with an earlier run's model is refused unless ``overwrite``; the weights are written
+    as ``model.pt.part`` while training and renamed once model.yaml can describe them."""
+    from .training import check_run_flags, clear_run_outputs
+
     check_sl_config(config or {})
     cfg = {**DEFAULTS, **(config or {})}
+    run = Path(run_dir)
+    check_run_flags(run, False, overwrite)
+    dataset_shards(data_dir)  # a missing dataset is said before anything is removed
+    clear_run_outputs(run, sl_outputs(run), overwrite, resumable=False)
+    data = load_dataset(data_dir)
     torch.manual_seed(int(cfg["seed"]))
     torch.set_num_threads(int(cfg["torch_threads"]))
-    run = Path(run_dir)
     run.mkdir(parents=True, exist_ok=True)
-    data = load_dataset(data_dir)
     x = torch.from_numpy(data["clouds"])
     y = torch.from_numpy(encode_labels(data["labels"], cfg["phi_encoding"]))
     rng = np.random.default_rng(int(cfg["seed"]))
@@ -155,7 +172,7 @@ def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: di
         bar.set_postfix(train=f"{np.mean(losses):.4f}", val=f"{val_loss:.4f}")
         if val_loss < best:
             best, best_epoch, stale = val_loss, epoch, 0
-            torch.save(model.state_dict(), run / "model.pt")
+            torch.save(model.state_dict(), run / "model.pt.part")
         else:
             stale += 1
             if int(cfg["patience"]) and stale >= int(cfg["patience"]):
@@ -163,12 +180,13 @@ def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: di
     bar.close()
     log.close()
     seconds = time.perf_counter() - start
-    model.load_state_dict(torch.load(run / "model.pt", weights_only=True))
+    model.load_state_dict(torch.load(run / "model.pt.part", weights_only=True))
     pred = predict(model, x[val_idx])
     e_t, e_r = pose_errors(pred, data["labels"][val_idx])
     meta = {"encoder": encoder, "sizes": cfg["sizes"], "head": list(cfg["head"]),
             "in_channels": 4, "state_points": int(x.shape[1]),
             "phi_encoding": cfg["phi_encoding"]}
+    (run / "model.pt.part").replace(run / "model.pt")
     (run / "model.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     metrics = {"encoder": encoder, "parameters": count_parameters(model),
                "train_seconds": round(seconds, 1), "best_epoch": best_epoch,

@@ -646,13 +646,15 @@ def prepare_run_folder(run: Path, resume: bool, overwrite: bool) -> Path | None:
     return None
 
 
-def clear_run_outputs(run: Path, found: list[Path], overwrite: bool) -> None:
+def clear_run_outputs(run: Path, found: list[Path], overwrite: bool,
+                      resumable: bool = True) -> None:
     """A new run in a folder that holds an earlier one's ``found`` outputs: refused, or
     with ``overwrite`` those outputs removed (whatever else is there stays)."""
     if found and not overwrite:
         names = ", ".join(p.name for p in found)
-        raise RunFolderError(f"run folder {run} already holds results ({names}): use --resume "
-                             "to continue or --overwrite to start afresh")
+        hint = "use --resume to continue or " if resumable else "use another folder or "
+        raise RunFolderError(f"run folder {run} already holds results ({names}): {hint}"
+                             "--overwrite to start afresh")
     for path in found:
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
