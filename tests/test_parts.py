@@ -285,6 +285,14 @@ def test_generate_parts_cli_writes_stls_and_a_manifest(tmp_path):
         main(["generate-parts", "--count", "0", "--out", str(tmp_path / "x")])
     with pytest.raises(ValueError, match="count"):
         P.write_part_set(tmp_path / "none", count=0, seed=1, progress=False)
+    # a folder with a set in it (here the motors' manifest) is kept unless --overwrite
+    (tmp_path / "motors").mkdir()
+    (tmp_path / "motors" / "manifest.json").write_text("[]\n")
+    argv = ["generate-parts", "--count", "1", "--out", str(tmp_path / "motors"), "--quiet"]
+    assert main(argv) == 2 and (tmp_path / "motors" / "manifest.json").read_text() == "[]\n"
+    assert not (tmp_path / "motors" / "part_0000.stl").exists()
+    assert main(argv + ["--overwrite"]) == 0
+    assert len(json.loads((tmp_path / "motors" / "manifest.json").read_text())) == 1
 
 
 def test_part_seeds_are_stable_and_apart_from_motor_seeds():

@@ -15,6 +15,8 @@ def register(sub) -> None:
     gen.add_argument("--out", required=True, help="output folder")
     gen.add_argument("--variant-probability", type=float, default=0.3,
                      help="share of damaged/incomplete motors (real returns)")
+    gen.add_argument("--overwrite", action="store_true",
+                     help="replace a set already in --out (refused without)")
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(func=run_generate_motors)
 
@@ -32,6 +34,8 @@ def register(sub) -> None:
                             "its seed); an unknown kind is an error that lists the kinds")
     parts.add_argument("--variant-probability", type=float, default=0.3,
                        help="share of damaged parts (real returns)")
+    parts.add_argument("--overwrite", action="store_true",
+                       help="replace a set already in --out (refused without)")
     parts.add_argument("--quiet", action="store_true", help="no progress bar")
     parts.set_defaults(func=run_generate_parts)
 
@@ -46,7 +50,7 @@ def run_generate_motors(args: argparse.Namespace) -> int:
 
     _check_probability(args.variant_probability)
     manifest = write_motor_set(args.out, args.count, args.seed, args.variant_probability,
-                               progress=not args.quiet)
+                               progress=not args.quiet, overwrite=args.overwrite)
     print(f"wrote {args.count} motors and {manifest}")
     return 0
 
@@ -60,6 +64,6 @@ def run_generate_parts(args: argparse.Namespace) -> int:
                          f"{', '.join(KINDS)}")
     manifest = write_part_set(args.out, args.count, args.seed, kind=args.kind,
                               variant_probability=args.variant_probability,
-                              progress=not args.quiet)
+                              progress=not args.quiet, overwrite=args.overwrite)
     print(f"wrote {args.count} parts and {manifest}")
     return 0

@@ -55,13 +55,22 @@ def check_values(specs: Iterable[Any], params: dict[str, float],
 
 def write_object_set(out_dir: str | Path, count: int, noun: str,
                      build: Callable[[int], tuple[trimesh.Trimesh, dict]],
-                     progress: bool = True) -> Path:
+                     progress: bool = True, overwrite: bool = False) -> Path:
     """Write ``<noun>_XXXX.stl`` (binary) for index 0..count-1 and ``manifest.json``;
     ``build(index)`` returns the mesh and its record (seed, parameters, variant, ...), to
-    which file, triangle_count, extents and watertight are added. Returns the manifest."""
+    which file, triangle_count, extents and watertight are added. Returns the manifest.
+    A folder that already holds a manifest or one of these files is refused (ValueError,
+    naming them) unless ``overwrite``: another set's manifest would be lost."""
     if int(count) != count or count < 1:
         raise ValueError(f"count must be a whole number >= 1, got {count!r}")
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a folder")
+    names = ["manifest.json"] + [f"{noun}_{i:04d}.stl" for i in range(int(count))]
+    there = [n for n in names if (out / n).exists()]
+    if there and not overwrite:
+        shown = ", ".join(there[:3]) + (f" and {len(there) - 3} more" if len(there) > 3 else "")
+        raise ValueError(f"{out} already holds {shown}: use another folder or --overwrite")
     out.mkdir(parents=True, exist_ok=True)
     from tqdm import tqdm
 

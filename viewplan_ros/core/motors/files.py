@@ -25,7 +25,8 @@ def motor_seed(seed: int, index: int) -> int:
 
 
 def write_motor_set(out_dir: str | Path, count: int, seed: int,
-                    variant_probability: float = 0.3, progress: bool = True) -> Path:
+                    variant_probability: float = 0.3, progress: bool = True,
+                    overwrite: bool = False) -> Path:
     """Write ``motor_XXXX.stl`` (binary) and ``manifest.json``; return the manifest path.
 
     The manifest is a JSON list of records (file, seed, parameters, variant, components,
@@ -36,4 +37,4 @@ def write_motor_set(out_dir: str | Path, count: int, seed: int,
         components = [c for c in COMPONENTS if c not in spec.variant.missing]
         return mesh, {**spec.to_dict(), "components": components}
 
-    return write_object_set(out_dir, count, "motor", build, progress)
+    return write_object_set(out_dir, count, "motor", build, progress, overwrite)

@@ -29,7 +29,8 @@ def part_seed(seed: int, index: int) -> int:
 
 
 def write_part_set(out_dir: str | Path, count: int, seed: int, kind: str | None = None,
-                   variant_probability: float = 0.3, progress: bool = True) -> Path:
+                   variant_probability: float = 0.3, progress: bool = True,
+                   overwrite: bool = False) -> Path:
     """Write ``part_XXXX.stl`` (binary) and ``manifest.json``; return the manifest path.
 
     The manifest is a JSON list of records (file, seed, kind, parameters, variant,
@@ -39,4 +40,4 @@ def write_part_set(out_dir: str | Path, count: int, seed: int, kind: str | None 
         mesh, spec = generate_part(part_seed(seed, index), variant_probability, kind)
         return mesh, spec.to_dict()
 
-    return write_object_set(out_dir, count, "part", build, progress)
+    return write_object_set(out_dir, count, "part", build, progress, overwrite)
