@@ -104,7 +104,7 @@ def add_object_set_args(parser: argparse.ArgumentParser, motors: int = 10) -> No
     parser.add_argument("--parts", type=int, default=0,
                         help="generated mechanical parts of --split (0: none)")
     parser.add_argument("--split", choices=("train", "val", "test"), default="test")
-    parser.add_argument("--motor-set", type=int, default=0,
+    parser.add_argument("--motor-set", type=seed_int, default=0,
                         help="seed of the generated sets (motors and parts)")
     parser.add_argument("--mesh", action="append", help="mesh file(s) (repeat for several)")
     parser.add_argument("--target-size", type=nonneg_float, default=0.2,

@@ -166,12 +166,28 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_checkpoint_flags(policies: list[str], checkpoint: str | None,
+                           checkpoint_sl: str | None) -> None:
+    """A checkpoint option that none of the chosen policies reads is an error, not ignored
+    (the result would be the shipped policy's under the given path's name)."""
+    from ..core.policies import policy_entry
+
+    readers = [n for n in policies if n != "sl" and policy_entry(n).needs_checkpoint]
+    if checkpoint and not readers:
+        hint = " (sl takes --checkpoint-sl)" if "sl" in policies else ""
+        raise ValueError(f"--checkpoint is read by rl and nbv, not by {', '.join(policies)}"
+                         f"{hint}")
+    if checkpoint_sl and "sl" not in policies:
+        raise ValueError(f"--checkpoint-sl is read by sl only, not by {', '.join(policies)}")
+
+
 def run_evaluate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ..learning.evaluation import Limits, evaluate_policy
 
     policies = args.policy or ["rl"]
+    check_checkpoint_flags(policies, args.checkpoint, args.checkpoint_sl)
     objects = object_set(args)
     config = task_from_args(args)
     cell = None
