@@ -12,8 +12,8 @@ from viewplan_ros.core.inspection import TaskConfig
 from viewplan_ros.core.policies import DEFAULT_POLICY
 from viewplan_ros.nodes.graph import GraphConfig
 from viewplan_ros.nodes.graph_params import (
-    FLOAT_PARAMETERS, LAUNCH_ARGUMENTS, ROUTES, STRING_PARAMETERS, graph_parameters,
-    load_params_file, params_file,
+    FLOAT_PARAMETERS, LAUNCH_ARGUMENTS, NODE_PARAMETERS, RCLPY_PARAMETERS, ROUTES,
+    STRING_PARAMETERS, graph_parameters, load_params_file, params_file,
 )
 
 REPO = Path(__file__).resolve().parent.parent
@@ -201,12 +201,16 @@ def test_every_choice_reaches_nodes_that_declare_it() -> None:
     strings = {n for node in declared.values() for n, p in node.items()
                if p.type_ == Parameter.Type.STRING}
     assert FLOAT_PARAMETERS == floats and STRING_PARAMETERS == strings
+    assert {node: set(names) - RCLPY_PARAMETERS for node, names in declared.items()} == {
+        node: set(names) for node, names in NODE_PARAMETERS.items()}
 
 
 def test_bad_parameter_files_are_refused_with_the_reason(tmp_path) -> None:
     cases = {"node: [1": "not valid YAML", "- 1\n": "expected",
              "camera_node:\n  ros__parameters: {}\n": "unknown node",
-             "tracker_node: {task: roi}\n": "ros__parameters"}
+             "tracker_node: {task: roi}\n": "ros__parameters",
+             "scanner_node:\n  ros__parameters: {depth_noise_sd: 0.005}\n":
+             "scanner_node has no parameter 'depth_noise_sd' \\(did you mean 'depth_noise_std'"}
     for text, message in cases.items():
         path = tmp_path / "params.yaml"
         path.write_text(text)

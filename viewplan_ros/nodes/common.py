@@ -198,8 +198,6 @@ def object_from_parameters(node: Node, overrides: dict | None = None):
 
 
 #: Sensor parameters; changing one rebuilds what depends on the sensor model.
-SENSOR_PARAMETERS = ("width", "height", "fov_x_deg", "fov_y_deg", "near", "far",
-                     "depth_noise_std")
 
 
 def declare_sensor_parameters(rules: ParameterRules) -> None:

@@ -14,6 +14,7 @@ the scanner scans (the scanner's mesh/motor_seed/target_size).
 """
 from __future__ import annotations
 
+import difflib
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +54,35 @@ STRING_PARAMETERS = frozenset({
     "mesh", "policy", "checkpoint", "action_mode", "sl_mode", "task", "state", "object_name",
     "cache_dir", "world_frame", "camera_frame", "cloud_frame", "sensor_qos", "cell",
     "pose_source", "cell_frame"})
+#: The sensor model's parameters, declared alike by every node that models the camera.
+SENSOR_PARAMETERS = ("width", "height", "fov_x_deg", "fov_y_deg", "near", "far",
+                     "depth_noise_std")
+_OBJECT = ("mesh", "motor_seed", "target_size")
+#: What each node declares (rclpy's own parameters aside): a parameter file naming anything
+#: else is refused, as ROS would drop it without a word. A test checks it against the nodes.
+NODE_PARAMETERS: dict[str, frozenset[str]] = {
+    "scanner_node": frozenset({
+        *_OBJECT, *SENSOR_PARAMETERS, "camera_frame", "cell", "cloud_frame", "max_pose_age",
+        "max_pose_distance", "pose_source", "seed", "world_frame"}),
+    "tracker_node": frozenset({
+        *_OBJECT, *SENSOR_PARAMETERS, "camera_frame", "gt_points", "max_cloud_points",
+        "max_point_distance", "max_roi_points", "n_rois", "roi_points", "roi_radius", "seed",
+        "sensor_qos", "state", "state_points", "task", "world_frame"}),
+    "planner_node": frozenset({
+        *_OBJECT, *SENSOR_PARAMETERS, "action_mode", "cache_dir", "cell", "checkpoint",
+        "critic_draws", "max_radius", "max_views", "policy", "rl_stall_cone_deg",
+        "rl_stall_gain", "seed", "sl_mode", "target_coverage", "task", "tracker_timeout",
+        "world_frame"}),
+    "inspector_node": frozenset({
+        "initial_acquisition", "initial_view", "max_failed_goals", "max_views", "object_name",
+        "policy", "resend_interval", "robot_state_timeout", "robot_timeout", "step_timeout",
+        "target_coverage", "use_robot", "world_frame"}),
+    "robot_node": frozenset({*_OBJECT, "cell", "cell_frame", "speedup", "state_rate",
+                             "world_frame"}),
+}
+#: rclpy's own parameters, which every node has.
+RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+
 #: Which nodes take each user choice (a choice a node does not declare never reaches it).
 ROUTES: dict[str, tuple[str, ...]] = {
     "mesh": _OBJECT_NODES,
@@ -129,6 +159,13 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
                              f"{GRAPH_NODES}")
         if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
             raise ValueError(f"parameter file {file}: {node} needs a 'ros__parameters:' mapping")
+        known = NODE_PARAMETERS.get(node, frozenset()) | RCLPY_PARAMETERS
+        for name in section["ros__parameters"]:
+            if name not in known:
+                close = difflib.get_close_matches(str(name), sorted(known), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ValueError(f"parameter file {file}: {node} has no parameter {name!r}"
+                                 f"{hint}; ROS would ignore it")
         out[node] = dict(section["ros__parameters"])
     return out
 

@@ -53,10 +53,11 @@ from ..core.policies import (
 from ..core.poses import CameraPose, InvalidPoseError, spherical_box
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, SENSOR_PARAMETERS, CellChoice, ParameterRules, StampWaiter, call_service,
+    SEED_RANGE, CellChoice, ParameterRules, StampWaiter, call_service,
     declare_object_parameters, declare_sensor_parameters, getter, guarded,
     object_from_parameters, remember, sensor_from_parameters, spin_node,
 )
+from .graph_params import SENSOR_PARAMETERS
 from .conversions import (
     CloudFormatError, check_frame, msg_to_fields, msg_to_pose, pose_stamped, stamp_key,
 )

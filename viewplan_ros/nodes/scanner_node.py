@@ -28,10 +28,11 @@ from ..core.poses import INITIAL_VIEW, CameraPose, InvalidPoseError, spherical_p
 from ..core.scanner import Scanner
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, SENSOR_PARAMETERS, CellChoice, ParameterRules, StampWaiter,
+    SEED_RANGE, CellChoice, ParameterRules, StampWaiter,
     declare_object_parameters, declare_sensor_parameters, getter, guarded,
     object_from_parameters, sensor_from_parameters, spin_node, trigger_json,
 )
+from .graph_params import SENSOR_PARAMETERS
 from .conversions import (
     camera_info_msg, check_frame, cloud_to_msg, depth_image_msg, mono_image_msg, msg_to_pose,
     pose_stamped, stamp_key,

@@ -21,10 +21,11 @@ from ..core.rois import rois_from_points
 from ..core.sensor import MAX_PIXELS
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, SENSOR_PARAMETERS, ParameterRules, declare_object_parameters,
+    SEED_RANGE, ParameterRules, declare_object_parameters,
     declare_sensor_parameters, getter, guarded, object_from_parameters, sensor_from_parameters,
     spin_node, trigger_json,
 )
+from .graph_params import SENSOR_PARAMETERS
 from .conversions import (
     CloudFormatError, check_frame, cloud_to_msg, msg_to_fields, msg_to_points, msg_to_pose,
     stamp_key,
