@@ -154,6 +154,8 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
      "--checkpoint is read by rl and nbv, not by random"),
     (["evaluate", "--policy", "rl", "--checkpoint-sl", "/nowhere/model.pt"],
      "--checkpoint-sl is read by sl only, not by rl"),
+    (["plot", "--evals", "viewplan_ros/checkpoints/reports/limits.json", "--out",
+      "/nowhere/plot.png"], "limits.json is not an 'evaluate --out' result (no policy"),
     (["inspect", "--critic-draws", "0"], "--critic-draws: must be >= 1"),
     (["inspect", "--backend", "core", "--policy", "rl", "--critic-draws", "5000"],
      "critic draws must be a whole number in [1, 1024], got 5000"),

@@ -11,13 +11,36 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+#: What every result of ``viewplan evaluate --out`` holds that the figure reads.
+RESULT_KEYS = ("policy", "mean_coverage_per_view", "success_rate", "mean_views", "rows",
+               "target_coverage")
+
+
+def evaluation_results(file: Path) -> list[dict]:
+    """The results of one ``evaluate --out`` file; ValueError naming the file (and what it
+    lacks) for anything else, e.g. the limits report."""
+    try:
+        data = json.loads(file.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{file} is not JSON: {exc}") from exc
+    results = data.get("results", [data]) if isinstance(data, dict) else None
+    if not isinstance(results, list) or not all(isinstance(r, dict) for r in results):
+        raise ValueError(f"{file} is not an 'evaluate --out' result")
+    for r in results:
+        missing = [k for k in RESULT_KEYS if k not in r]
+        if missing:
+            raise ValueError(f"{file} is not an 'evaluate --out' result (no "
+                             f"{', '.join(missing)}); a limits report plots as its "
+                             f"limits_<set>.json files")
+    return results
+
+
 def plot_evaluations(files: list[Path], out: Path) -> Path:
     """One PNG: mean coverage after each view per policy (left), the (φ, θ) of every view
     the policies chose (right, as the paper's pose figure)."""
     results = []
     for file in files:
-        data = json.loads(Path(file).read_text())
-        for r in data.get("results", [data]):
+        for r in evaluation_results(Path(file)):
             label = r["policy"] + (f" ({_checkpoint_name(r)})" if r["policy"].startswith("rl")
                                    else "")
             results.append((label, r))
