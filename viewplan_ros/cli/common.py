@@ -28,6 +28,27 @@ def seed_int(text: str) -> int:
     return value
 
 
+def output_file(text: str) -> str:
+    """A file to write results to, checked before the work that makes them: not a folder,
+    and no file where a folder above it would have to be."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder; give a file name")
+    blocking = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise argparse.ArgumentTypeError(f"{blocking} is a file, not a folder")
+    return text
+
+
+def output_dir(text: str) -> str:
+    """A folder to write results into, checked before the work that makes them."""
+    path = Path(text)
+    blocking = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise argparse.ArgumentTypeError(f"{blocking} is a file, not a folder")
+    return text
+
+
 def add_rl_serving_args(parser: argparse.ArgumentParser,
                         stall_default: tuple[float, float] | None = None) -> None:
     """rl serving: the stall rule and the critic's draws (``stall_default`` None: as the

@@ -8,7 +8,8 @@ from pathlib import Path
 from ..core.inspection import TASKS
 from ..core.policies import DEFAULT_POLICY, POLICIES, POLICY_NAMES, RL_ACTION_MODES, SL_MODES
 from .common import (
-    add_object_args, add_rl_serving_args, percent, positive_float, positive_int, seed_int,
+    add_object_args, add_rl_serving_args, output_dir, percent, positive_float, positive_int,
+    seed_int,
 )
 
 
@@ -56,7 +57,8 @@ def register(sub) -> None:
                          "capture and cycle time, joint path and the reachable coverage")
     inspect.add_argument("--seed", type=seed_int, default=0,
                          help="seed of sampling, RoIs and policy")
-    inspect.add_argument("--report-dir", default=None, help="write inspection.json/.png here")
+    inspect.add_argument("--report-dir", type=output_dir, default=None,
+                         help="write inspection.json/.png here")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
     inspect.set_defaults(func=run_inspect)
 

@@ -11,7 +11,7 @@ from ..core.policies import (
 )
 from .common import (
     add_object_set_args, add_rl_serving_args, add_state_points_arg, add_task_args, object_set,
-    positive_float, positive_int, preload_tcmalloc, seed_int, task_from_args,
+    output_file, positive_float, positive_int, preload_tcmalloc, seed_int, task_from_args,
 )
 
 
@@ -91,7 +91,7 @@ def register(sub) -> None:
     ev.add_argument("--policy-seed", type=seed_int, default=None, metavar="SEED",
                     help="seed of the policy's own draws (rl, random) on the same episodes "
                     "(default: --seed): how much of a figure is the draws'")
-    ev.add_argument("--out", default=None, help="also write the JSON here")
+    ev.add_argument("--out", type=output_file, default=None, help="also write the JSON here")
     ev.add_argument("--json", action="store_true", help="print JSON")
     ev.set_defaults(func=run_evaluate)
 
@@ -109,7 +109,7 @@ def register(sub) -> None:
                      help="episodes per set: one per object, at least this many")
     lim.add_argument("--optimum-time-limit", type=positive_float, default=30.0)
     lim.add_argument("--cache-dir", default=None)
-    lim.add_argument("--out", default=None,
+    lim.add_argument("--out", type=output_file, default=None,
                      help="JSON report (default viewplan_ros/checkpoints/reports/limits.json; "
                      "with --cell reports/cell_<task>.json)")
     lim.add_argument("--cell", default=None,
@@ -123,7 +123,7 @@ def register(sub) -> None:
     plot = sub.add_parser("plot", help="plot evaluation results (PNG)",
                           description="Coverage-vs-views curves and chosen view directions.")
     plot.add_argument("--evals", nargs="+", required=True, help="JSON files of evaluate --out")
-    plot.add_argument("--out", required=True, help="PNG file")
+    plot.add_argument("--out", type=output_file, required=True, help="PNG file")
     plot.set_defaults(func=run_plot)
 
     enc = sub.add_parser("encoders", help="print encoder parameter counts",
