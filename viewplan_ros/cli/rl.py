@@ -162,7 +162,9 @@ def run_train(args: argparse.Namespace) -> int:
     run_dir = args.run_dir or str(Path("runs") / Path(args.config).stem)
     out = train(cfg, run_dir, device=args.device, resume=args.resume, overwrite=args.overwrite,
                 total_timesteps=args.timesteps, progress=not args.quiet)
-    print(f"policy exported to {out} (best on validation: {Path(run_dir) / 'best'})")
+    best = Path(run_dir) / "best"
+    print(f"policy exported to {out}" + (f" (best on validation: {best})" if best.is_dir()
+                                         else " (no validation objects: no best/)"))
     return 0
 
 
