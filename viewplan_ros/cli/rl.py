@@ -164,7 +164,7 @@ def run_train(args: argparse.Namespace) -> int:
                 total_timesteps=args.timesteps, progress=not args.quiet)
     best = Path(run_dir) / "best"
     print(f"policy exported to {out}" + (f" (best on validation: {best})" if best.is_dir()
-                                         else " (no validation objects: no best/)"))
+                                         else " (no best/: no validation ran)"))
     return 0
 
 
