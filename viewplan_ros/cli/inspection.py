@@ -69,9 +69,18 @@ def show_view(view: dict) -> None:
           + (" (moved to be feasible)" if view.get("replaced") else ""), flush=True)
 
 
+#: Options only the graph backend reads, with their defaults.
+GRAPH_ONLY = {"params": None, "log_dir": None, "ready_timeout": 60.0, "inspect_timeout": 600.0}
+
+
 def run_inspect(args: argparse.Namespace) -> int:
+    if args.task == "coverage" and (args.n_rois is not None or args.roi_points is not None):
+        raise ValueError("--n-rois and --roi-points apply to --task roi")  # not ignored
     if args.backend == "graph":
         return _inspect_graph(args)
+    given = [f"--{k.replace('_', '-')}" for k, v in GRAPH_ONLY.items() if getattr(args, k) != v]
+    if given:  # a core inspection would silently run without them
+        raise ValueError(f"{', '.join(given)} only apply to --backend graph")
     return _inspect_core(args)
 
 
