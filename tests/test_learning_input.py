@@ -84,7 +84,6 @@ def test_resume_without_a_checkpoint_is_an_error(tmp_path) -> None:
     assert not (tmp_path / "new").exists()
 
 
-
 def test_resume_with_another_config_is_refused_naming_the_keys(tmp_path) -> None:
     """A resume whose config changes the network or the seed would export a policy.yaml of
     the new config over the old weights: refused before anything is touched, naming the
@@ -119,6 +118,7 @@ def test_train_seed_overrides_the_config_and_is_refused_with_resume(tmp_path, mo
     assert main(argv + ["--seed", "7", "--resume"]) == 2 and len(given) == 2
     assert "--seed starts a new run" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
 
 # -- 2. configs ----------------------------------------------------------------------------
 

@@ -743,6 +743,7 @@ def test_planner_excludes_a_view_the_robot_refused_and_realises_the_initial_view
     goals = graph.publisher(PoseStamped, ifc.ROBOT_CAMERA_GOAL, ifc.COMMANDS)
     status = graph.client.create_publisher(String, ifc.ROBOT_STATUS, ifc.PROGRESS)
     wait_until(lambda: status.get_subscription_count() > 0, TIMEOUT, "planner on status")
+
     def refuse(view, frame: str) -> None:
         stamp = graph.now()
         goals.publish(pose_stamped(view, Header(stamp=stamp, frame_id=frame)))
