@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+import trimesh
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
@@ -275,7 +276,8 @@ def test_tracker_places_roi_clouds_by_their_frame_and_keeps_them_through_a_rebui
         make_graph, sphere_path) -> None:
     """RoI clouds: in the world frame as they are, in the camera frame with the pose of the
     capture of their stamp, in any other frame (or a camera frame without that pose) refused
-    by name; a parameter change that rebuilds the episode keeps the detector's RoIs."""
+    by name; a parameter change that rebuilds the episode keeps the detector's RoIs, one
+    that changes the object does not."""
     graph = make_graph({"mesh": sphere_path, "task": "roi", **FAST_TRACKER}, TrackerNode)
     tracker = graph.nodes[0]
     io = TrackerIO(graph)
@@ -304,6 +306,11 @@ def test_tracker_places_roi_clouds_by_their_frame_and_keeps_them_through_a_rebui
     assert result.successful, result.reason
     assert tracker.episode.rois_given and graph.report()["rois"] == [len(expected)]
     np.testing.assert_array_equal(np.sort(tracker.episode.rois[0]), np.sort(expected))
+    # another object (here the same shape at its own size: the RoIs would still fit it):
+    # the detector looked at the old one, so its RoIs go
+    same_size = float(trimesh.load(sphere_path).extents.max())
+    assert tracker.set_parameters([Parameter("target_size", value=same_size)])[0].successful
+    assert not tracker.episode.rois_given and graph.report()["rois"] == [150]
 
 
 def test_inspector_fails_an_inspection_whose_tracker_is_reset_under_it(make_graph,

@@ -122,19 +122,27 @@ class TrackerNode(Node):
         seed = int(getter(self, overrides)("seed"))
         episode = InspectionEpisode.from_mesh(mesh, config, seed=seed)
         radius = float(getter(self, overrides)("roi_radius"))
+        other_object = bool(set(overrides or {}) & {"mesh", "motor_seed", "target_size"})
         with self._lock:
             rois, kept = None, ""
-            if self._roi_input is not None and config.task == "roi":
-                rois = [r for r in self._rois_on(episode, self._roi_input, radius) if len(r)]
-                if rois:
-                    kept = f", the detector's {len(rois)} RoI(s) kept"
+            if other_object or config.task != "roi":
+                self._roi_input = None  # a detector's RoIs are of the object it looked at
+            if self._roi_input is not None:
+                found = self._rois_on(episode, self._roi_input, radius)
+                on = [i for i, roi in enumerate(found) if len(roi)]
+                if on:
+                    kept = f", the detector's {len(on)} RoI(s) kept"
+                    if len(on) < len(found):
+                        self.get_logger().warning(
+                            f"{len(found) - len(on)} of the detector's {len(found)} RoIs lie "
+                            f"off the rebuilt object: left out")
+                    rois = [found[i] for i in on]
+                    self._roi_input = [self._roi_input[i] for i in on]
                 else:
                     self.get_logger().warning(
                         "the detector's RoIs do not lie on the rebuilt object: RoIs grown "
                         "instead (send them again)")
-                    self._roi_input, rois = None, None
-            elif config.task != "roi":
-                self._roi_input = None
+                    self._roi_input = None
             self.episode, self.object_name = episode, name
             self._reset_locked(rois, seed=seed)
         self.get_logger().info(f"tracking {name}: {len(episode.ground_truth)} ground-truth "
