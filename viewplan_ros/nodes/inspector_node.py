@@ -227,7 +227,8 @@ class InspectorNode(Node):
                     try:
                         pending = self._next_views(path)
                     except InspectionFailed:  # a reset under it is the cause, if there was one
-                        _same_inspection(inspection, self._report(), len(summary.views) + 1)
+                        if inspection is not None:
+                            self._same_tracker_inspection(inspection, len(summary.views) + 1)
                         raise
                     if not pending:
                         break
@@ -311,6 +312,19 @@ class InspectorNode(Node):
         if tuple(report.get("stamp", ())) < stamp:
             raise InspectionFailed(f"view {index}: tracker report is older than the capture")
         return report
+
+    def _same_tracker_inspection(self, inspection: list, index: int) -> None:
+        """After a planner error: raise the reset's InspectionFailed if the tracker has been
+        reset under this inspection. A tracker that does not answer within 2 s leaves the
+        planner's error standing, and soon."""
+        wait = min(2.0, float(self.get_parameter("step_timeout").value))
+        try:
+            reply = call_service(self.report_client, Trigger.Request(), wait, "tracker report")
+            report = json.loads(reply.message)
+        except (TimeoutError, ValueError):
+            return
+        if isinstance(report, dict):
+            _same_inspection(inspection, report, index)
 
     def _report(self) -> dict:
         return json.loads(self._call(self.report_client, Trigger.Request(), "tracker report",
