@@ -88,7 +88,7 @@ def test_resume_with_another_config_is_refused_naming_the_keys(tmp_path) -> None
     """A resume whose config changes the network or the seed would export a policy.yaml of
     the new config over the old weights: refused before anything is touched, naming the
     keys; the run's config.yaml stays as it was."""
-    cfg = _tiny_config()
+    cfg = dict(_tiny_config(), eval={"every": 1000, "episodes": 4})
     (tmp_path / "checkpoints").mkdir()
     (tmp_path / "checkpoints" / "sac_50_steps.zip").write_bytes(b"a checkpoint")
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
@@ -96,6 +96,9 @@ def test_resume_with_another_config_is_refused_naming_the_keys(tmp_path) -> None
     other = dict(cfg, seed=5, net_arch=[64, 64], total_timesteps=80, torch_threads=2)
     with pytest.raises(ValueError, match=r"these keys differ: net_arch, seed\. Only"):
         train(other, tmp_path, device="cpu", resume=True, progress=False)
+    validated = dict(cfg, eval={"every": 500, "episodes": 8})  # best/ would mix two measures
+    with pytest.raises(ValueError, match=r"these keys differ: eval\.episodes\. Only"):
+        train(validated, tmp_path, device="cpu", resume=True, progress=False)
     assert _snapshot(tmp_path) == before
 
 

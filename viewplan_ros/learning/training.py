@@ -606,9 +606,10 @@ def check_run_flags(run: Path, resume: bool, overwrite: bool) -> None:
                              f"the run in {run}, --overwrite discards it")
 
 
-#: Top-level config keys a resumed run may change: how long and on how many threads it runs,
-#: and how it is validated. Anything else would describe another model than the one loaded.
-RESUME_MAY_CHANGE = ("total_timesteps", "torch_threads", "eval")
+#: Config keys a resumed run may change: how long and on how many threads it runs, and how
+#: often it validates. Anything else would describe another model than the one loaded, or
+#: (other eval keys) pick best/ among validations that measured different things.
+RESUME_MAY_CHANGE = ("total_timesteps", "torch_threads", "eval.every")
 
 
 def check_resumed_config(run: Path, cfg: dict) -> None:
@@ -618,8 +619,8 @@ def check_resumed_config(run: Path, cfg: dict) -> None:
     saved_file = run / "config.yaml"
     if not saved_file.is_file():
         return
-    saved = yaml.safe_load(saved_file.read_text()) or {}
-    cfg = yaml.safe_load(yaml.safe_dump(cfg, sort_keys=False))  # as it would be saved
+    saved = _flat(yaml.safe_load(saved_file.read_text()) or {})
+    cfg = _flat(yaml.safe_load(yaml.safe_dump(cfg, sort_keys=False)))  # as it would be saved
     differ = sorted(k for k in set(saved) | set(cfg) if k not in RESUME_MAY_CHANGE
                     and saved.get(k) != cfg.get(k))
     if differ:
@@ -627,6 +628,18 @@ def check_resumed_config(run: Path, cfg: dict) -> None:
             f"run folder {run} was trained with another config ({saved_file}); these keys "
             f"differ: {', '.join(differ)}. Only {', '.join(RESUME_MAY_CHANGE)} may change on "
             f"--resume: resume with that config, or start a new run")
+
+
+def _flat(cfg: dict) -> dict:
+    """``eval.every`` for ``{"eval": {"every": ...}}``: the keys a resume may change are
+    named to the leaf (one level: the configs' sections are flat)."""
+    flat = {}
+    for key, value in cfg.items():
+        if key == "eval" and isinstance(value, dict):
+            flat.update({f"eval.{k}": v for k, v in value.items()})
+        else:
+            flat[key] = value
+    return flat
 
 
 def prepare_run_folder(run: Path, resume: bool, overwrite: bool) -> Path | None:
