@@ -293,6 +293,14 @@ def test_generate_parts_cli_writes_stls_and_a_manifest(tmp_path):
     assert not (tmp_path / "motors" / "part_0000.stl").exists()
     assert main(argv + ["--overwrite"]) == 0
     assert len(json.loads((tmp_path / "motors" / "manifest.json").read_text())) == 1
+    # a smaller set over a larger one leaves none of the larger one's files
+    assert main(["generate-parts", "--count", "1", "--seed", "7", "--out", str(out),
+                 "--quiet", "--overwrite"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["manifest.json", "part_0000.stl"]
+    (tmp_path / "bare").mkdir()
+    (tmp_path / "bare" / "motor_0000.stl").write_bytes(b"a motor")  # a set without manifest
+    assert main(["generate-parts", "--count", "1", "--out", str(tmp_path / "bare"),
+                 "--quiet"]) == 2
 
 
 def test_part_seeds_are_stable_and_apart_from_motor_seeds():

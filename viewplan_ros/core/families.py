@@ -66,11 +66,13 @@ def write_object_set(out_dir: str | Path, count: int, noun: str,
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file, not a folder")
-    names = ["manifest.json"] + [f"{noun}_{i:04d}.stl" for i in range(int(count))]
-    there = [n for n in names if (out / n).exists()]
-    if there and not overwrite:
+    there = sorted(p.name for p in out.glob("*_[0-9][0-9][0-9][0-9].stl")) if out.is_dir() else []
+    there = (["manifest.json"] if (out / "manifest.json").exists() else []) + there
+    if there and not overwrite:  # any set's files: a motors folder is no place for parts
         shown = ", ".join(there[:3]) + (f" and {len(there) - 3} more" if len(there) > 3 else "")
         raise ValueError(f"{out} already holds {shown}: use another folder or --overwrite")
+    for name in there:  # overwrite: the set is this one alone (no file of a larger old one)
+        (out / name).unlink()
     out.mkdir(parents=True, exist_ok=True)
     from tqdm import tqdm
 
