@@ -13,6 +13,10 @@ from .common import (
 )
 
 
+#: The graph backend's waits: for the nodes to come up, for the whole inspection [s].
+READY_TIMEOUT_S, INSPECT_TIMEOUT_S = 60.0, 600.0
+
+
 def register(sub) -> None:
     inspect = sub.add_parser("inspect", help="run one whole simulated inspection",
                              description="Run one simulated inspection and report coverage.")
@@ -44,10 +48,12 @@ def register(sub) -> None:
     inspect.add_argument("--log-dir", default=None,
                          help="graph: folder for the nodes' logs (default: a temporary folder, "
                          "kept only when something failed)")
-    inspect.add_argument("--ready-timeout", type=positive_float, default=60.0,
-                         help="graph: longest wait for the nodes to come up [s]")
-    inspect.add_argument("--inspect-timeout", type=positive_float, default=600.0,
-                         help="graph: longest wait for the whole inspection [s]")
+    inspect.add_argument("--ready-timeout", type=positive_float, default=None,
+                         help=f"graph: longest wait for the nodes to come up [s] (default "
+                         f"{READY_TIMEOUT_S:g})")
+    inspect.add_argument("--inspect-timeout", type=positive_float, default=None,
+                         help=f"graph: longest wait for the whole inspection [s] (default "
+                         f"{INSPECT_TIMEOUT_S:g})")
     inspect.add_argument("--cache-dir", default=None,
                          help="greedy: visibility caches (default $VIEWPLAN_CACHE or "
                          "~/.cache/viewplan/visibility; see viewplan cache build)")
@@ -69,8 +75,8 @@ def show_view(view: dict) -> None:
           + (" (moved to be feasible)" if view.get("replaced") else ""), flush=True)
 
 
-#: Options only the graph backend reads, with their defaults.
-GRAPH_ONLY = {"params": None, "log_dir": None, "ready_timeout": 60.0, "inspect_timeout": 600.0}
+#: Options only the graph backend reads (None: not given).
+GRAPH_ONLY = ("params", "log_dir", "ready_timeout", "inspect_timeout")
 
 
 def run_inspect(args: argparse.Namespace) -> int:
@@ -78,7 +84,7 @@ def run_inspect(args: argparse.Namespace) -> int:
         raise ValueError("--n-rois and --roi-points apply to --task roi")  # not ignored
     if args.backend == "graph":
         return _inspect_graph(args)
-    given = [f"--{k.replace('_', '-')}" for k, v in GRAPH_ONLY.items() if getattr(args, k) != v]
+    given = [f"--{k.replace('_', '-')}" for k in GRAPH_ONLY if getattr(args, k) is not None]
     if given:  # a core inspection would silently run without them
         raise ValueError(f"{', '.join(given)} only apply to --backend graph")
     return _inspect_core(args)
@@ -184,13 +190,13 @@ def _inspect_graph(args: argparse.Namespace) -> int:
     config.parameters()  # a bad parameter file or choice fails here, before any process
     graph = NodeGraph(config, log_dir=args.log_dir)
     try:
-        ready = graph.start(timeout=args.ready_timeout)
+        ready = graph.start(timeout=args.ready_timeout or READY_TIMEOUT_S)
         if not args.json:
             where = f"; logs in {graph.log_dir}" if args.log_dir else ""
             print(f"graph ready ({', '.join(f'{k} {v:.2f} s' for k, v in ready.items())})"
                   f"{where}", flush=True)
             graph.follow_progress(show_view)
-        summary = graph.inspect(timeout=args.inspect_timeout)
+        summary = graph.inspect(timeout=args.inspect_timeout or INSPECT_TIMEOUT_S)
     finally:
         codes = graph.stop()
     summary.setdefault("views", [])

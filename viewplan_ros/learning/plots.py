@@ -12,8 +12,8 @@ import numpy as np  # noqa: E402
 
 
 #: What every result of ``viewplan evaluate --out`` holds that the figure reads.
-RESULT_KEYS = ("policy", "mean_coverage_per_view", "success_rate", "mean_views", "rows",
-               "target_coverage")
+RESULT_KEYS = ("policy", "task", "episodes", "mean_coverage_per_view", "success_rate",
+               "mean_views", "rows", "target_coverage")
 
 
 def evaluation_results(file: Path) -> list[dict]:
@@ -31,7 +31,7 @@ def evaluation_results(file: Path) -> list[dict]:
         if missing:
             raise ValueError(f"{file} is not an 'evaluate --out' result (no "
                              f"{', '.join(missing)}); a limits report plots as its "
-                             f"limits_<set>.json files")
+                             f"<report>_<set>.json files")
     return results
 
 

@@ -124,9 +124,12 @@ def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: di
     cfg = {**DEFAULTS, **(config or {})}
     run = Path(run_dir)
     check_run_flags(run, False, overwrite)
-    dataset_shards(data_dir)  # a missing dataset is said before anything is removed
-    clear_run_outputs(run, sl_outputs(run), overwrite, resumable=False)
-    data = load_dataset(data_dir)
+    dataset_shards(data_dir)  # a missing dataset is said before a refusal or the reading
+    found = sl_outputs(run)
+    if not overwrite:
+        clear_run_outputs(run, found, False, resumable=False)  # refuses, naming them
+    data = load_dataset(data_dir)  # read before an earlier run's files are removed
+    clear_run_outputs(run, found, True, resumable=False)
     torch.manual_seed(int(cfg["seed"]))
     torch.set_num_threads(int(cfg["torch_threads"]))
     run.mkdir(parents=True, exist_ok=True)

@@ -197,9 +197,6 @@ def object_from_parameters(node: Node, overrides: dict | None = None):
                        float(get("target_size")) or None)
 
 
-#: Sensor parameters; changing one rebuilds what depends on the sensor model.
-
-
 def declare_sensor_parameters(rules: ParameterRules) -> None:
     """The sensor model's parameters with the core's limits (sensor.MAX_*) as ranges."""
     defaults = SensorModel()
