@@ -45,6 +45,10 @@ class CameraPose:
     def optical_axis(self) -> np.ndarray:
         return self.rotation[:, 2]
 
+    def to_world(self, points: np.ndarray) -> np.ndarray:
+        """Points (n x 3) in the camera's optical frame, in the world."""
+        return np.asarray(points) @ self.rotation.T + self.position
+
     def matrix(self) -> np.ndarray:
         """4x4 homogeneous transform world <- camera."""
         out = np.eye(4)

@@ -478,7 +478,7 @@ def frusta_markers(path: Path, info: CameraInfo, depth: float = 0.08) -> MarkerA
     markers = MarkerArray()
     for i, stamped in enumerate(path.poses):
         pose = msg_to_pose(stamped.pose)
-        world = corners @ pose.rotation.T + pose.position
+        world = pose.to_world(corners)
         apex = pose.position
         segments = []
         for k in range(4):

@@ -236,11 +236,8 @@ class TrackerNode(Node):
                     while len(self._pending) > 10:
                         self._pending.popitem(last=False)
                     return
-                points = points @ pose.rotation.T + pose.position
-            elif msg.header.frame_id != world:
-                self.get_logger().error(
-                    f"cloud ignored: frame {msg.header.frame_id!r} is neither {world!r} nor "
-                    f"{camera!r} (no tf here)")
+                points = pose.to_world(points)
+            elif self._unknown_frame("cloud", msg.header.frame_id):
                 return
             points = self._near_points(points, key)
             step = self.episode.record(pose, points)
@@ -252,6 +249,16 @@ class TrackerNode(Node):
                 "reward": step.reward, "stamp": list(key),
             }
             self._publish_locked(Header(stamp=msg.header.stamp, frame_id=world))
+
+    def _unknown_frame(self, what: str, frame: str) -> bool:
+        """A cloud in neither the world nor the camera frame is ignored, said in the log."""
+        world = self.get_parameter("world_frame").value
+        camera = self.get_parameter("camera_frame").value
+        if frame in (world, camera):
+            return False
+        self.get_logger().error(f"{what} ignored: frame {frame!r} is neither {world!r} nor "
+                                f"{camera!r} (no tf here)")
+        return True
 
     def _near_points(self, points: np.ndarray, key: tuple[int, int]) -> np.ndarray:
         """The capture's points within ``max_point_distance`` of the world origin; the rest
@@ -275,7 +282,6 @@ class TrackerNode(Node):
         except CloudFormatError as exc:
             self.get_logger().error(f"RoI cloud ignored: {exc}")
             return
-        world = self.get_parameter("world_frame").value
         camera = self.get_parameter("camera_frame").value
         with self._lock:
             if self.episode.config.task != "roi":
@@ -290,11 +296,8 @@ class TrackerNode(Node):
                         f"RoI cloud ignored: it is in {camera!r}, and no capture pose has its "
                         f"stamp {stamp_key(msg.header.stamp)} (the last 100 are kept)")
                     return
-                points = points @ pose.rotation.T + pose.position
-            elif msg.header.frame_id != world:
-                self.get_logger().error(
-                    f"RoI cloud ignored: frame {msg.header.frame_id!r} is neither {world!r} "
-                    f"nor {camera!r} (no tf here)")
+                points = pose.to_world(points)
+            elif self._unknown_frame("RoI cloud", msg.header.frame_id):
                 return
             labels = fields.get("roi", np.zeros(len(points)))
             distinct = np.unique(labels)
