@@ -333,6 +333,17 @@ def test_inspector_fails_an_inspection_whose_tracker_is_reset_under_it(make_grap
     assert "tracker was reset during the inspection" in error, error
 
 
+def test_inspector_stamps_every_request_anew_on_a_coarse_clock(make_graph) -> None:
+    """Scanner, tracker and robot tell requests apart by stamp: on a clock that has not
+    moved (sim time at a low rate) the inspector's requests still get distinct stamps."""
+    graph = make_graph({}, InspectorNode)
+    inspector = graph.nodes[0]
+    frozen = rclpy.time.Time(seconds=5, nanoseconds=999_999_999)
+    inspector.get_clock = lambda: type("Frozen", (), {"now": lambda self: frozen})()
+    stamps = [stamp_key(inspector._fresh_header().stamp) for _ in range(3)]
+    assert stamps == [(5, 999_999_999), (6, 0), (6, 1)]
+
+
 def test_planner_refuses_a_free_space_view_to_realise_out_of_its_box(make_graph, sphere_path
                                                                      ) -> None:
     from nav_msgs.srv import GetPlan

@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from builtin_interfaces.msg import Duration
+from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
 from nav_msgs.srv import GetPlan
@@ -123,6 +123,7 @@ class InspectorNode(Node):
             lambda params: self.rules.refusal(params) or SetParametersResult(successful=True))
         self.waiter = StampWaiter()
         self._busy = threading.Lock()
+        self._last_stamp = (0, 0)  # every request's stamp is newer (_fresh_header)
         self._camera_info: CameraInfo | None = None
         self.cycle = RobotCycle()  # of the last inspection with the robot
         self._robot = threading.Condition()
@@ -286,8 +287,7 @@ class InspectorNode(Node):
         so it is re-sent with the same stamp every ``resend_interval``; the tracker books
         each stamp once, so a late duplicate costs a scan, never a second view.
         """
-        header = Header(stamp=self.get_clock().now().to_msg(),
-                        frame_id=self.get_parameter("world_frame").value)
+        header = self._fresh_header()
         stamp = stamp_key(header.stamp)
         timeout = float(self.get_parameter("step_timeout").value)
         resend = float(self.get_parameter("resend_interval").value)
@@ -312,6 +312,18 @@ class InspectorNode(Node):
         if tuple(report.get("stamp", ())) < stamp:
             raise InspectionFailed(f"view {index}: tracker report is older than the capture")
         return report
+
+    def _fresh_header(self) -> Header:
+        """A world-frame header stamped after every earlier request's: the scanner, tracker
+        and robot tell requests apart by stamp, and a coarse clock (sim time) can give two
+        requests the same one."""
+        now = stamp_key(self.get_clock().now().to_msg())
+        if now <= self._last_stamp:
+            sec, nsec = self._last_stamp
+            now = (sec + 1, 0) if nsec >= 999_999_999 else (sec, nsec + 1)
+        self._last_stamp = now
+        return Header(stamp=Time(sec=now[0], nanosec=now[1]),
+                      frame_id=self.get_parameter("world_frame").value)
 
     def _same_tracker_inspection(self, inspection: list, index: int) -> None:
         """After a planner error: raise the reset's InspectionFailed if the tracker has been
@@ -339,8 +351,7 @@ class InspectorNode(Node):
         goal is re-sent with its stamp until the robot answers (discovery may lose the first
         one; the robot answers a twin with its status, it never plans it twice).
         """
-        header = Header(stamp=self.get_clock().now().to_msg(),
-                        frame_id=self.get_parameter("world_frame").value)
+        header = self._fresh_header()
         stamp = stamp_key(header.stamp)
         timeout = float(self.get_parameter("robot_timeout").value)
         quiet = float(self.get_parameter("robot_state_timeout").value)

@@ -162,6 +162,7 @@ class RobotNode(Node):
         self._active: _Active | None = None
         self._queued: _Active | None = None  # starts when the braking of a preempted one ends
         self._answered: dict[tuple[str, tuple[int, int]], list] = {}  # re-sent goals
+        self._requests: dict[tuple[str, tuple[int, int]], tuple] = {}  # what each stamp asked
         self._object_marker: Marker | None = None
         # A bad cell stops the node here. Two copies: the model's kinematic data is not
         # shared between the planning callbacks and the execution thread.
@@ -228,6 +229,7 @@ class RobotNode(Node):
                 self.cell, self._fk, self.object_name = cell, fk, name
                 self._q = np.array(cell.home, dtype=float)
                 self._answered.clear()
+                self._requests.clear()
                 self._object_marker = None
             self._publish_cell(cell)  # before a goal may use this (planning) copy
         finally:
@@ -271,12 +273,24 @@ class RobotNode(Node):
             self.get_logger().warning(f"cell markers not published: {exc}")
 
     # -- inputs --------------------------------------------------------------------------------
-    def _resent(self, kind: str, stamp: tuple[int, int]) -> bool:
-        """A goal/trajectory seen before (same non-zero stamp): answer again, plan nothing."""
+    def _resent(self, kind: str, stamp: tuple[int, int], request: tuple) -> bool:
+        """A goal/trajectory seen before (same non-zero stamp, same request): answer again,
+        plan nothing. Another request under a stamp already answered (a client with a
+        coarse clock) is a new one: planned, and said in the log."""
         if stamp == (0, 0):
             return False
         with self._lock:
+            known = self._requests.get((kind, stamp))
+            self._requests[(kind, stamp)] = request
+            while len(self._requests) > 100:
+                self._requests.pop(next(iter(self._requests)))
             answers = self._answered.get((kind, stamp))
+            if known is not None and known != request:
+                self._answered.pop((kind, stamp), None)
+                answers = None
+        if known is not None and known != request:
+            self.get_logger().warning(f"{kind} {stamp}: the stamp of an earlier {kind} with "
+                                      f"another content; taken as a new {kind}")
         if answers is None:
             return False
         for publisher, msg in answers:
@@ -308,7 +322,10 @@ class RobotNode(Node):
     def _on_goal(self, msg: PoseStamped) -> None:
         """Every goal is answered: moving (then arrived or preempted) or failed, with why."""
         stamp = stamp_key(msg.header.stamp)
-        if self._resent("goal", stamp):
+        pose = msg.pose
+        if self._resent("goal", stamp, (msg.header.frame_id, pose.position.x, pose.position.y,
+                                        pose.position.z, pose.orientation.x, pose.orientation.y,
+                                        pose.orientation.z, pose.orientation.w)):
             return
         with self._command:
             try:
@@ -356,7 +373,9 @@ class RobotNode(Node):
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         """Every trajectory is answered: moving (then arrived or preempted) or refused."""
         stamp = stamp_key(msg.header.stamp)
-        if self._resent("trajectory", stamp):
+        if self._resent("trajectory", stamp, (msg.header.frame_id, tuple(msg.joint_names), tuple(
+                (tuple(p.positions), tuple(p.velocities), tuple(p.accelerations),
+                 p.time_from_start.sec, p.time_from_start.nanosec) for p in msg.points))):
             return
         with self._command:
             try:
