@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from rclpy.parameter import Parameter
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import SetParameters
@@ -313,6 +314,17 @@ def test_goals_arrive_and_every_published_state_is_allowed(make_graph, cell) -> 
     io.goals.publish(pose_stamped(wanted, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
     wait_until(lambda: len(io.status.items) > before, TIMEOUT, "the re-sent goal's answer")
     assert json.loads(io.status.items[-1].data)["state"] == "arrived"
+    # another goal under a stamp already answered (a coarse clock): a new goal, planned
+    stamp = Time(sec=1, nanosec=7)
+    io.goals.publish(pose_stamped(spherical_pose(*UNREACHABLE),
+                                  Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    assert io.answer(stamp, ("arrived", "failed"))["state"] == "failed"
+    before = len(io.status.items)
+    io.goals.publish(pose_stamped(spherical_pose(*REACHABLE[0]),
+                                  Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    wait_until(lambda: any(json.loads(m.data)["state"] == "arrived"
+                           for m in io.status.items[before:]), TIMEOUT,
+               "the second goal under one stamp planned and reached")
     assert recheck(cell, io.states.items, FAST["speedup"]) == []
 
 
@@ -722,6 +734,7 @@ def test_planner_excludes_a_view_the_robot_refused_and_realises_the_initial_view
     from nav_msgs.srv import GetPlan
 
     from viewplan_ros.core.cell import CELLS_DIR
+    from viewplan_ros.core.cell_planning import same_view
     from viewplan_ros.core.poses import INITIAL_VIEW
     from viewplan_ros.nodes.planner_node import PlannerNode
     from viewplan_ros.nodes.tracker_node import TrackerNode
@@ -756,9 +769,25 @@ def test_planner_excludes_a_view_the_robot_refused_and_realises_the_initial_view
     wait_until(lambda: any(np.allclose(v.position, realised.position)
                            for v in planner.policy.excluded), TIMEOUT, "the refused view excluded")
     assert len(planner.policy.excluded) == 1  # the other frame's goal excluded nothing
+    # a run-time change that rebuilds the policy keeps what the robot refused in this
+    # inspection
+    assert planner.set_parameters([Parameter("seed", value=5)])[0].successful
     plan = graph.call(GetPlan, ifc.PLANNER_NEXT_VIEW, request, timeout=60.0).plan
     other = msg_to_pose(plan.poses[0].pose)
     assert np.linalg.norm(other.position - realised.position) > 0.01
+    assert len(planner.policy.excluded) == 1
+    # two goals under one stamp (a coarse clock): its failure could be either's, so it
+    # excludes neither
+    stamp = graph.now()
+    for view in (other, spherical_pose(2.0, 1.0, 0.4)):
+        goals.publish(pose_stamped(view, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
+    wait_until(lambda: stamp_key(stamp) in planner._ambiguous, TIMEOUT, "the second goal seen")
+    status.publish(String(data=json.dumps({"kind": "goal", "goal": list(stamp_key(stamp)),
+                                           "state": "failed", "reason": "test"})))
+    third = spherical_pose(4.0, 1.0, 0.4)
+    refuse(third, ifc.WORLD_FRAME)  # after the ambiguous answer on the same topics
+    wait_until(lambda: len(planner.policy.excluded) >= 2, TIMEOUT, "the third view excluded")
+    assert len(planner.policy.excluded) == 2 and same_view(planner.policy.excluded[1], third)
 
 
 def test_the_graph_takes_the_initial_view_as_the_core_backend_does(make_graph) -> None:

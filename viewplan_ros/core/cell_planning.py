@@ -181,7 +181,7 @@ def _symmetry_key(view: CameraPose, axis: np.ndarray) -> tuple[int, ...]:
             round(float(a @ tangential) / 0.02), round(float(a[2]) / 0.02))
 
 
-def _same_view(a: CameraPose, b: CameraPose) -> bool:
+def same_view(a: CameraPose, b: CameraPose) -> bool:
     """Within 1 cm and 5 degrees of optical axis: the same view for coverage."""
     return bool(np.linalg.norm(a.position - b.position) < 0.01
                 and a.optical_axis @ b.optical_axis > math.cos(math.radians(5.0)))
@@ -233,7 +233,7 @@ class CellPlanner:
         for distance, candidate in self.search.neighbours(view, centre, radius_range):
             key = _symmetry_key(candidate, self._axis) if self._axis is not None else None
             if ((key is not None and key in failed) or self._below_table(candidate)
-                    or any(_same_view(candidate, taken) for taken in avoid)):
+                    or any(same_view(candidate, taken) for taken in avoid)):
                 continue
             result, symmetric = self._reach(candidate, current, excluded)
             checks += 1
@@ -259,7 +259,7 @@ class CellPlanner:
         from .cell import Feasibility
         from .motion import PathError, plan_path
 
-        if any(_same_view(view, refused) for refused in excluded):
+        if any(same_view(view, refused) for refused in excluded):
             return Feasibility(False, None, None, "refused by the robot before", (), 0.0), False
         result = self.cell.feasible(view, current)
         if not result.ok:
@@ -399,12 +399,12 @@ class ExcludingCandidates:
             return mask
         mask = mask.copy()
         for i in np.flatnonzero(mask):
-            if any(_same_view(cache.pose(int(i)), v) for v in self.excluded):
+            if any(same_view(cache.pose(int(i)), v) for v in self.excluded):
                 mask[i] = False
         return mask
 
     def allows(self, view: CameraPose) -> bool:
-        return (not any(_same_view(view, v) for v in self.excluded)
+        return (not any(same_view(view, v) for v in self.excluded)
                 and self.candidates.allows(view))
 
 
@@ -481,7 +481,7 @@ class CellPolicy(Policy):
         """The robot refused ``view`` (no path from where it was, a goal that failed): it is
         never planned again in this inspection, neither by greedy (its candidate leaves the
         feasible mask) nor as any policy's realised view."""
-        if not any(_same_view(view, v) for v in self.excluded):
+        if not any(same_view(view, v) for v in self.excluded):
             self.excluded.append(view)
 
     def realise(self, view: CameraPose, request: PlanningRequest | None = None) -> Realised:

@@ -43,7 +43,7 @@ from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
-from ..core.cell_planning import CellPolicy
+from ..core.cell_planning import CellPolicy, same_view
 from ..core.inspection import COVERAGE_MAX_RADIUS, TASKS
 from ..core.policies import (
     DEFAULT_POLICY, DEFAULT_SL_MODE, MAX_CRITIC_DRAWS, POLICIES, RL_ACTION_MODES,
@@ -134,10 +134,13 @@ class PlannerNode(Node):
         self.policy: Policy | None = None
         self.policy_error = ""
         self._inspection: list | None = None  # the tracker's inspection the policy plans for
+        #: (inspection, views the robot refused in it) across a policy rebuild in that cell
+        self._refused: tuple[list | None, list] | None = None
         self._policy_lock = threading.Lock()
         self._goals = threading.Condition()  # camera goals seen, until the robot settles them
         self._goal_views: dict[tuple[int, int], CameraPose] = {}
         self._goal_states: dict[tuple[int, int], str] = {}
+        self._ambiguous: dict[tuple[int, int], bool] = {}  # stamps two goals shared
         try:
             self._setup_policy(None)
         except Exception as exc:  # noqa: BLE001 - keep serving: answer with the reason
@@ -194,6 +197,12 @@ class PlannerNode(Node):
             target_coverage=float(get("target_coverage")), cell=cell, feasible=feasible)
         policy = make_policy(name, options)
         with self._policy_lock:
+            # the views the robot refused stay refused for the rest of this inspection,
+            # whatever policy plans it now (reapplied after the new policy's reset)
+            old = self.policy
+            same_cell = (isinstance(old, CellPolicy) and isinstance(policy, CellPolicy)
+                         and old.cell.name == policy.cell.name)
+            self._refused = (self._inspection, list(old.excluded)) if same_cell else None
             self.policy, self.policy_error, self._inspection = policy, "", None
         where = f" ({options.checkpoint or 'shipped checkpoint'})" if entry.needs_checkpoint else ""
         within = f" in cell {cell.name}" if cell is not None else ""
@@ -234,6 +243,17 @@ class PlannerNode(Node):
         view = msg_to_pose(msg.pose)
         key = stamp_key(msg.header.stamp)
         with self._goals:
+            if key in self._ambiguous:
+                return
+            earlier = self._goal_views.get(key)
+            if earlier is not None and not same_view(earlier, view):
+                # two goals under one stamp (a coarse clock): an answer could be either's,
+                # so no answer under it excludes a view
+                self._goal_views.pop(key)
+                remember(self._ambiguous, key, True)
+                self.get_logger().warning(f"goal {key}: a second goal with this stamp; its "
+                                          f"answers exclude no view")
+                return
             remember(self._goal_views, key, view)
             self._settle(key)
 
@@ -244,6 +264,8 @@ class PlannerNode(Node):
             return
         key = tuple(int(v) for v in status["goal"])
         with self._goals:
+            if key in self._ambiguous:
+                return
             remember(self._goal_states, key, str(status["state"]))
             self._settle(key)
 
@@ -331,6 +353,10 @@ class PlannerNode(Node):
             if report.get("inspection") != self._inspection:  # tracker reset: new inspection
                 policy.reset()
                 self._inspection = report.get("inspection")
+                if self._refused and self._refused[0] == self._inspection:  # a rebuild
+                    for view in self._refused[1]:
+                        policy.exclude(view)
+                self._refused = None
         return policy, report
 
     def _realise_goal(self, goal: PoseStamped) -> list[CameraPose]:
