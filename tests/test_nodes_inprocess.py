@@ -372,6 +372,16 @@ class TrackerIO:
     def last_coverage(self) -> float:
         return self.coverage.items[-1].data
 
+    def hold_back(self, tracker: Node, points: np.ndarray, pose: CameraPose) -> Time:
+        """Publish world ``points`` as the camera-frame cloud of a capture at ``pose``, with
+        no capture pose yet; returns its stamp once the tracker holds the cloud back."""
+        stamp = self.graph.now()
+        self.clouds.publish(cloud_to_msg((points - pose.position) @ pose.rotation,
+                                         Header(stamp=stamp, frame_id=ifc.CAMERA_FRAME)))
+        wait_until(lambda: stamp_key(stamp) in tracker._pending, TIMEOUT,
+                   "the camera cloud to be held back")
+        return stamp
+
 
 def test_tracker_books_world_cloud_and_resets(make_graph, sphere_path) -> None:
     graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, TrackerNode)
@@ -414,11 +424,8 @@ def test_tracker_pairs_camera_cloud_with_later_pose(make_graph, sphere_path) -> 
     graph.trigger(ifc.TRACKER_RESET)
     assert graph.report()["views"] == 0
 
-    stamp = graph.now()
-    header = Header(stamp=stamp, frame_id=ifc.CAMERA_FRAME)
-    io.clouds.publish(cloud_to_msg((points - pose.position) @ pose.rotation, header))
+    stamp = io.hold_back(tracker, points, pose)
     key = stamp_key(stamp)
-    wait_until(lambda: key in tracker._pending, TIMEOUT, "the camera cloud to be held back")
     assert io.state.stays_empty(lambda m: stamp_key(m.header.stamp) == key)
     assert graph.report()["views"] == 0
     io.poses.publish(pose_stamped(pose, Header(stamp=stamp, frame_id=ifc.WORLD_FRAME)))
