@@ -1234,14 +1234,9 @@ def prepare_nbv_folder(run: Path, resume: bool, overwrite: bool) -> bool:
     return False
 
 
-def _fixed_part(cfg: dict) -> dict:
-    """What a resumed run must share with the run it continues: everything the aggregate
-    and the network depend on (not the number of rounds, beta or the optimiser)."""
-    full = full_config(cfg)
-    full.pop("train")
-    full.pop("torch_threads")
-    full["dagger"] = {k: v for k, v in full["dagger"].items() if k not in ("rounds", "beta")}
-    return full
+#: What a resumed DAgger run may change: the number of rounds, beta and the optimiser;
+#: everything the aggregate and the network depend on stays.
+NBV_RESUME_MAY_CHANGE = ("dagger.rounds", "dagger.beta", "train", "torch_threads")
 
 
 # ---------------------------------------------------------------- DAgger training
@@ -1419,7 +1414,7 @@ def train_nbv(cfg: dict, run_dir: str | Path, resume: bool = False, overwrite: b
     reference rows on the same episodes: round -2, greedy on the true visibility of the
     state points (the bound of any visibility model), and round -1, greedy on the geometric
     estimate without learning. ``--resume`` continues after the last finished round."""
-    from .training import RunFolderError, object_list
+    from .training import RunFolderError, config_differences, object_list
 
     check_nbv_config(cfg)
     run = Path(run_dir)
@@ -1427,9 +1422,12 @@ def train_nbv(cfg: dict, run_dir: str | Path, resume: bool = False, overwrite: b
     run.mkdir(parents=True, exist_ok=True)
     if resuming:
         saved = yaml.safe_load((run / "config.yaml").read_text()) or {}
-        if _fixed_part(saved) != _fixed_part(cfg):
+        differ = config_differences(full_config(saved), full_config(cfg),
+                                    NBV_RESUME_MAY_CHANGE)
+        if differ:
             raise RunFolderError(f"run folder {run} was trained with other objects, labels or "
-                                 "network (config.yaml); only dagger.rounds, dagger.beta, "
+                                 f"network (config.yaml; these keys differ: "
+                                 f"{', '.join(differ)}); only dagger.rounds, dagger.beta, "
                                  "train and torch_threads may change on --resume")
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     full = full_config(cfg)

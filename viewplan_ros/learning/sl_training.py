@@ -118,7 +118,7 @@ def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: di
     """Train one regressor; returns the metrics (also written to metrics.json). A folder
     with an earlier run's model is refused unless ``overwrite``; the weights are written
     as ``model.pt.part`` while training and renamed once model.yaml can describe them."""
-    from .training import check_run_flags, clear_run_outputs
+    from .training import check_run_flags, clear_run_outputs, refuse_run_outputs
 
     check_sl_config(config or {})
     cfg = {**DEFAULTS, **(config or {})}
@@ -127,9 +127,9 @@ def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: di
     dataset_shards(data_dir)  # a missing dataset is said before a refusal or the reading
     found = sl_outputs(run)
     if not overwrite:
-        clear_run_outputs(run, found, False, resumable=False)  # refuses, naming them
+        refuse_run_outputs(run, found, resumable=False)
     data = load_dataset(data_dir)  # read before an earlier run's files are removed
-    clear_run_outputs(run, found, True, resumable=False)
+    clear_run_outputs(run, found, overwrite=True)
     torch.manual_seed(int(cfg["seed"]))
     torch.set_num_threads(int(cfg["torch_threads"]))
     run.mkdir(parents=True, exist_ok=True)

@@ -619,10 +619,9 @@ def check_resumed_config(run: Path, cfg: dict) -> None:
     saved_file = run / "config.yaml"
     if not saved_file.is_file():
         return
-    saved = _flat(yaml.safe_load(saved_file.read_text()) or {})
-    cfg = _flat(yaml.safe_load(yaml.safe_dump(cfg, sort_keys=False)))  # as it would be saved
-    differ = sorted(k for k in set(saved) | set(cfg) if k not in RESUME_MAY_CHANGE
-                    and saved.get(k) != cfg.get(k))
+    saved = yaml.safe_load(saved_file.read_text()) or {}
+    as_saved = yaml.safe_load(yaml.safe_dump(cfg, sort_keys=False))
+    differ = config_differences(saved, as_saved, RESUME_MAY_CHANGE)
     if differ:
         raise RunFolderError(
             f"run folder {run} was trained with another config ({saved_file}); these keys "
@@ -630,16 +629,22 @@ def check_resumed_config(run: Path, cfg: dict) -> None:
             f"--resume: resume with that config, or start a new run")
 
 
-def _flat(cfg: dict) -> dict:
-    """``eval.every`` for ``{"eval": {"every": ...}}``: the keys a resume may change are
-    named to the leaf (one level: the configs' sections are flat)."""
-    flat = {}
-    for key, value in cfg.items():
-        if key == "eval" and isinstance(value, dict):
-            flat.update({f"eval.{k}": v for k, v in value.items()})
-        else:
-            flat[key] = value
-    return flat
+def config_differences(saved: dict, cfg: dict, may_change: tuple[str, ...]) -> list[str]:
+    """The keys (``section.key`` inside a section: the configs' sections are flat) whose
+    values differ between two configs, but for ``may_change`` (a key, or a whole section):
+    what a resumed run (``train``, ``train_nbv``) must not change."""
+    def flat(c: dict) -> dict:
+        out = {}
+        for key, value in c.items():
+            if isinstance(value, dict):
+                out.update({f"{key}.{k}": v for k, v in value.items()})
+            else:
+                out[key] = value
+        return out
+
+    a, b = flat(saved), flat(cfg)
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k)
+                  and k not in may_change and k.split(".")[0] not in may_change)
 
 
 def prepare_run_folder(run: Path, resume: bool, overwrite: bool) -> Path | None:
@@ -659,15 +664,21 @@ def prepare_run_folder(run: Path, resume: bool, overwrite: bool) -> Path | None:
     return None
 
 
-def clear_run_outputs(run: Path, found: list[Path], overwrite: bool,
-                      resumable: bool = True) -> None:
-    """A new run in a folder that holds an earlier one's ``found`` outputs: refused, or
-    with ``overwrite`` those outputs removed (whatever else is there stays)."""
-    if found and not overwrite:
+def refuse_run_outputs(run: Path, found: list[Path], resumable: bool = True) -> None:
+    """RunFolderError naming an earlier run's ``found`` outputs, if there are any."""
+    if found:
         names = ", ".join(p.name for p in found)
         hint = "use --resume to continue or " if resumable else "use another folder or "
         raise RunFolderError(f"run folder {run} already holds results ({names}): {hint}"
                              "--overwrite to start afresh")
+
+
+def clear_run_outputs(run: Path, found: list[Path], overwrite: bool,
+                      resumable: bool = True) -> None:
+    """A new run in a folder that holds an earlier one's ``found`` outputs: refused, or
+    with ``overwrite`` those outputs removed (whatever else is there stays)."""
+    if not overwrite:
+        refuse_run_outputs(run, found, resumable)
     for path in found:
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
