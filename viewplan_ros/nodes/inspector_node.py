@@ -270,13 +270,16 @@ class InspectorNode(Node):
         return summary
 
     # -- steps ----------------------------------------------------------------------------
-    def _call(self, client, request, what: str, idempotent: bool = False):
-        """A service call within ``step_timeout``; idempotent calls (reset, report) are
-        re-sent every ``resend_interval`` (a restarted server may miss the first one)."""
+    def _call(self, client, request, what: str, idempotent: bool = False,
+              within: float | None = None):
+        """A service call within ``step_timeout`` (or ``within``, if shorter); idempotent
+        calls (reset, report) are re-sent every ``resend_interval`` (a restarted server may
+        miss the first one)."""
         retry = float(self.get_parameter("resend_interval").value) if idempotent else None
+        timeout = float(self.get_parameter("step_timeout").value)
         try:
-            return call_service(client, request, float(self.get_parameter("step_timeout").value),
-                                what, retry_every=retry)
+            return call_service(client, request, min(timeout, within or timeout), what,
+                                retry_every=retry)
         except TimeoutError as exc:
             raise InspectionFailed(str(exc)) from exc
 
@@ -329,18 +332,16 @@ class InspectorNode(Node):
         """After a planner error: raise the reset's InspectionFailed if the tracker has been
         reset under this inspection. A tracker that does not answer within 2 s leaves the
         planner's error standing, and soon."""
-        wait = min(2.0, float(self.get_parameter("step_timeout").value))
         try:
-            reply = call_service(self.report_client, Trigger.Request(), wait, "tracker report")
-            report = json.loads(reply.message)
-        except (TimeoutError, ValueError):
+            report = self._report(within=2.0)
+        except (InspectionFailed, ValueError):
             return
         if isinstance(report, dict):
             _same_inspection(inspection, report, index)
 
-    def _report(self) -> dict:
+    def _report(self, within: float | None = None) -> dict:
         return json.loads(self._call(self.report_client, Trigger.Request(), "tracker report",
-                                     idempotent=True).message)
+                                     idempotent=True, within=within).message)
 
     def _move(self, pose: CameraPose, index: int) -> tuple[CameraPose | None, dict]:
         """Send ``pose`` to robot_node as a camera goal and wait for the end of it.
