@@ -666,3 +666,35 @@ def test_a_node_that_ignores_every_stop_is_killed_after_its_stacks_are_in_its_lo
     assert codes == {"deaf_node": -signal.SIGKILL}
     text = log.read_text(errors="replace")
     assert "most recent call first" in text and "deaf_to_stops" in text, text
+
+
+def test_a_node_started_with_a_parameter_it_does_not_have_names_it_and_runs_on(
+        ros_domain, tmp_path) -> None:
+    """rclpy drops start-up values for undeclared names without a word, so a typo in a
+    params file would run the node on its default: the node's log names each one (with the
+    nearest real name) and the node runs on; qos_overrides are rclpy's own."""
+    params = tmp_path / "typo.yaml"
+    params.write_text("inspector_node:\n  ros__parameters:\n    max_veiws: 3\n"
+                      "    colour: blue\n    qos_overrides./tf.publisher.depth: 3\n")
+    log = tmp_path / "inspector_node.log"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    with log.open("w") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "viewplan_ros.nodes.inspector_node",
+                                 "--ros-args", "--params-file", str(params)],
+                                env=env, stdout=out, stderr=subprocess.STDOUT)
+    try:
+        wait_until(lambda: "'colour'" in log.read_text(), 30.0, "the start-up report")
+        text = log.read_text()
+        assert ("parameter 'max_veiws' given at start-up is not one of inspector_node's "
+                "parameters and was ignored; did you mean 'max_views'?") in text, text
+        assert "'colour' given at start-up" in text and "did you mean" not in \
+            text.split("'colour'")[1].splitlines()[0], text
+        assert "qos_overrides" not in text, text
+        time.sleep(0.5)
+        assert proc.poll() is None, text
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20.0) == 0, log.read_text()
+    finally:
+        if proc.poll() is None:
+            proc.kill()

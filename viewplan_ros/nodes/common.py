@@ -2,6 +2,7 @@
 callbacks, service calls with timeouts, clean spinning."""
 from __future__ import annotations
 
+import difflib
 import faulthandler
 import functools
 import json
@@ -325,6 +326,23 @@ def _shut_down_within(timeout: float) -> bool:
     return True
 
 
+def unknown_parameters(node: Node) -> list[str]:
+    """Why each start-up value (``-p``, ``--params-file``) for a name ``node`` never
+    declared was dropped, with the nearest declared name: rclpy ignores such values
+    silently, so a typo would run the node on its default."""
+    given = getattr(node, "_parameter_overrides", {})  # rclpy keeps them only here
+    declared = list(node.get_parameters_by_prefix(""))
+    problems = []
+    for name in sorted(given):
+        if node.has_parameter(name) or name.startswith("qos_overrides."):
+            continue
+        near = difflib.get_close_matches(name, declared, n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        problems.append(f"parameter {name!r} given at start-up is not one of "
+                        f"{node.get_name()}'s parameters and was ignored{hint}")
+    return problems
+
+
 #: Seconds a node's teardown may take once its context is shut down (SIGINT/SIGTERM, or
 #: after a failed start) before the process exits without it. Seen in CI under load: a
 #: tracker node whose inspection had ended still alive 10 s after SIGINT and SIGTERM, with
@@ -372,6 +390,8 @@ def spin_node(factory: Callable[[], Node], threads: int = 1, args: list[str] | N
     code = 0
     try:
         node = factory()
+        for problem in unknown_parameters(node):
+            node.get_logger().error(problem)
         executor = (MultiThreadedExecutor(num_threads=threads) if threads > 1
                     else SingleThreadedExecutor())
         executor.add_node(node)
