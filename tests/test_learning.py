@@ -422,13 +422,25 @@ def test_critic_serving_keeps_to_the_allowed_actions(trained) -> None:
     assert np.all(np.isfinite(none)) and np.all(np.abs(none) <= 1)
 
 
-def test_evaluate_command_json_shape() -> None:
+def test_evaluate_command_json_shape(tmp_path) -> None:
+    """... and with --overwrite, evaluate and plot replace the files an earlier run left
+    (without it they refuse: test_registry's table)."""
+    result, figure = tmp_path / "result.json", tmp_path / "figure.png"
+    result.write_text("an earlier result")
+    figure.write_text("an earlier figure")
     out = subprocess.run(
         [sys.executable, "-m", "viewplan_ros.cli", "evaluate", "--policy", "random", "--policy",
          "heuristic", "--motors", "1", "--episodes", "2", "--gt-points", "600",
-         "--state-points", "64", "--json"], capture_output=True, text=True, timeout=300, cwd=REPO)
+         "--state-points", "64", "--json", "--out", str(result), "--overwrite"],
+        capture_output=True, text=True, timeout=300, cwd=REPO)
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
+    assert json.loads(result.read_text()) == data
+    plot = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", "plot", "--evals",
+                           str(result), "--out", str(figure), "--overwrite"],
+                          capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert plot.returncode == 0, plot.stderr
+    assert figure.read_bytes().startswith(b"\x89PNG")
     assert [r["policy"] for r in data["results"]] == ["random", "heuristic"]
     for r in data["results"]:
         assert {"success_rate", "mean_views", "median_views", "mean_coverage_per_view",

@@ -1,6 +1,7 @@
 """One place for each thing: the policy registry, the task built from flat values, the CLI."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -177,3 +178,29 @@ def test_cli_refuses_counts_below_one_with_the_reason(argv, message) -> None:
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and message in out.stderr, out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_evaluate_limits_and_plot_refuse_to_replace_a_result_unless_asked(tmp_path) -> None:
+    """A result that exists is refused by name before any work, and stays as it was;
+    limits' default --out is the shipped report, so a bare run in a clone must not replace
+    it (the CLI runs in a copy of that folder here). --overwrite: test_learning."""
+    reports = tmp_path / "viewplan_ros" / "checkpoints" / "reports"
+    reports.mkdir(parents=True)
+    evaluation = REPO / "viewplan_ros/checkpoints/reports/limits_test_motors.json"
+    kept = {reports / name: f"kept {name}" for name in (
+        "limits.md", "limits_test_motors.png", "result.json", "figure.png")}
+    for path, text in kept.items():
+        path.write_text(text)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    for argv, message in (
+            (["evaluate", "--policy", "heuristic", "--out", str(reports / "result.json")],
+             "result.json already exists: give another --out or --overwrite to replace"),
+            (["limits", "--motors", "1", "--parts", "0"],
+             "viewplan_ros/checkpoints/reports/limits.md, viewplan_ros/checkpoints/reports/"
+             "limits_test_motors.png already exist: give another --out or --overwrite"),
+            (["plot", "--evals", str(evaluation), "--out", str(reports / "figure.png")],
+             "figure.png already exists: give another --out or --overwrite")):
+        out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", *argv], cwd=tmp_path,
+                             env=env, capture_output=True, text=True, timeout=120)
+        assert out.returncode == 2 and message in out.stderr, (argv, out.stderr)
+    assert {p: p.read_text() for p in reports.iterdir()} == kept

@@ -11,7 +11,8 @@ from ..core.policies import (
 )
 from .common import (
     add_object_set_args, add_rl_serving_args, add_state_points_arg, add_task_args, object_set,
-    output_file, positive_float, positive_int, preload_tcmalloc, seed_int, task_from_args,
+    output_file, positive_float, positive_int, preload_tcmalloc, refuse_existing, seed_int,
+    task_from_args,
 )
 
 
@@ -92,6 +93,8 @@ def register(sub) -> None:
                     help="seed of the policy's own draws (rl, random) on the same episodes "
                     "(default: --seed): how much of a figure is the draws'")
     ev.add_argument("--out", type=output_file, default=None, help="also write the JSON here")
+    ev.add_argument("--overwrite", action="store_true",
+                    help="replace an --out that exists (refused without)")
     ev.add_argument("--json", action="store_true", help="print JSON")
     ev.set_defaults(func=run_evaluate)
 
@@ -112,6 +115,8 @@ def register(sub) -> None:
     lim.add_argument("--out", type=output_file, default=None,
                      help="JSON report (default viewplan_ros/checkpoints/reports/limits.json; "
                      "with --cell reports/cell_<task>.json)")
+    lim.add_argument("--overwrite", action="store_true",
+                     help="replace the report files that exist (refused without)")
     lim.add_argument("--cell", default=None,
                      help="robot cell YAML ('default': the shipped one): every policy in free "
                      "space and under the cell on the same episodes, with the cell's optimum, "
@@ -124,6 +129,8 @@ def register(sub) -> None:
                           description="Coverage-vs-views curves and chosen view directions.")
     plot.add_argument("--evals", nargs="+", required=True, help="JSON files of evaluate --out")
     plot.add_argument("--out", type=output_file, required=True, help="PNG file")
+    plot.add_argument("--overwrite", action="store_true",
+                      help="replace an --out that exists (refused without)")
     plot.set_defaults(func=run_plot)
 
     enc = sub.add_parser("encoders", help="print encoder parameter counts",
@@ -190,6 +197,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     policies = args.policy or ["rl"]
     check_checkpoint_flags(policies, args.checkpoint, args.checkpoint_sl)
+    if args.out:
+        refuse_existing([Path(args.out)], args.overwrite)
     objects = object_set(args)
     config = task_from_args(args)
     cell = None
@@ -258,7 +267,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
 
 def run_limits(args: argparse.Namespace) -> int:
-    from ..learning.limits import cell_report, limits_report
+    from ..learning.limits import cell_report, limits_files, limits_report
     from ..learning.objects import mesh_objects, object_split
 
     sets = {}
@@ -271,11 +280,13 @@ def run_limits(args: argparse.Namespace) -> int:
     if not sets:
         raise ValueError("no objects: give --motors, --parts and/or --mesh")
     episodes = {name: max(len(objects), args.min_episodes) for name, objects in sets.items()}
+    config = task_from_args(args)
+    out = Path(args.out or ("viewplan_ros/checkpoints/reports/"
+                            + (f"cell_{config.task}.json" if args.cell else "limits.json")))
+    refuse_existing(limits_files(out, [name.replace(" ", "_") for name in sets]), args.overwrite)
     if args.cell:
         from ..core.cell_planning import load_cell
 
-        config = task_from_args(args)
-        out = Path(args.out or f"viewplan_ros/checkpoints/reports/cell_{config.task}.json")
         report = cell_report(
             {name.replace(" ", "_"): objects for name, objects in sets.items()},
             args.policy or ["greedy", "heuristic", "random", "rl"], config,
@@ -285,21 +296,21 @@ def run_limits(args: argparse.Namespace) -> int:
         print(out.with_suffix(".md").read_text())
         print(f"wrote {out} in {report['seconds']} s")
         return 0
-    args.out = args.out or "viewplan_ros/checkpoints/reports/limits.json"
     report = limits_report(
         {name.replace(" ", "_"): objects for name, objects in sets.items()},
-        args.policy or ["greedy", "heuristic", "random", "rl"], task_from_args(args),
-        {name.replace(" ", "_"): n for name, n in episodes.items()}, Path(args.out),
+        args.policy or ["greedy", "heuristic", "random", "rl"], config,
+        {name.replace(" ", "_"): n for name, n in episodes.items()}, out,
         args.cache_dir, args.optimum_time_limit,
         progress=lambda s, p: print(f"{s}: {p} ...", flush=True))
-    print(Path(args.out).with_suffix(".md").read_text())
-    print(f"wrote {args.out} in {report['seconds']} s")
+    print(out.with_suffix(".md").read_text())
+    print(f"wrote {out} in {report['seconds']} s")
     return 0
 
 
 def run_plot(args: argparse.Namespace) -> int:
     from ..learning.plots import plot_evaluations
 
+    refuse_existing([Path(args.out)], args.overwrite)
     out = plot_evaluations([Path(p) for p in args.evals], Path(args.out))
     print(f"wrote {out}")
     return 0

@@ -27,6 +27,18 @@ COLUMNS = ("success_rate", "success_rate_reachable", "mean_views", "mean_optimum
            "mean_first_view_roi_coverage", "mean_best_first_view_roi_coverage")  # RoIs only
 
 
+def set_files(out: Path, set_name: str) -> tuple[Path, Path]:
+    """A limits or cell report's results and figure for one set: ``out_<set>.json``, ``.png``."""
+    return (out.with_name(f"{out.stem}_{set_name}.json"),
+            out.with_name(f"{out.stem}_{set_name}.png"))
+
+
+def limits_files(out: Path, set_names: list[str]) -> list[Path]:
+    """Every file a limits or cell report at ``out`` writes: ``out``, ``out.md`` and each
+    set's ``set_files``."""
+    return [out, out.with_suffix(".md"), *(f for name in set_names for f in set_files(out, name))]
+
+
 def limits_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config: TaskConfig,
                   episodes: dict[str, int], out: Path, cache_dir: str | None = None,
                   time_limit: float = 30.0, progress=None) -> dict:
@@ -58,9 +70,9 @@ def limits_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config
             "episodes": episodes[set_name],
             "policies": {r["policy"]: {k: r.get(k) for k in COLUMNS} for r in results},
         }
-        set_file = out.with_name(f"{out.stem}_{set_name}.json")
+        set_file, set_png = set_files(out, set_name)
         set_file.write_text(json.dumps({"task": config.task, "results": results}, indent=1))
-        plot_evaluations([set_file], out.with_name(f"{out.stem}_{set_name}.png"))
+        plot_evaluations([set_file], set_png)
     report["seconds"] = round(time.perf_counter() - start, 1)
     out.write_text(json.dumps(report, indent=1) + "\n")
     out.with_suffix(".md").write_text(limits_table(report))
@@ -166,12 +178,11 @@ def cell_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config: 
             "greedy_within_tolerance": None if greedy is None else bool(
                 greedy["max_coverage_short_of_reachable"] is not None
                 and greedy["max_coverage_short_of_reachable"] <= GREEDY_TOLERANCE)}
-        set_file = out.with_name(f"{out.stem}_{set_name}.json")
+        set_file, set_png = set_files(out, set_name)
         set_file.write_text(json.dumps({"task": config.task, "cell": cell.name,
                                         "results": results}, indent=1))
         plot_cell_set(report["sets"][set_name], f"{set_name}, {config.task} task, "
-                      f"{episodes[set_name]} episodes, cell {cell.name}",
-                      out.with_name(f"{out.stem}_{set_name}.png"))
+                      f"{episodes[set_name]} episodes, cell {cell.name}", set_png)
     report["seconds"] = round(time.perf_counter() - start, 1)
     out.write_text(json.dumps(report, indent=1) + "\n")
     out.with_suffix(".md").write_text(cell_table(report))
