@@ -598,6 +598,31 @@ def test_inspector_skips_a_view_the_robot_refuses_and_stops_after_max_failed_goa
     assert summary["cell"]["motion_time_s"] == 0.0 and summary["cell"]["views"] == 0
 
 
+def test_a_refused_first_view_is_realised_again_not_planned_without_its_state(
+        make_graph) -> None:
+    """Every policy plans from the first view's state, so a refused first view is asked of
+    the planner again (which avoids the views the robot refused), never a plan without a
+    state; max_failed_goals refusals in a row still end it, naming the robot's reason."""
+    from viewplan_ros.nodes.inspector_node import InspectorNode
+    from viewplan_ros.nodes.tracker_node import TrackerNode
+
+    params = {**FAST, **FAST_TRACKER, "use_robot": True, "max_failed_goals": 2,
+              "initial_view": list(UNREACHABLE), "robot_state_timeout": 5.0}
+    graph = make_graph(params, TrackerNode, RobotNode, InspectorNode)
+    requests = _stub_planner(graph)
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=30.0)
+    summary = json.loads(message)
+    assert not ok and summary["num_views"] == 0
+    assert "robot: 2 goals in a row failed" in summary["error"], summary["error"]
+    assert "IK failed" in summary["error"]
+    initial = spherical_pose(*UNREACHABLE).position
+    assert len(requests) == 2, [r.goal.pose.position for r in requests]
+    for request in requests:  # both realisations of the first view, no plan asked for
+        p = request.goal.pose.position
+        assert np.allclose([p.x, p.y, p.z], initial), (p, initial)
+    assert [v["index"] for v in summary["cell"]["skipped_views"]] == [1, 1]
+
+
 def _stub_planner(graph) -> list:
     """A next_view service that answers a view to realise (a goal away from the object
     centre) with the view itself, as a planner without a cell, and a plan with nothing."""

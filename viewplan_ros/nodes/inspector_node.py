@@ -11,7 +11,8 @@ core backend and the RL environment take it), and every view is a camera goal fo
 robot_node: the executive waits for its arrival and captures at the pose the robot reached
 (that pose, with the roll the IK chose, is the view recorded). A goal the robot refuses
 (unreachable, colliding, no path) is skipped: a progress line with ``skipped`` and the
-reason, then the next pending view or a new plan; ``max_failed_goals`` refusals in a row end
+reason, then the next pending view or a new plan (for a refused first view, the planner's
+next realisation of it, which avoids the refused ones); ``max_failed_goals`` refusals in a row end
 the inspection, as does a robot that does not arrive within ``robot_timeout`` or goes quiet
 (no joint_states for ``robot_state_timeout``). The summary's ``cell`` holds motion,
 capture and cycle time, the joint path length and the skipped views; each view its joints.
@@ -218,13 +219,18 @@ class InspectorNode(Node):
             if not report.success:
                 raise InspectionFailed(f"tracker refused the reset: {report.message}")
             inspection = _inspection_id(report.message)  # None from a tracker without one
-            pending = ([spherical_pose(*self.get_parameter("initial_view").value)]
-                       if self.get_parameter("initial_acquisition").value else [])
+            initial = (spherical_pose(*self.get_parameter("initial_view").value)
+                       if self.get_parameter("initial_acquisition").value else None)
+            pending = [] if initial is None else [initial]
             if robot and pending:
-                pending = self._realised(pending[0])
+                pending = self._realised(initial)
             while len(summary.views) < summary.max_views:
                 start = time.perf_counter()
-                if not pending:
+                if not pending and robot and initial is not None and not summary.views:
+                    # the robot refused the realised first view: the planner realises it
+                    # again, away from the refused ones (a plan needs the first view's state)
+                    pending = self._realised(initial)
+                elif not pending:
                     try:
                         pending = self._next_views(path)
                     except InspectionFailed:  # a reset under it is the cause, if there was one
