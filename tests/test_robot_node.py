@@ -37,7 +37,7 @@ from viewplan_ros.nodes.graph_params import (
     FLOAT_PARAMETERS, ROUTES, STRING_PARAMETERS, graph_nodes, graph_parameters,
 )
 from viewplan_ros.core.motion import (
-    MAX_TRAJECTORY_DURATION, MAX_TRAJECTORY_POINTS, BrakeMotion, SegmentMotion,
+    MAX_TRAJECTORY_DURATION, MAX_TRAJECTORY_POINTS, BrakeMotion, PathError, SegmentMotion,
     TrajectoryRefused, check_motion, parse_trajectory, plan_path, segment_profile,
     stop_motion, time_parameterize, trajectory_from_points,
 )
@@ -364,6 +364,47 @@ def test_a_bad_goal_or_trajectory_does_not_stop_the_running_motion(make_graph, c
     far = io.goal(spherical_pose(*UNREACHABLE))
     assert far["state"] == "failed" and "IK failed" in far["reason"]
     assert io.answer(first, ("arrived", "preempted"), timeout=60.0)["state"] == "arrived"
+    assert recheck(cell, io.states.items, 0.5) == []
+
+
+def test_a_goal_without_a_path_from_where_the_arm_would_stop_leaves_the_motion_running(
+        make_graph, cell, monkeypatch) -> None:
+    """A new goal's path is planned from where the running motion would brake to, before
+    it brakes: here no path leads from there (plan_path fails from a start nearer that rest
+    than the arm), so the goal fails and the running motion arrives, never preempted; a
+    trajectory is checked from there too."""
+    from viewplan_ros.core import motion
+
+    graph = make_graph({"speedup": 0.5}, RobotNode)
+    node, io = graph.nodes[0], RobotIO(graph)
+    real, starts = motion.plan_path, []
+
+    def plan_path(cell_, start, goal, *args, **kwargs):
+        with node._lock:
+            active, now = node._active, node._q.copy()
+            rest = (None if active is None or active.kind != "goal" else
+                    stop_motion(node.cell, active.motion, active.elapsed).final)
+        if rest is not None:  # the second goal, while the first one moves
+            to_rest, to_arm = np.linalg.norm(start - rest), np.linalg.norm(start - now)
+            starts.append((to_rest, to_arm))
+            if to_rest < to_arm:
+                raise PathError("blocked from where the arm would stop (test)")
+        return real(cell_, start, goal, *args, **kwargs)
+
+    first = io.send(spherical_pose(*REACHABLE[1]))
+    assert io.answer(first, ("moving",))["motion_time"] > 1.0
+    monkeypatch.setattr(motion, "plan_path", plan_path)
+    wait_until(lambda: io.states.items and max(np.abs(io.states.items[-1].velocity)) > 0.8,
+               TIMEOUT, "the arm at speed")  # braking takes it 0.16 rad on
+    # a trajectory from where the arm was, refused from where it would stop: the same
+    home = cell.home.copy()
+    late = io.trajectory(list(cell.joint_names), [(0.0, home, []), (3.0, home, [])])
+    assert late["state"] == "refused" and "is not the current state" in late["reason"], late
+    second = io.goal(spherical_pose(*REACHABLE[0]))
+    assert second["state"] == "failed" and "blocked from where the arm would stop" in \
+        second["reason"], second
+    assert io.answer(first, ("arrived", "preempted"), timeout=60.0)["state"] == "arrived"
+    assert starts and all(to_arm > 2 * to_rest for to_rest, to_arm in starts), starts
     assert recheck(cell, io.states.items, 0.5) == []
 
 

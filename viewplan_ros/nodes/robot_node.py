@@ -22,12 +22,14 @@ sampling), so the published joint states trace the executed path (straight joint
 segments between consecutive states) and their stamps its timing: an independent re-check
 of the recorded states (``core.motion.check_motion``) is a check of the motion itself.
 
-A new goal or trajectory is checked first (for a goal: the pose, feasibility and a path from
-where the arm is; for a trajectory: all that does not depend on the start state); one that
-fails is answered and the running motion goes on. One that passes preempts the running
-motion: the old one gets state ``preempted``, the arm brakes within its acceleration limits
-along its current direction (``core.motion.stop_motion``) and the new motion starts where it
-comes to rest. A trajectory sent while moving must therefore not start with a point at 0 s
+A new goal or trajectory is checked first, from where the arm would come to rest if the
+running motion braked now (for a goal: the pose, feasibility and a path; for a trajectory:
+all of it); one that fails is answered and the running motion goes on. One that passes
+preempts the running motion: the old one gets state ``preempted``, the arm brakes within its
+acceleration limits along its current direction (``core.motion.stop_motion``) and the new
+motion starts where it comes to rest (checked again from there if the arm moved on while it
+was checked; a goal's path then leads back to the checked start if no other is found).
+A trajectory sent while moving must therefore not start with a point at 0 s
 (the start is where the braking ends). A goal or trajectory re-sent with the same non-zero
 stamp is answered with its status again, never planned twice.
 
@@ -336,7 +338,7 @@ class RobotNode(Node):
     def _plan_goal(self, msg: PoseStamped, stamp: tuple[int, int]) -> None:
         """Feasibility, path, time law, execution; failures are answered with the reason.
         The running motion is preempted only once the goal has a feasible, collision-free
-        plan from where the arm is (a bad goal never stops a good one)."""
+        path from where the arm would come to rest (a bad goal never stops a good one)."""
         from ..core.motion import PathError, joint_path_length, plan_path, time_parameterize
 
         start_time = time.perf_counter()
@@ -354,10 +356,13 @@ class RobotNode(Node):
             self._status("goal", stamp, "failed", feasibility.reason,
                          collisions=[list(pair) for pair in feasibility.collisions])
             return
-        try:
-            waypoints = plan_path(cell, current, feasibility.config)
-            if moving:  # from where the braking of the running motion ends
-                waypoints = plan_path(cell, self._preempt(), feasibility.config)
+        try:  # from where the braking of the running motion would end, before it brakes
+            start = self._rest_if_preempted() if moving else current
+            waypoints = plan_path(cell, start, feasibility.config)
+            if moving:
+                rest = self._preempt()
+                if not np.array_equal(rest, start):  # it moved on while the path was planned
+                    waypoints = _path_from(cell, rest, start, waypoints)
         except PathError as exc:
             self._status("goal", stamp, "failed", f"no collision-free path: {exc}")
             return
@@ -389,12 +394,16 @@ class RobotNode(Node):
 
         with self._lock:
             cell = self.cell
-        try:  # what does not depend on the start first: a bad one leaves the motion running
+        try:  # all of it from where the arm would stop first: a bad one leaves it running
             points = parse_trajectory(
                 cell, msg.joint_names,
                 [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points],
                 [list(p.positions) for p in msg.points], [list(p.velocities) for p in msg.points])
-            motion = trajectory_motion(cell, self._preempt(), points)
+            start = self._rest_if_preempted()
+            motion = trajectory_motion(cell, start, points)
+            rest = self._preempt()
+            if not np.array_equal(rest, start):  # it moved on while the checks ran
+                motion = trajectory_motion(cell, rest, points)
         except TrajectoryRefused as exc:
             self._status("trajectory", stamp, "refused", str(exc))
             return
@@ -405,6 +414,15 @@ class RobotNode(Node):
         self._start(_Active(motion, "trajectory", stamp, status))
 
     # -- execution -----------------------------------------------------------------------------
+    def _rest_if_preempted(self) -> np.ndarray:
+        """Where the arm would come to rest if ``_preempt`` ran now, without braking: a new
+        goal or trajectory is checked from there before the running motion is stopped."""
+        with self._lock:
+            if self._active is None:
+                return self._q.copy()
+            brake = stop_motion(self.cell, self._active.motion, self._active.elapsed)
+            return np.asarray(brake.final, dtype=float).copy()
+
     def _preempt(self) -> np.ndarray:
         """Brake any running motion within the acceleration limits (``stop_motion``, along
         its current direction); the configuration where the arm comes to rest, where the
@@ -524,6 +542,17 @@ class RobotNode(Node):
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
         super().destroy_node()
+
+
+def _path_from(cell, rest: np.ndarray, start: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
+    """``waypoints`` (planned from ``start``) for an arm that came to rest at ``rest``
+    instead: a path planned from there, else one back to ``start`` and on along them."""
+    from ..core.motion import PathError, plan_path
+
+    try:
+        return plan_path(cell, rest, waypoints[-1])
+    except PathError:
+        return np.vstack([plan_path(cell, rest, start), waypoints[1:]])
 
 
 def _check_cell_choice(value) -> str | None:
