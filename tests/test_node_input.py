@@ -631,6 +631,41 @@ def test_a_node_process_whose_teardown_hangs_still_stops_when_asked(ros_domain) 
     assert took < 10.0, took
 
 
+_STUCK_WITH_CONTEXT_UP = """
+import sys, time
+from rclpy.node import Node
+from viewplan_ros.nodes import common
+
+
+class Stuck(Node):  # its spin ends with the context still up, then its teardown hangs
+    def __init__(self):
+        super().__init__("stuck_node")
+        self.create_timer(0.05, self.end)
+
+    def end(self):
+        raise KeyboardInterrupt  # as Python's own SIGINT handler would, before rclpy's
+
+    def destroy_node(self):
+        print("tearing down", flush=True)
+        time.sleep(600)
+
+
+sys.exit(common.spin_node(Stuck, args=[], teardown_s=1.0))
+"""
+
+
+def test_a_teardown_that_hangs_with_the_context_still_up_is_cut_short(ros_domain) -> None:
+    """Seen in CI: a tracker node stuck in destroy_node after SIGINT with rclpy.ok() still
+    true, killed only by the graph's SIGKILL. The bound runs from the teardown's start too."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.run([sys.executable, "-c", _STUCK_WITH_CONTEXT_UP], env=env, text=True,
+                          capture_output=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert "tearing down" in proc.stdout
+    assert "the teardown did not finish within 1 s" in proc.stderr, proc.stderr
+
+
 _DEAF_NODE = """
 import faulthandler, signal, sys, time
 signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -350,15 +350,18 @@ def unknown_parameters(node: Node) -> list[str]:
 TEARDOWN_S = 3.0
 
 
-def _bounded_teardown(outcome: dict[str, int], done: threading.Event, limit: float) -> None:
-    """Daemon thread: once the default context is shut down, wait ``limit`` seconds for
-    ``done`` (the teardown finished); a process whose teardown has not finished then writes
-    every thread's stack and the reason to stderr and exits with ``outcome['code']`` (the
-    code the node's stop would have returned)."""
+def _bounded_teardown(outcome: dict[str, int], started: threading.Event,
+                      done: threading.Event, limit: float) -> None:
+    """Daemon thread: once the default context is shut down or the teardown has ``started``
+    (whichever comes first), wait ``limit`` seconds for ``done`` (the teardown finished); a
+    process whose teardown has not finished then writes every thread's stack and the reason
+    to stderr and exits with ``outcome['code']`` (the code the node's stop would have
+    returned). Both, since a spin can end with the context still up (seen in CI: a tracker
+    node stuck in destroy_node after SIGINT with rclpy.ok() still true)."""
     # polled: SIGINT/SIGTERM shut the context down in rclpy's C signal handler, which runs no
     # Context.on_shutdown callback (tried: none fires on SIGINT, nor in try_shutdown after it)
-    while rclpy.ok() and not done.is_set():
-        done.wait(0.1)
+    while rclpy.ok() and not started.is_set():
+        started.wait(0.1)
     if done.wait(limit):
         return
     print(f"stopped: the teardown did not finish within {limit:g} s of the shutdown; "
@@ -383,9 +386,9 @@ def spin_node(factory: Callable[[], Node], threads: int = 1, args: list[str] | N
     except (AttributeError, ValueError, OSError):  # no stderr with a file descriptor
         pass
     rclpy.init(args=args if args is not None else sys.argv)
-    outcome, done = {"code": 0}, threading.Event()
-    threading.Thread(target=_bounded_teardown, args=(outcome, done, teardown_s), daemon=True,
-                     name="bounded_teardown").start()
+    outcome, started, done = {"code": 0}, threading.Event(), threading.Event()
+    threading.Thread(target=_bounded_teardown, args=(outcome, started, done, teardown_s),
+                     daemon=True, name="bounded_teardown").start()
     node = None
     code = 0
     try:
@@ -411,6 +414,7 @@ def spin_node(factory: Callable[[], Node], threads: int = 1, args: list[str] | N
             code = 1
             outcome["code"] = code
     finally:
+        started.set()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
