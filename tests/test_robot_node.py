@@ -191,6 +191,31 @@ def test_a_preempted_motion_brakes_within_the_acceleration_limits(cell) -> None:
     assert check_motion(cell, ts, q, tolerance=0.02) == []
 
 
+def test_a_delayed_stop_runs_the_motion_on_then_brakes_to_the_rest_planned_ahead(cell) -> None:
+    """DelayedStop: the motion as it is until the stop moment, then its brake from there;
+    continuous, within the limits, ending at rest where the brake planned ahead ends."""
+    from viewplan_ros.core.motion import DelayedStop, PlanMotion
+
+    plan = _goal_plan(cell)
+    motion = PlanMotion(plan)
+    now, when = plan.duration * 0.3, plan.duration * 0.5
+    ahead = stop_motion(cell, motion, when)
+    delayed = DelayedStop(motion, now, when, ahead)
+    lead = when - now
+    assert delayed.duration == pytest.approx(lead + ahead.duration)
+    np.testing.assert_allclose(delayed.final, ahead.final)
+    for t in (0.0, lead / 2):
+        np.testing.assert_allclose(delayed.sample(t)[0], motion.sample(now + t)[0])
+    before, after = delayed.sample(lead - 1e-9), delayed.sample(lead)
+    np.testing.assert_allclose(before[0], after[0], atol=1e-6)
+    np.testing.assert_allclose(before[1], after[1], atol=1e-6)
+    np.testing.assert_allclose(delayed.sample(delayed.duration)[1], 0.0, atol=1e-12)
+    assert np.all((delayed.corner_times >= 0) & (delayed.corner_times <= delayed.duration))
+    ts = np.linspace(0.0, delayed.duration, 400)
+    q = np.array([delayed.sample(t)[0] for t in ts])
+    assert check_motion(cell, ts, q, tolerance=0.02) == []
+
+
 def _moveit_points(cell: Cell, joint: int = 0, speed: float = 0.5, accel: float = 1.0,
                    distance: float = 1.0, step: float = 0.1):
     """What a MoveIt-style client sends: a point every ``step`` s along a smooth profile of
@@ -404,7 +429,7 @@ def test_a_goal_without_a_path_from_where_the_arm_would_stop_leaves_the_motion_r
     assert second["state"] == "failed" and "blocked from where the arm would stop" in \
         second["reason"], second
     assert io.answer(first, ("arrived", "preempted"), timeout=60.0)["state"] == "arrived"
-    assert starts and all(to_arm > 2 * to_rest for to_rest, to_arm in starts), starts
+    assert starts and all(to_arm > to_rest + 0.1 for to_rest, to_arm in starts), starts
     assert recheck(cell, io.states.items, 0.5) == []
 
 
@@ -429,6 +454,52 @@ def test_a_new_goal_while_moving_preempts_the_old_one(make_graph, cell) -> None:
     assert not [m for m in io.status.items if json.loads(m.data)["goal"] == list(
         stamp_key(first)) and json.loads(m.data)["state"] == "arrived"]
     assert recheck(cell, io.states.items, 0.5) == []  # it braked within the limits
+
+
+def test_a_new_goal_is_planned_once_from_where_the_arm_rests_after_the_lookahead(
+        make_graph, cell, monkeypatch) -> None:
+    """The running motion goes on for preempt_lookahead, then brakes to where the new goal's
+    path was planned from: one plan, no second one from another rest, and every state
+    within the limits (the hand-over from the old motion to the braking included)."""
+    from viewplan_ros.core import motion
+
+    graph = make_graph({"speedup": 0.5, "preempt_lookahead": 0.5}, RobotNode)
+    io = RobotIO(graph)
+    real, starts = motion.plan_path, []
+
+    def plan_path(cell_, start, goal, *args, **kwargs):
+        starts.append(np.array(start))
+        return real(cell_, start, goal, *args, **kwargs)
+
+    first = io.send(spherical_pose(*REACHABLE[1]))
+    assert io.answer(first, ("moving",))["motion_time"] > 1.0
+    wait_until(lambda: io.states.items and max(np.abs(io.states.items[-1].velocity)) > 0.5,
+               TIMEOUT, "the arm at speed")
+    monkeypatch.setattr(motion, "plan_path", plan_path)
+    sent = len(io.states.items)
+    second = io.goal(spherical_pose(*REACHABLE[0]))
+    assert second["state"] == "arrived", second
+    assert io.answer(first, ("preempted",))["state"] == "preempted"
+    assert len(starts) == 1, starts  # planned once, from the rest it came to
+    states = io.states.items[sent:]
+    rest = [m for m in states if max(np.abs(m.velocity)) < 1e-9]
+    assert np.allclose(rest[0].position, starts[0], atol=1e-9), (rest[0].position, starts[0])
+    assert recheck(cell, io.states.items, 0.5) == []
+
+
+def test_a_goal_sent_as_the_motion_ends_within_the_lookahead_lets_it_arrive(
+        make_graph, cell) -> None:
+    """A motion that ends within preempt_lookahead is not preempted: it arrives (announced),
+    and the new goal starts from its end."""
+    graph = make_graph({"speedup": 1.0, "preempt_lookahead": 5.0}, RobotNode)
+    io = RobotIO(graph)
+    first = io.send(spherical_pose(*REACHABLE[1]))
+    assert io.answer(first, ("moving",))["motion_time"] > 1.0
+    second = io.send(spherical_pose(*REACHABLE[0]))
+    assert io.answer(second, ("moving",))["state"] == "moving"
+    assert io.answer(first, ("arrived", "preempted"), timeout=60.0)["state"] == "arrived"
+    assert io.answer(second, ("arrived", "preempted"), timeout=60.0)["state"] == "arrived"
+    assert recheck(cell, io.states.items, 1.0) == []
 
 
 def test_unreachable_colliding_and_bad_goals_fail_naming_why(make_graph, cell) -> None:

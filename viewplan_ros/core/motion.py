@@ -521,6 +521,28 @@ class RemainderMotion:
         return self.motion.sample(self.offset + min(max(t, 0.0), self.duration))
 
 
+class DelayedStop:
+    """``motion`` on from ``elapsed`` s until ``stop_at``, then ``brake`` (its
+    :func:`stop_motion` at ``stop_at``): a preemption whose rest was known before it began,
+    so the next motion could be checked from there while this one still ran."""
+
+    def __init__(self, motion: Motion, elapsed: float, stop_at: float, brake: Motion) -> None:
+        self.motion, self.offset, self.brake = motion, float(elapsed), brake
+        self.lead = max(float(stop_at) - self.offset, 0.0)
+        self.duration = self.lead + float(brake.duration)
+        corners = np.asarray(motion.corner_times, dtype=float) - self.offset
+        self.corner_times = np.concatenate([
+            corners[(corners > 0.0) & (corners < self.lead)], [self.lead],
+            self.lead + np.asarray(brake.corner_times, dtype=float)])
+        self.final = np.asarray(brake.final, dtype=float)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        t = min(max(t, 0.0), self.duration)
+        if t < self.lead:
+            return self.motion.sample(self.offset + t)
+        return self.brake.sample(t - self.lead)
+
+
 def stop_motion(cell: Cell, motion: Motion, elapsed: float) -> Motion:
     """How ``motion``, ``elapsed`` s in, comes to rest when preempted: a :class:`BrakeMotion`
     within the acceleration limits when its straight braking line stays within the limits

@@ -49,7 +49,8 @@ FLOAT_PARAMETERS = frozenset({
     "target_size", "fov_x_deg", "fov_y_deg", "near", "far", "depth_noise_std",
     "max_pose_distance", "roi_radius", "target_coverage", "max_radius", "tracker_timeout",
     "step_timeout", "resend_interval", "robot_timeout", "robot_state_timeout", "max_pose_age",
-    "speedup", "state_rate", "rl_stall_cone_deg", "rl_stall_gain", "max_point_distance"})
+    "speedup", "state_rate", "rl_stall_cone_deg", "rl_stall_gain", "max_point_distance",
+    "preempt_lookahead"})
 #: Parameters that are text whatever they look like (a mesh called 1234.stl, an object 7).
 STRING_PARAMETERS = frozenset({
     "mesh", "policy", "checkpoint", "action_mode", "sl_mode", "task", "state", "object_name",
@@ -77,8 +78,8 @@ NODE_PARAMETERS: dict[str, frozenset[str]] = {
         "initial_acquisition", "initial_view", "max_failed_goals", "max_views", "object_name",
         "policy", "resend_interval", "robot_state_timeout", "robot_timeout", "step_timeout",
         "target_coverage", "use_robot", "world_frame"}),
-    "robot_node": frozenset({*_OBJECT_PARAMETERS, "cell", "cell_frame", "speedup",
-                             "state_rate", "world_frame"}),
+    "robot_node": frozenset({*_OBJECT_PARAMETERS, "cell", "cell_frame", "preempt_lookahead",
+                             "speedup", "state_rate", "world_frame"}),
 }
 #: rclpy's own parameters, which every node has.
 RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})

@@ -22,15 +22,16 @@ sampling), so the published joint states trace the executed path (straight joint
 segments between consecutive states) and their stamps its timing: an independent re-check
 of the recorded states (``core.motion.check_motion``) is a check of the motion itself.
 
-A new goal or trajectory is checked first, from where the arm would come to rest if the
-running motion braked now (for a goal: the pose, feasibility and a path; for a trajectory:
-all of it); one that fails is answered and the running motion goes on. One that passes
-preempts the running motion: the old one gets state ``preempted``, the arm brakes within its
-acceleration limits along its current direction (``core.motion.stop_motion``) and the new
-motion starts where it comes to rest (checked again from there if the arm moved on while it
-was checked; a goal's path then leads back to the checked start if no other is found).
-A trajectory sent while moving must therefore not start with a point at 0 s
-(the start is where the braking ends). A goal or trajectory re-sent with the same non-zero
+A new goal or trajectory sent while moving is checked first, from where the arm will rest if
+it brakes ``preempt_lookahead`` from now (for a goal: the pose, feasibility and a path; for a
+trajectory: all of it), while the motion runs on; one that fails is answered and the running
+motion goes on. One that passes preempts it: the old one gets state ``preempted``, the arm
+brakes at that moment within its acceleration limits along its current direction
+(``core.motion.stop_motion``, ``DelayedStop``) and the new motion starts where it comes to
+rest; a motion that ends before that moment arrives instead. A check that took longer than
+the lookahead brakes the arm at once and is done again from where it stops (a goal's path
+then leads back to the checked start if no other is found). A trajectory sent while moving
+must therefore not start with a point at 0 s (the start is where the braking ends). A goal or trajectory re-sent with the same non-zero
 stamp is answered with its status again, never planned twice.
 
 ``state_rate`` is at least 5 Hz, so the camera pose the scanner takes after an arrival is
@@ -58,7 +59,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.cell_planning import DEFAULT_CELL_CHOICE
 from ..core.motion import (
-    Motion, PlanMotion, TrajectoryRefused, parse_trajectory, stop_motion, trajectory_motion,
+    DelayedStop, Motion, PlanMotion, TrajectoryRefused, parse_trajectory, stop_motion,
+    trajectory_motion,
 )
 from ..core.poses import CameraPose, InvalidPoseError
 from . import interfaces as ifc
@@ -133,6 +135,16 @@ class _Active:
     clock_ns: int | None = None  # ROS time [ns] up to which ``elapsed`` counts
 
 
+@dataclass(frozen=True)
+class _StopAhead:
+    """Where the running ``motion`` rests if it brakes (``brake``) at motion time ``when``."""
+
+    motion: Motion | None  # None: nothing runs, the arm rests at ``rest``
+    when: float
+    brake: Motion | None
+    rest: np.ndarray
+
+
 #: Least joint state rate [Hz]: the scanner's default max_pose_age (0.5 s) must find a
 #: camera pose younger than it after every arrival, on a loaded machine too.
 MIN_STATE_RATE = 5.0
@@ -150,6 +162,10 @@ class RobotNode(Node):
         declare_object_parameters(rules)  # the object the arm must not hit, as the scanner's
         rules.declare("speedup", 1.0, "real-time factor of the simulated motion (tests: 10-50)",
                       range=(0.01, 1000.0))
+        rules.declare("preempt_lookahead", 0.3, "a command sent while moving is checked from "
+                      "where the arm rests if it brakes this long from now [s]; it goes on "
+                      "until then (a check that takes longer: checked again from the rest)",
+                      range=(0.0, 5.0))
         rules.declare("state_rate", 50.0, "joint_states and pose publishing rate [Hz] (at "
                       "least 5: the scanner's max_pose_age must see a fresh pose)",
                       range=(MIN_STATE_RATE, 1000.0))
@@ -356,12 +372,13 @@ class RobotNode(Node):
             self._status("goal", stamp, "failed", feasibility.reason,
                          collisions=[list(pair) for pair in feasibility.collisions])
             return
-        try:  # from where the braking of the running motion would end, before it brakes
-            start = self._rest_if_preempted() if moving else current
+        try:  # from where the running motion will rest, before anything brakes
+            ahead = self._stop_ahead() if moving else None
+            start = current if ahead is None else ahead.rest
             waypoints = plan_path(cell, start, feasibility.config)
             if moving:
-                rest = self._preempt()
-                if not np.array_equal(rest, start):  # it moved on while the path was planned
+                rest = self._preempt(ahead)
+                if not np.allclose(rest, start, rtol=0.0, atol=1e-9):  # planned too late
                     waypoints = _path_from(cell, rest, start, waypoints)
         except PathError as exc:
             self._status("goal", stamp, "failed", f"no collision-free path: {exc}")
@@ -399,10 +416,10 @@ class RobotNode(Node):
                 cell, msg.joint_names,
                 [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points],
                 [list(p.positions) for p in msg.points], [list(p.velocities) for p in msg.points])
-            start = self._rest_if_preempted()
-            motion = trajectory_motion(cell, start, points)
-            rest = self._preempt()
-            if not np.array_equal(rest, start):  # it moved on while the checks ran
+            ahead = self._stop_ahead()
+            motion = trajectory_motion(cell, ahead.rest, points)
+            rest = self._preempt(ahead)
+            if not np.allclose(rest, ahead.rest, rtol=0.0, atol=1e-9):  # checked too late
                 motion = trajectory_motion(cell, rest, points)
         except TrajectoryRefused as exc:
             self._status("trajectory", stamp, "refused", str(exc))
@@ -414,36 +431,51 @@ class RobotNode(Node):
         self._start(_Active(motion, "trajectory", stamp, status))
 
     # -- execution -----------------------------------------------------------------------------
-    def _rest_if_preempted(self) -> np.ndarray:
-        """Where the arm would come to rest if ``_preempt`` ran now, without braking: a new
-        goal or trajectory is checked from there before the running motion is stopped."""
+    def _stop_ahead(self) -> _StopAhead:
+        """Where the running motion comes to rest if it brakes ``preempt_lookahead`` from
+        now (motion time: times ``speedup``): a new command is checked from there while the
+        motion runs on, and ``_preempt`` brakes it then if the check is done by then."""
+        lead = (float(self.get_parameter("preempt_lookahead").value)
+                * float(self.get_parameter("speedup").value))
         with self._lock:
-            if self._active is None:
-                return self._q.copy()
-            brake = stop_motion(self.cell, self._active.motion, self._active.elapsed)
-            return np.asarray(brake.final, dtype=float).copy()
+            active, rest = self._active, self._q.copy()
+            if active is None:
+                return _StopAhead(None, 0.0, None, rest)
+            motion, when = active.motion, min(active.elapsed + lead, active.motion.duration)
+        brake = stop_motion(self.cell, motion, when)  # the command thread's own cell
+        return _StopAhead(motion, when, brake, np.asarray(brake.final, dtype=float).copy())
 
-    def _preempt(self) -> np.ndarray:
+    def _preempt(self, ahead: _StopAhead | None = None) -> np.ndarray:
         """Brake any running motion within the acceleration limits (``stop_motion``, along
-        its current direction); the configuration where the arm comes to rest, where the
-        next motion starts. Runs in the command thread: the planning cell is its own."""
+        its current direction): at ``ahead``'s time if that is still to come for the same
+        motion (one that ends by then is not preempted: it arrives), else now; the
+        configuration where the arm comes to rest, where the next motion starts. Runs in
+        the command thread: the planning cell is its own."""
         with self._lock:
             active, queued, self._queued = self._active, self._queued, None
-            rest = self._q.copy()
+            rest, preempted = self._q.copy(), [queued]
             if active is not None:
-                brake = stop_motion(self.cell, active.motion, active.elapsed)
-                self._active = _Active(brake, "brake", (0, 0), {}, clock_ns=active.clock_ns)
-                rest = np.asarray(brake.final, dtype=float).copy()
-        for old in (active, queued):
+                planned = (ahead is not None and ahead.motion is active.motion
+                           and active.elapsed <= ahead.when)
+                if planned and ahead.when >= active.motion.duration:
+                    rest = np.asarray(active.motion.final, dtype=float).copy()
+                else:
+                    brake = (DelayedStop(active.motion, active.elapsed, ahead.when, ahead.brake)
+                             if planned else stop_motion(self.cell, active.motion, active.elapsed))
+                    self._active = _Active(brake, "brake", (0, 0), {}, clock_ns=active.clock_ns)
+                    rest = np.asarray(brake.final, dtype=float).copy()
+                    preempted.append(active)
+        for old in preempted:
             if old is not None and old.kind != "brake":
                 self._status(old.kind, old.stamp, "preempted",
                              "a new goal or trajectory arrived while moving")
         return rest
 
     def _start(self, active: _Active) -> None:
-        """Run ``active`` now, or after the braking of a preempted motion."""
+        """Run ``active`` now, or once the motion still running (a preempted one's braking,
+        or one that ends where ``active`` starts) is done."""
         with self._lock:
-            if self._active is not None and self._active.kind == "brake":
+            if self._active is not None:
                 self._queued = active
             else:
                 active.clock_ns = self.get_clock().now().nanoseconds
@@ -490,11 +522,10 @@ class RobotNode(Node):
                         states.append((_before(now, lag), q, dq))
                 if active.elapsed >= motion.duration:
                     self._q, velocity = motion.final.copy(), np.zeros(len(motion.final))
-                    finished, self._active = active, None
-                    if active.kind == "brake":  # the preempting motion starts from rest
-                        finished, self._active, self._queued = None, self._queued, None
-                        if self._active is not None:
-                            self._active.clock_ns = now.nanoseconds
+                    finished = None if active.kind == "brake" else active
+                    self._active, self._queued = self._queued, None  # it starts from rest
+                    if self._active is not None:
+                        self._active.clock_ns = now.nanoseconds
                 else:
                     self._q, velocity = motion.sample(active.elapsed)
             q = self._q.copy()
@@ -544,7 +575,8 @@ class RobotNode(Node):
         super().destroy_node()
 
 
-def _path_from(cell, rest: np.ndarray, start: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
+def _path_from(cell: Any, rest: np.ndarray, start: np.ndarray, waypoints: np.ndarray
+               ) -> np.ndarray:
     """``waypoints`` (planned from ``start``) for an arm that came to rest at ``rest``
     instead: a path planned from there, else one back to ``start`` and on along them."""
     from ..core.motion import PathError, plan_path
