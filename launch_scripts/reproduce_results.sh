@@ -18,7 +18,7 @@ OLD="--state-points 512"
 # this script remakes the reports it made before: evaluate, limits and plot replace theirs
 # (elsewhere they refuse an output that exists unless given --overwrite)
 viewplan() {
-  case "$1" in
+  case "${1-}" in
     evaluate|limits|plot) command viewplan "$@" --overwrite ;;
     *) command viewplan "$@" ;;
   esac

@@ -707,7 +707,8 @@ def test_a_node_started_with_a_parameter_it_does_not_have_names_it_and_runs_on(
         ros_domain, tmp_path) -> None:
     """rclpy drops start-up values for undeclared names without a word, so a typo in a
     params file would run the node on its default: the node's log names each one (with the
-    nearest real name) and the node runs on; qos_overrides are rclpy's own."""
+    nearest real name) and the node runs on. A QoS override is one too: no node here
+    declares any (graph_params refuses them in a file alike)."""
     params = tmp_path / "typo.yaml"
     params.write_text("inspector_node:\n  ros__parameters:\n    max_veiws: 3\n"
                       "    colour: blue\n    qos_overrides./tf.publisher.depth: 3\n")
@@ -719,13 +720,13 @@ def test_a_node_started_with_a_parameter_it_does_not_have_names_it_and_runs_on(
                                  "--ros-args", "--params-file", str(params)],
                                 env=env, stdout=out, stderr=subprocess.STDOUT)
     try:
-        wait_until(lambda: "'colour'" in log.read_text(), 30.0, "the start-up report")
+        wait_until(lambda: all(f"{name}' given" in log.read_text() for name in (
+            "colour", "max_veiws", "qos_overrides./tf.publisher.depth")), 30.0,
+            "the start-up report")
         text = log.read_text()
         assert ("parameter 'max_veiws' given at start-up is not one of inspector_node's "
-                "parameters and was ignored; did you mean 'max_views'?") in text, text
-        assert "'colour' given at start-up" in text and "did you mean" not in \
-            text.split("'colour'")[1].splitlines()[0], text
-        assert "qos_overrides" not in text, text
+                "parameters and was ignored (did you mean 'max_views'?)") in text, text
+        assert "did you mean" not in text.split("'colour'")[1].splitlines()[0], text
         time.sleep(0.5)
         assert proc.poll() is None, text
         proc.send_signal(signal.SIGINT)

@@ -162,6 +162,8 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
      "README.md is a file, not a folder"),
     (["inspect", "--backend", "core", "--report-dir", "README.md"],
      "README.md is a file, not a folder"),
+    (["evaluate", "--policy", "heuristic", "--overwrite"],
+     "--overwrite replaces an --out file; none given"),
     (["inspect", "--backend", "core", "--params", "x.yaml", "--log-dir", "logs"],
      "--params, --log-dir only apply to --backend graph"),
     (["inspect", "--n-rois", "2"], "--n-rois and --roi-points apply to --task roi"),
@@ -181,9 +183,10 @@ def test_cli_refuses_counts_below_one_with_the_reason(argv, message) -> None:
 
 
 def test_evaluate_limits_and_plot_refuse_to_replace_a_result_unless_asked(tmp_path) -> None:
-    """A result that exists is refused by name before any work, and stays as it was;
-    limits' default --out is the shipped report, so a bare run in a clone must not replace
-    it (the CLI runs in a copy of that folder here). --overwrite: test_learning."""
+    """A result that exists is refused by name before any work (no progress shown), and
+    stays as it was; limits' default --out is the shipped report, so a bare run in a clone
+    must not replace it (the CLI runs here in a folder that has stand-ins for two of its
+    files at that path). --overwrite: test_learning."""
     reports = tmp_path / "viewplan_ros" / "checkpoints" / "reports"
     reports.mkdir(parents=True)
     evaluation = REPO / "viewplan_ros/checkpoints/reports/limits_test_motors.json"
@@ -203,4 +206,5 @@ def test_evaluate_limits_and_plot_refuse_to_replace_a_result_unless_asked(tmp_pa
         out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", *argv], cwd=tmp_path,
                              env=env, capture_output=True, text=True, timeout=120)
         assert out.returncode == 2 and message in out.stderr, (argv, out.stderr)
+        assert out.stdout == "" and "episode" not in out.stderr, (argv, out)  # no work begun
     assert {p: p.read_text() for p in reports.iterdir()} == kept

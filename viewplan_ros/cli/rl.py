@@ -197,6 +197,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     policies = args.policy or ["rl"]
     check_checkpoint_flags(policies, args.checkpoint, args.checkpoint_sl)
+    if args.overwrite and not args.out:
+        raise ValueError("--overwrite replaces an --out file; none given")
     if args.out:
         refuse_existing([Path(args.out)], args.overwrite)
     objects = object_set(args)
@@ -270,38 +272,32 @@ def run_limits(args: argparse.Namespace) -> int:
     from ..learning.limits import cell_report, limits_files, limits_report
     from ..learning.objects import mesh_objects, object_split
 
-    sets = {}
+    sets = {}  # named as the report's files are (limits_files)
     if args.motors:
-        sets["test motors"] = object_split("motor", "test", args.motors)
+        sets["test_motors"] = object_split("motor", "test", args.motors)
     if args.parts:
-        sets["test parts"] = object_split("part", "test", args.parts)
+        sets["test_parts"] = object_split("part", "test", args.parts)
     if args.mesh:
-        sets["shared meshes"] = mesh_objects(args.mesh, args.target_size)
+        sets["shared_meshes"] = mesh_objects(args.mesh, args.target_size)
     if not sets:
         raise ValueError("no objects: give --motors, --parts and/or --mesh")
     episodes = {name: max(len(objects), args.min_episodes) for name, objects in sets.items()}
     config = task_from_args(args)
     out = Path(args.out or ("viewplan_ros/checkpoints/reports/"
                             + (f"cell_{config.task}.json" if args.cell else "limits.json")))
-    refuse_existing(limits_files(out, [name.replace(" ", "_") for name in sets]), args.overwrite)
+    refuse_existing(limits_files(out, list(sets)), args.overwrite)
+    policies = args.policy or ["greedy", "heuristic", "random", "rl"]
     if args.cell:
         from ..core.cell_planning import load_cell
 
         report = cell_report(
-            {name.replace(" ", "_"): objects for name, objects in sets.items()},
-            args.policy or ["greedy", "heuristic", "random", "rl"], config,
-            load_cell(args.cell), {name.replace(" ", "_"): n for name, n in episodes.items()},
-            out, args.cache_dir, args.optimum_time_limit,
+            sets, policies, config, load_cell(args.cell), episodes, out, args.cache_dir,
+            args.optimum_time_limit,
             progress=lambda s, p: print(f"{s}: {p} (free space and cell) ...", flush=True))
-        print(out.with_suffix(".md").read_text())
-        print(f"wrote {out} in {report['seconds']} s")
-        return 0
-    report = limits_report(
-        {name.replace(" ", "_"): objects for name, objects in sets.items()},
-        args.policy or ["greedy", "heuristic", "random", "rl"], config,
-        {name.replace(" ", "_"): n for name, n in episodes.items()}, out,
-        args.cache_dir, args.optimum_time_limit,
-        progress=lambda s, p: print(f"{s}: {p} ...", flush=True))
+    else:
+        report = limits_report(
+            sets, policies, config, episodes, out, args.cache_dir, args.optimum_time_limit,
+            progress=lambda s, p: print(f"{s}: {p} ...", flush=True))
     print(out.with_suffix(".md").read_text())
     print(f"wrote {out} in {report['seconds']} s")
     return 0

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import copy
 import csv
-import difflib
 import inspect
 import json
 import os
@@ -38,6 +37,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMoni
 from tqdm import tqdm
 
 from ..core.inspection import TaskConfig
+from ..core.names import did_you_mean
 from ..core.policies import RL_ACTION_MODES
 from .demonstrations import DEMO_KEYS, demonstration_problems, start_from_demonstrations
 from .envs import INFEASIBLE_MODES, InspectionEnv
@@ -107,9 +107,7 @@ def unknown_key_problems(mapping: dict, known, prefix: str = "",
         if reserved and key in reserved:
             problems.append(f"{name!r} is set by {reserved[key]}")
             continue
-        close = difflib.get_close_matches(str(key), sorted(known), n=1)
-        hint = f" (did you mean {prefix + close[0]!r}?)" if close else ""
-        problems.append(f"unknown key {name!r}{hint}")
+        problems.append(f"unknown key {name!r}{did_you_mean(key, known, prefix)}")
     return problems
 
 

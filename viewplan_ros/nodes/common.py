@@ -2,7 +2,6 @@
 callbacks, service calls with timeouts, clean spinning."""
 from __future__ import annotations
 
-import difflib
 import faulthandler
 import functools
 import json
@@ -26,6 +25,7 @@ from rclpy.node import Node
 
 from ..core.inspection import SEED_RANGE
 from ..core.mesh_io import MIN_TARGET_SIZE
+from ..core.names import did_you_mean
 from ..core.sensor import MAX_DEPTH_NOISE_STD, MAX_FAR, MAX_HEIGHT, MAX_WIDTH, SensorModel
 
 
@@ -332,15 +332,9 @@ def unknown_parameters(node: Node) -> list[str]:
     silently, so a typo would run the node on its default."""
     given = getattr(node, "_parameter_overrides", {})  # rclpy keeps them only here
     declared = list(node.get_parameters_by_prefix(""))
-    problems = []
-    for name in sorted(given):
-        if node.has_parameter(name) or name.startswith("qos_overrides."):
-            continue
-        near = difflib.get_close_matches(name, declared, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        problems.append(f"parameter {name!r} given at start-up is not one of "
-                        f"{node.get_name()}'s parameters and was ignored{hint}")
-    return problems
+    return [f"parameter {name!r} given at start-up is not one of {node.get_name()}'s "
+            f"parameters and was ignored{did_you_mean(name, declared)}"
+            for name in sorted(given) if not node.has_parameter(name)]
 
 
 #: Seconds a node's teardown may take once its context is shut down (SIGINT/SIGTERM, or

@@ -14,13 +14,13 @@ the scanner scans (the scanner's mesh/motor_seed/target_size).
 """
 from __future__ import annotations
 
-import difflib
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from ..core.inspection import TASKS
+from ..core.names import did_you_mean
 from ..core.policies import DEFAULT_POLICY, POLICY_NAMES
 from ..core.reward import roi_view_budget
 
@@ -163,10 +163,8 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
         known = NODE_PARAMETERS.get(node, frozenset()) | RCLPY_PARAMETERS
         for name in section["ros__parameters"]:
             if name not in known:
-                close = difflib.get_close_matches(str(name), sorted(known), n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
                 raise ValueError(f"parameter file {file}: {node} has no parameter {name!r}"
-                                 f"{hint}; ROS would ignore it")
+                                 f"{did_you_mean(name, known)}; ROS would ignore it")
         out[node] = dict(section["ros__parameters"])
     return out
 

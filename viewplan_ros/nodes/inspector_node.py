@@ -226,13 +226,12 @@ class InspectorNode(Node):
                 pending = self._realised(initial)
             while len(summary.views) < summary.max_views:
                 start = time.perf_counter()
-                if not pending and robot and initial is not None and not summary.views:
-                    # the robot refused the realised first view: the planner realises it
-                    # again, away from the refused ones (a plan needs the first view's state)
-                    pending = self._realised(initial)
-                elif not pending:
+                if not pending:
+                    # a refused first view: the planner realises it again, away from the
+                    # views the robot refused (every plan needs the first view's state)
+                    again = robot and initial is not None and not summary.views
                     try:
-                        pending = self._next_views(path)
+                        pending = self._realised(initial) if again else self._next_views(path)
                     except InspectionFailed:  # a reset under it is the cause, if there was one
                         if inspection is not None:
                             self._same_tracker_inspection(inspection, len(summary.views) + 1)
