@@ -15,11 +15,11 @@ STEP="${1:-all}"
 # the state the reports made before 2026-12-21 were sent (then the CLI's default; now it is
 # the tracker node's 2048): their commands keep it, so they remake the same figures
 OLD="--state-points 512"
-# this script remakes the reports it made before: evaluate, limits and plot replace theirs
-# (elsewhere they refuse an output that exists unless given --overwrite)
+# this script remakes the reports it made before: evaluate, limits, plot and validate replace
+# theirs (elsewhere they refuse an output that exists unless given --overwrite)
 viewplan() {
   case "${1-}" in
-    evaluate|limits|plot) command viewplan "$@" --overwrite ;;
+    evaluate|limits|plot|validate) command viewplan "$@" --overwrite ;;
     *) command viewplan "$@" ;;
   esac
 }

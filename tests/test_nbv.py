@@ -474,6 +474,18 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
         bad.write_text(f"geometry: {{serve_points: {bad_points}}}\n")
         with pytest.raises(ConfigError, match="geometry.serve_points must be a whole number"):
             nbv.load_nbv_config(bad)
+    for dagger, message in (("{beta: 0.5}", "dagger.beta must be a non-empty list"),
+                            ("{beta: []}", "dagger.beta must be a non-empty list"),
+                            ("{beta: [1.0, 2]}", "dagger.beta must be a non-empty list"),
+                            ("{rounds: 0}", "dagger.rounds must be a whole number >= 1"),
+                            ("{subsets: 1.5}", "dagger.subsets must be a whole number >= 1"),
+                            ("{random_action: 3}", "dagger.random_action must lie in")):
+        bad.write_text(f"dagger: {dagger}\n")  # read only after the label caches are built
+        with pytest.raises(ConfigError, match=message):
+            nbv.load_nbv_config(bad)
+    for shipped in ("nbv_coverage.yaml", "nbv_roi.yaml", "nbv_coverage_occluders.yaml",
+                    "nbv_coverage_parts48.yaml"):
+        nbv.load_nbv_config(shipped)  # every shipped config passes
     assert nbv.load_nbv_config("nbv_coverage.yaml")["net"]["encoder"] == "pointnet"
     # the shipped network is served as its config says (reproduce_results.sh copies it)
     config = nbv.full_config(nbv.load_nbv_config("nbv_coverage.yaml"))

@@ -164,6 +164,17 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
      "README.md is a file, not a folder"),
     (["evaluate", "--policy", "heuristic", "--overwrite"],
      "--overwrite replaces an --out file; none given"),
+    (["evaluate", "--policy", "heuristic", "--motors", "2", "--mesh", "prat.stl"],
+     "mesh file not found: prat.stl"),  # before the motors' episodes, not when it is drawn
+    (["cache", "build", "--motors", "2", "--mesh", "tests"], "mesh path is not a file: tests"),
+    # every policy checked before the first one's episodes (200: minutes, past the timeout)
+    (["evaluate", "--policy", "random", "--policy", "sl", "--episodes", "200"],
+     "policy 'sl' plans only the roi task, not 'coverage'"),
+    (["evaluate", "--policy", "random", "--policy", "rl", "--checkpoint", "/nowhere/x.pt",
+      "--episodes", "200"], "checkpoint not found: /nowhere/x.pt"),
+    (["evaluate", "--task", "roi", "--policy", "rl", "--checkpoint",
+      "viewplan_ros/checkpoints/sac_coverage_demo"],
+     "sac_coverage_demo was trained for the coverage task, not roi"),
     (["inspect", "--backend", "core", "--params", "x.yaml", "--log-dir", "logs"],
      "--params, --log-dir only apply to --backend graph"),
     (["inspect", "--n-rois", "2"], "--n-rois and --roi-points apply to --task roi"),

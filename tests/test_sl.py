@@ -62,6 +62,16 @@ def test_dataset_resumes_and_refuses_other_settings(dataset) -> None:
                          workers=1, progress=False)
 
 
+
+@pytest.mark.parametrize("text", ['[{"seed": 1}]', "{not json"])
+def test_dataset_refuses_a_folder_whose_manifest_is_not_a_dataset_s(tmp_path, text) -> None:
+    """A generate-motors folder (its manifest a list) or a broken manifest: named, kept."""
+    (tmp_path / "manifest.json").write_text(text)
+    with pytest.raises(ValueError, match="manifest.json is not a dataset manifest"):
+        generate_dataset(tmp_path, CFG, workers=1, progress=False)
+    assert (tmp_path / "manifest.json").read_text() == text
+
+
 def test_dataset_over_motors_and_parts_labels_each_object(tmp_path) -> None:
     """The wider set: samples cycle through the motors, then the parts; every label is the
     pose whose scan of that object gives the stored d."""

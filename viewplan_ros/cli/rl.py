@@ -52,6 +52,9 @@ def register(sub) -> None:
                      help="default: the config's eval.episodes")
     val.add_argument("--threads", type=positive_int, default=None,
                      help="torch threads (default: the run's torch_threads)")
+    val.add_argument("--overwrite", action="store_true",
+                     help="redo a validation in that mode the run already holds (refused "
+                     "without)")
     val.add_argument("--quiet", action="store_true")
     val.set_defaults(func=run_validate)
 
@@ -145,7 +148,7 @@ def run_validate(args: argparse.Namespace) -> int:
     from ..learning.training import revalidate
 
     result = revalidate(args.run_dir, args.action_mode, args.episodes, progress=not args.quiet,
-                        threads=args.threads)
+                        threads=args.threads, overwrite=args.overwrite)
     for row in result["rows"]:
         print(f"{row['timesteps']:>7} steps: success {100 * row['success_rate']:5.1f} %, "
               f"{row['mean_views']:.2f} views, {row['final_coverage']:.1f} %")
@@ -193,7 +196,7 @@ def check_checkpoint_flags(policies: list[str], checkpoint: str | None,
 def run_evaluate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from ..learning.evaluation import Limits, evaluate_policy
+    from ..learning.evaluation import Limits, check_policies, evaluate_policy
 
     policies = args.policy or ["rl"]
     check_checkpoint_flags(policies, args.checkpoint, args.checkpoint_sl)
@@ -220,17 +223,19 @@ def run_evaluate(args: argparse.Namespace) -> int:
         if done >= total:
             bar.close()
 
+    checkpoints = {name: args.checkpoint_sl if name == "sl" else args.checkpoint
+                   for name in policies}
+    serving = dict(action_mode=args.action_mode, sl_mode=args.sl_mode,
+                   rl_stall=tuple(args.rl_stall), critic_draws=args.critic_draws or 0)
+    check_policies(policies, config, checkpoints, **serving)
     if args.optimum:
         limits = Limits(config, args.cache_dir, args.optimum_time_limit, cache_progress,
                         cell=cell)
     results = []
     for name in policies:
         bar = None if args.json else tqdm(total=args.episodes, desc=name, unit="episode")
-        checkpoint = args.checkpoint_sl if name == "sl" else args.checkpoint
         result = evaluate_policy(name, objects, config, args.episodes, seed=args.seed,
-                                 checkpoint=checkpoint, action_mode=args.action_mode,
-                                 sl_mode=args.sl_mode, rl_stall=tuple(args.rl_stall),
-                                 critic_draws=args.critic_draws or 0,
+                                 checkpoint=checkpoints[name], **serving,
                                  policy_seed=args.policy_seed,
                                  progress=(lambda k, n: bar.update(1)) if bar else None,
                                  limits=limits, cache_dir=args.cache_dir, cell=cell,
@@ -269,6 +274,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
 
 def run_limits(args: argparse.Namespace) -> int:
+    from ..learning.evaluation import check_policies
     from ..learning.limits import cell_report, limits_files, limits_report
     from ..learning.objects import mesh_objects, object_split
 
@@ -287,6 +293,7 @@ def run_limits(args: argparse.Namespace) -> int:
                             + (f"cell_{config.task}.json" if args.cell else "limits.json")))
     refuse_existing(limits_files(out, list(sets)), args.overwrite)
     policies = args.policy or ["greedy", "heuristic", "random", "rl"]
+    check_policies(policies, config)
     if args.cell:
         from ..core.cell_planning import load_cell
 

@@ -16,6 +16,19 @@ class MeshLoadError(ValueError):
     """A mesh file that is missing, unreadable or holds no triangles."""
 
 
+def check_mesh_file(path: str | Path) -> Path:
+    """``path`` if it names a non-empty file, else MeshLoadError saying what is wrong: run
+    before long work on a list of meshes, so a typo fails first, not hours in."""
+    file = Path(path)
+    if not file.exists():
+        raise MeshLoadError(f"mesh file not found: {file}")
+    if not file.is_file():
+        raise MeshLoadError(f"mesh path is not a file: {file}")
+    if file.stat().st_size == 0:
+        raise MeshLoadError(f"mesh file is empty: {file}")
+    return file
+
+
 def load_mesh(
     path: str | Path, centre: bool = True, target_size: float | None = None
 ) -> trimesh.Trimesh:
@@ -25,13 +38,7 @@ def load_mesh(
     extent to that many metres; ``centre`` moves the bounding-box centre to the origin, the
     point the spherical views look at. Scenes with several parts are merged.
     """
-    file = Path(path)
-    if not file.exists():
-        raise MeshLoadError(f"mesh file not found: {file}")
-    if not file.is_file():
-        raise MeshLoadError(f"mesh path is not a file: {file}")
-    if file.stat().st_size == 0:
-        raise MeshLoadError(f"mesh file is empty: {file}")
+    file = check_mesh_file(path)
     try:
         mesh = trimesh.load(file, force="mesh", process=True)
     except Exception as exc:  # trimesh raises many types for bad files

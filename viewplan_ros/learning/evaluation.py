@@ -123,6 +123,28 @@ class Limits:
         return out
 
 
+def _check_task(name: str, config: TaskConfig) -> None:
+    tasks = policy_entry(name).tasks
+    if config.task not in tasks:
+        raise ValueError(f"policy {name!r} plans only the {' / '.join(tasks)} task, "
+                         f"not {config.task!r}")
+
+
+def check_policies(names: list[str], config: TaskConfig,
+                   checkpoints: dict[str, str | None] | None = None, **serving) -> None:
+    """Before the first episode of several policies: each plans ``config``'s task, and each
+    that reads a checkpoint (``checkpoints[name]``, else the shipped one) loads it with the
+    ``serving`` options (action_mode, sl_mode, rl_stall, critic_draws), so a bad one fails
+    at once, not after the other policies' episodes."""
+    for name in names:
+        _check_task(name, config)
+        entry = policy_entry(name)
+        if entry.needs_checkpoint and not entry.needs_scanner:
+            make_policy(name, PolicyOptions(
+                task=config.task, checkpoint=(checkpoints or {}).get(name),
+                target_coverage=config.reward.target_coverage, **serving))
+
+
 def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, episodes: int,
                     seed: int = 0, checkpoint: str | None = None, progress=None,
                     action_mode: str | None = None, limits: Limits | None = None,
@@ -153,9 +175,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     if episodes < 1:
         raise ValueError(f"need at least one episode, got {episodes}")
     entry = policy_entry(name)
-    if config.task not in entry.tasks:
-        raise ValueError(f"policy {name!r} plans only the {' / '.join(entry.tasks)} task, "
-                         f"not {config.task!r}")
+    _check_task(name, config)
     if limits is not None and limits.cell is not cell:
         raise ValueError("limits and the evaluation must be of the same cell (or both free)")
     env = InspectionEnv(objects, config, cell=cell)

@@ -1177,6 +1177,8 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
             problems.append(f"{section!r} must be a mapping, got {type(cfg[section]).__name__}")
             continue
         problems += unknown_key_problems(cfg[section], known, f"{section}.")
+    if isinstance(cfg.get("dagger"), dict):  # read only after the label caches are built
+        problems += _dagger_problems(cfg["dagger"])
     if isinstance(cfg.get("geometry"), dict):  # written to policy.yaml as given
         for check in (surface_gate, surface_feature, evidence_deg, serve_points):
             try:
@@ -1185,6 +1187,27 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
                 problems.append(str(exc))
     if problems:
         raise ConfigError(f"nbv config {source}: " + "; ".join(problems))
+
+
+def _dagger_problems(dagger: dict) -> list[str]:
+    """What is wrong with the values of a config's ``dagger`` section (unknown keys aside)."""
+    def count(v) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+    def share(v) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v <= 1.0
+
+    problems = [f"dagger.{key} must be a whole number >= 1, got {dagger[key]!r}"
+                for key in ("rounds", "episodes_per_object", "subsets", "val_subsets")
+                if key in dagger and not count(dagger[key])]
+    beta = dagger.get("beta", [1.0])
+    if not (isinstance(beta, list) and beta and all(share(b) for b in beta)):
+        problems.append(f"dagger.beta must be a non-empty list of oracle shares in [0, 1] "
+                        f"(one per round), got {beta!r}")
+    if "random_action" in dagger and not share(dagger["random_action"]):
+        problems.append(f"dagger.random_action must lie in [0, 1], got "
+                        f"{dagger['random_action']!r}")
+    return problems
 
 
 def load_nbv_config(path: str | Path) -> dict:

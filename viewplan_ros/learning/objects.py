@@ -18,7 +18,7 @@ import numpy as np
 import trimesh
 
 from ..core.coverage import CoverageConfig, GroundTruth
-from ..core.mesh_io import load_mesh
+from ..core.mesh_io import check_mesh_file, load_mesh
 from ..core.motors import generate_motor, motor_seed
 from ..core.parts import generate_part, part_seed
 from ..core.scanner import Scanner
@@ -260,13 +260,14 @@ def assert_not_shared(paths: Iterable[str | Path]) -> None:
 def mesh_objects(paths: list[str], target_size: float = 0.2, split: str | None = None
                  ) -> list[ObjectSpec]:
     """Mesh files as objects, scaled to ``target_size`` m; ``split="train"`` refuses the
-    shared validation meshes (see assert_not_shared)."""
+    shared validation meshes (see assert_not_shared). A file that is missing or empty is
+    refused here, before any work reaches it."""
     if split is not None and split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; choose one of {SPLITS}")
     if split == "train":
         assert_not_shared(paths)
-    return [ObjectSpec(Path(p).stem, path=str(Path(p).resolve()), target_size=target_size)
-            for p in paths]
+    return [ObjectSpec(Path(p).stem, path=str(check_mesh_file(p).resolve()),
+                       target_size=target_size) for p in paths]
 
 
 @lru_cache(maxsize=256)

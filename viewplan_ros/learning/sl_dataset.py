@@ -135,7 +135,13 @@ def generate_dataset(out_dir: str | Path, cfg: DatasetConfig, workers: int = 2,
               "sensor": cfg.sensor.to_dict(),
               "objects_used": [o.name for o in cfg.objects()]}
     if manifest.exists():
-        old = json.loads(manifest.read_text())
+        try:
+            old = json.loads(manifest.read_text())
+        except (ValueError, OSError) as exc:
+            raise ValueError(f"{manifest} is not a dataset manifest ({exc}); use another "
+                             "folder") from exc
+        if not isinstance(old, dict) or "samples" not in old:  # e.g. generate-motors'
+            raise ValueError(f"{manifest} is not a dataset manifest; use another folder")
         defaults = json.loads(json.dumps(asdict(DatasetConfig())))  # keys added since
         if {k: old.get(k, defaults[k]) for k in defaults} != json.loads(json.dumps(asdict(cfg))):
             raise ValueError(f"{out} holds a dataset with other settings; use another folder")

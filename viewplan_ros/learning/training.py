@@ -432,17 +432,24 @@ class ValidationCallback(BaseCallback):
 
 
 def revalidate(run_dir: str | Path, action_mode: str, episodes: int | None = None,
-               progress: bool = True, threads: int | None = None) -> dict:
+               progress: bool = True, threads: int | None = None,
+               overwrite: bool = False) -> dict:
     """Validate every saved checkpoint of a run again, acting in ``action_mode``, on its
     config's validation objects with the training run's episodes and seeds: writes
     ``validation_<mode>.csv`` and exports the best (success, then fewer views, then
     coverage) to ``best_<mode>/``, whose policy.yaml names that mode. For a run trained
     with a mean-action validation that will be served otherwise (e.g. critic). The last
-    checkpoint is the final model (saved after the last gradient step)."""
+    checkpoint is the final model (saved after the last gradient step). An earlier
+    validation in that mode is refused unless ``overwrite`` (its pick may be shipped)."""
     run = Path(run_dir)
     cfg_file = run / "config.yaml"
     if not cfg_file.is_file():
         raise RunFolderError(f"{run} holds no config.yaml: not a training run folder")
+    out, best_dir = run / f"validation_{action_mode}.csv", run / f"best_{action_mode}"
+    found = [p.name for p in (out, best_dir) if p.exists()]
+    if found and not overwrite:
+        raise RunFolderError(f"{run} already holds a {action_mode} validation "
+                             f"({', '.join(found)}): --overwrite to redo it")
     cfg = read_yaml(cfg_file, "run config")
     validate_config(cfg, cfg_file)
     # the run's thread count: another one changes float sums, and near-equal critic values
@@ -462,7 +469,6 @@ def revalidate(run_dir: str | Path, action_mode: str, episodes: int | None = Non
                    str(cfg.get("infeasible", "nearest")))
     episodes = int(episodes or cfg.get("eval", {}).get("episodes", 10))
     served = {**cfg, "eval": {**cfg.get("eval", {}), "action_mode": action_mode}}
-    out = run / f"validation_{action_mode}.csv"
     rows, best = [], None
     for steps, path in tqdm(zips, desc=f"validation ({action_mode})", unit="checkpoint",
                             disable=not progress):
@@ -473,13 +479,13 @@ def revalidate(run_dir: str | Path, action_mode: str, episodes: int | None = Non
         score = validation_score(row)
         if best is None or score > best[0]:
             best = (score, steps, model)
-    export_policy(best[2], run / f"best_{action_mode}", served)  # once, the best of all
+    export_policy(best[2], best_dir, served)  # once, the best of all
     with out.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
     return {"action_mode": action_mode, "episodes": episodes, "rows": rows,
-            "best_timesteps": best[1], "csv": str(out), "best": str(run / f"best_{action_mode}")}
+            "best_timesteps": best[1], "csv": str(out), "best": str(best_dir)}
 
 
 def export_policy(model, out_dir: Path, cfg: dict) -> Path:
