@@ -468,3 +468,23 @@ def test_no_feasible_view_near_a_proposal_asks_the_policy_again(cell) -> None:
     stubborn = CellPolicy(Fixed([inside]), cell, search=ViewSearch(max_checks=20))
     with pytest.raises(NoFeasibleView):
         stubborn.plan(PlanningRequest(state=np.zeros((0, 4))))
+
+
+def test_graph_inspection_of_rois_under_a_cell_gives_no_whole_surface_figure(sphere, capsys
+                                                                             ) -> None:
+    """The graph backend does not know which ground-truth points the tracker's RoIs are, so
+    its RoI inspection reports the reachable coverage as unknown, saying why, never the
+    whole surface's figure beside the RoIs' coverage."""
+    import argparse
+
+    from viewplan_ros.cli.inspection import _graph_cell, show_cell
+
+    args = argparse.Namespace(cell="default", task="roi", n_rois=1, cache_dir=None)
+    summary = {"cell": {"cycle_time_s": 1.0, "motion_time_s": 0.5, "capture_time_s": 0.5,
+                        "joint_path_length_rad": 1.0}}
+    _graph_cell(args, summary, sphere)
+    assert summary["cell"]["reachable_coverage"] is None
+    assert "--backend core" in summary["cell"]["reachable_unknown"]
+    show_cell(summary["cell"])
+    assert "reachable coverage unknown (the RoIs' share is known to the core backend only" \
+        in capsys.readouterr().out  # the reason, not the cache hint

@@ -230,6 +230,18 @@ def test_critic_serving_validation_in_training_and_after(tmp_path) -> None:
     assert [float(v) for v in rows[1].split(",")] == [
         float(v) for v in trained_rows[0].split(",")]
     assert (run / "best_critic" / "policy.pt").is_file()
+    # a second validation in that mode would replace the pick: refused unless --overwrite
+    picked_before = (run / "best_critic" / "policy.pt").read_bytes()
+    again = [sys.executable, "-m", "viewplan_ros.cli", "validate", "--run-dir", str(run),
+             "--action-mode", "critic", "--episodes", "1", "--quiet"]
+    refused = subprocess.run(again, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert refused.returncode == 2 and ("already holds a critic validation (validation_critic"
+                                        ".csv, best_critic): --overwrite") in refused.stderr
+    assert (run / "best_critic" / "policy.pt").read_bytes() == picked_before
+    assert (run / "validation_critic.csv").read_text().splitlines() == rows
+    redone = subprocess.run(again + ["--overwrite"], cwd=REPO, capture_output=True, text=True,
+                            timeout=300)
+    assert redone.returncode == 0, redone.stderr
     # validation acts exactly as the planner serves the exported policy, not as the mean
     model = SAC.load(run / "checkpoints" / "sac_150_steps.zip", device="cpu")
     export_policy(model, tmp_path / "served", cfg)
@@ -272,8 +284,17 @@ def test_checkpoints_load_safely_and_fail_clearly(trained, tmp_path) -> None:
     (wrong / "policy.yaml").write_text(yaml.safe_dump(meta))
     with pytest.raises(CheckpointError, match="does not match"):
         load_policy(wrong / "policy.pt")
+    for key, value in (("encoder", "pointnet"), ("net_arch", 256)):  # hand-edited
+        (wrong / "policy.yaml").write_text(yaml.safe_dump({**meta, key: value}))
+        with pytest.raises(CheckpointError, match="policy.yaml does not describe a policy"):
+            load_policy(wrong / "policy.pt")
     with pytest.raises(CheckpointError, match="not found"):
         load_policy(tmp_path / "missing" / "policy.pt")
+    # a checkpoint is served only for the task it was trained for
+    task = yaml.safe_load((trained / "final" / "policy.yaml").read_text())["task"]["task"]
+    other = "roi" if task == "coverage" else "coverage"
+    with pytest.raises(CheckpointError, match=f"trained for the {task} task, not {other}"):
+        RLPolicy(trained / "final" / "policy.pt", task=other)
 
 
 def test_critic_mode_picks_a_valued_candidate_reproducibly(trained) -> None:

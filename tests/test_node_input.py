@@ -483,6 +483,25 @@ def test_default_planner_names_a_v1_state_and_keeps_serving(make_graph, sphere_p
     assert ok, message
 
 
+def test_planner_refuses_to_plan_for_a_tracker_of_the_other_task(make_graph, sphere_path
+                                                                  ) -> None:
+    """A planner set to the roi task beside a coverage tracker would plan the inspection with
+    the other task's policy: the inspection fails naming both tasks, and once they agree the
+    same planner serves it."""
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, TrackerNode, PlannerNode,
+                       InspectorNode, ScannerNode)
+    planner = graph.nodes[1]
+    assert planner.set_parameters([Parameter("task", value="roi")])[0].successful
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
+    assert not ok and ("the tracker runs the coverage task, this planner the roi task"
+                       in message), message
+    assert planner.set_parameters([Parameter("task", value="coverage")])[0].successful
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
+    assert ok, message
+    # an inspector not told the object's name reports the tracker's name of it
+    assert json.loads(message)["object_name"] == graph.nodes[0].object_name != "object"
+
+
 def test_planner_names_a_state_whose_d_is_not_a_v2_label(make_graph, sphere_path) -> None:
     """A tracker that is not ours may send d as a score (0.5) or NaN: the plan fails naming
     it instead of reading 0.5 as seen; the planner serves again on the tracker's own state."""

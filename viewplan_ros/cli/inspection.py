@@ -129,9 +129,10 @@ def show_cell(cell: dict, cache_hint: str = "viewplan cache build --cell builds 
         print(f"cell {cell['name']}: no cycle time: {cell['error']}")
         return
     reach = cell.get("reachable_coverage")
+    why = cell.get("reachable_unknown") or (f"no visibility cache among the cell's "
+                                            f"occluders; {cache_hint}")
     print(f"cell {cell['name']}: reachable coverage "
-          + (f"{reach:.2f} %" if reach is not None else "unknown (no visibility cache "
-             f"among the cell's occluders; {cache_hint})")
+          + (f"{reach:.2f} %" if reach is not None else f"unknown ({why})")
           + f", motion {cell['motion_time_s']:.2f} s + capture {cell['capture_time_s']:.2f} s "
           f"= cycle {cell['cycle_time_s']:.2f} s, joint path {cell['joint_path_length_rad']:.2f} "
           f"rad"
@@ -162,9 +163,14 @@ def _graph_cell(args: argparse.Namespace, summary: dict, mesh) -> None:
             out.update(views_cycle_time(cell, poses).to_dict())
         except NoFeasibleView as exc:
             out["error"] = str(exc)
-    config = TaskConfig.from_flat(args.task, n_rois=args.n_rois or 1)
-    out["reachable_coverage"] = task_reachable_coverage(cell, mesh, config,
-                                                        cache_dir=args.cache_dir)
+    if args.task == "roi":  # of the RoIs' points, which the tracker node drew: not known here
+        out["reachable_coverage"] = None
+        out["reachable_unknown"] = ("the RoIs' share is known to the core backend only: "
+                                    "--backend core")
+    else:
+        config = TaskConfig.from_flat(args.task, n_rois=args.n_rois or 1)
+        out["reachable_coverage"] = task_reachable_coverage(cell, mesh, config,
+                                                            cache_dir=args.cache_dir)
     summary["cell"] = {**out, **(summary.get("cell") or {})}
 
 

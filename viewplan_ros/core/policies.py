@@ -318,7 +318,8 @@ def _rl(options: PolicyOptions) -> Policy:
 
     return RLPolicy(options.checkpoint or DEFAULT_CHECKPOINTS[options.task], seed=options.seed,
                     mode=options.action_mode, stall_cone_deg=options.rl_stall[0],
-                    stall_gain=options.rl_stall[1], candidates=options.critic_draws)
+                    stall_gain=options.rl_stall[1], candidates=options.critic_draws,
+                    task=options.task)
 
 
 def _sl(options: PolicyOptions) -> Policy:

@@ -85,24 +85,28 @@ def load_policy(path: str | Path):
         raise CheckpointError(f"checkpoint description {meta_file} is unreadable: {exc}") from exc
     observation_space = gym.spaces.Box(-2.0, 2.0, shape, np.float32)
     action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
-    kwargs = dict(
-        net_arch=list(meta.get("net_arch", [256, 256])),
-        features_extractor_class=PointCloudExtractor,
-        features_extractor_kwargs={"encoder": encoder.get("name", "pointnet"),
-                                   "sizes": encoder.get("sizes", "cpu"),
-                                   "unseen_summary": bool(encoder.get("unseen_summary", False)),
-                                   "bf16": bool(meta.get("bf16", False))},
-        share_features_extractor=bool(meta.get("share_features_extractor", True)),
-        use_sde=bool(meta.get("use_sde", False)),
-        optimizer_class=_NoOptimizer,
-    )
     if algo == "sac":
         from stable_baselines3.sac.policies import SACPolicy as policy_class
     elif algo == "ppo":
         from stable_baselines3.common.policies import ActorCriticPolicy as policy_class
     else:
         raise CheckpointError(f"checkpoint {file}: unknown algorithm {algo!r}")
-    policy = policy_class(observation_space, action_space, lambda _: 0.0, **kwargs)
+    try:  # a hand-edited description (a string where a mapping was, a number for a list)
+        kwargs = dict(
+            net_arch=list(meta.get("net_arch", [256, 256])),
+            features_extractor_class=PointCloudExtractor,
+            features_extractor_kwargs={
+                "encoder": encoder.get("name", "pointnet"), "sizes": encoder.get("sizes", "cpu"),
+                "unseen_summary": bool(encoder.get("unseen_summary", False)),
+                "bf16": bool(meta.get("bf16", False))},
+            share_features_extractor=bool(meta.get("share_features_extractor", True)),
+            use_sde=bool(meta.get("use_sde", False)),
+            optimizer_class=_NoOptimizer,
+        )
+        policy = policy_class(observation_space, action_space, lambda _: 0.0, **kwargs)
+    except (TypeError, AttributeError, KeyError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint description {meta_file} does not describe a policy: "
+                              f"{type(exc).__name__}: {exc}") from exc
     try:
         state = torch.load(file, map_location="cpu", weights_only=True)
     except Exception as exc:
@@ -239,7 +243,7 @@ class RLPolicy(Policy):
 
     def __init__(self, checkpoint: str | Path, seed: int = 0, mode: str | None = None,
                  candidates: int | None = None, stall_cone_deg: float = RL_STALL_CONE_DEG,
-                 stall_gain: float = RL_STALL_GAIN) -> None:
+                 stall_gain: float = RL_STALL_GAIN, task: str | None = None) -> None:
         """``mode``: ``mean`` takes the actor's mean action; ``sample`` draws from its
         distribution as in training; ``critic`` draws ``candidates`` actions, adds the mean
         and keeps the one SAC's critics value most (min of the twin Q estimates). The mean
@@ -256,7 +260,10 @@ class RLPolicy(Policy):
         no later view of this inspection looks from within ``stall_cone_deg`` of its
         direction. The state does not record the views taken, so after a view that saw
         nothing new the policy meets the very state it planned that view from and,
-        without this memory, plans it again (on the test parts up to 6 times running)."""
+        without this memory, plans it again (on the test parts up to 6 times running).
+
+        ``task``: the task it is to plan; a checkpoint trained for another is refused (its
+        action box and what it learnt to look for are that task's)."""
         if not 0.0 <= stall_cone_deg < 90.0 or not 0.0 <= stall_gain < 1.0:
             raise ValueError(f"stall rule: cone {stall_cone_deg} deg must lie in [0, 90) and "
                              f"gain {stall_gain} in [0, 1)")
@@ -281,8 +288,12 @@ class RLPolicy(Policy):
                            critic_draws(self.meta.get("critic_draws", CRITIC_DRAWS),
                                         f"{checkpoint}: critic_draws"))
         self.shape = tuple(self.meta["observation_shape"])
-        task = self.meta.get("task", {})
-        self.max_radius = ROI_MAX_RADIUS if task.get("task") == "roi" else COVERAGE_MAX_RADIUS
+        trained = self.meta.get("task", {})
+        trained = trained.get("task") if isinstance(trained, dict) else None
+        if task is not None and trained is not None and trained != task:
+            raise CheckpointError(f"checkpoint {checkpoint} was trained for the {trained} task, "
+                                  f"not {task}")
+        self.max_radius = ROI_MAX_RADIUS if trained == "roi" else COVERAGE_MAX_RADIUS
 
     @property
     def label(self) -> str:

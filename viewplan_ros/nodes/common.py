@@ -102,6 +102,15 @@ class ParameterRules:
         return None
 
 
+def change_refused(node: Node, exc: Exception) -> SetParametersResult:
+    """The refusal of a run-time change whose value did not load, logged: the reason as the
+    loader wrote it (a ValueError or OSError names file and field), else with its type."""
+    reason = str(exc) if isinstance(exc, (ValueError, OSError)) else (
+        f"{type(exc).__name__}: {exc}")
+    node.get_logger().error(f"parameter change refused: {reason}")
+    return SetParametersResult(successful=False, reason=reason)
+
+
 def frame_id_problem(value: Any) -> str | None:
     """Why ``value`` cannot be a tf frame id (tf2 and RViz drop such messages), or None."""
     if not isinstance(value, str) or not value:

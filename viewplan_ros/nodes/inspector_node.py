@@ -54,6 +54,10 @@ class InspectionFailed(RuntimeError):
     """An inspection that could not finish; the text says which step and node."""
 
 
+#: The default ``object_name``: the summary then names the object as the tracker does.
+UNNAMED_OBJECT = "object"
+
+
 @dataclass
 class RobotCycle:
     """What the robot adds to a summary (``summary["cell"]``: core.cell_planning.CycleTime's
@@ -110,7 +114,8 @@ class InspectorNode(Node):
         rules.declare("resend_interval", 1.0, "re-send an unanswered capture request after [s]",
                       range=(0.01, 60.0))
         rules.declare_frame("world_frame", ifc.WORLD_FRAME, "frame of camera poses")
-        rules.declare("object_name", "object", "name of the inspected object, for the summary")
+        rules.declare("object_name", UNNAMED_OBJECT, "name of the inspected object, for the "
+                      f"summary ('{UNNAMED_OBJECT}': the tracker's name of it)")
         rules.declare("policy", "planner", "name of the planner's policy, for the summary")
         rules.declare("use_robot", False, "move the camera with robot_node (goal, arrival, "
                       "capture at the pose reached); false: the scanner is an ideal robot")
@@ -218,7 +223,10 @@ class InspectorNode(Node):
                                 idempotent=True)
             if not report.success:
                 raise InspectionFailed(f"tracker refused the reset: {report.message}")
-            inspection = _inspection_id(report.message)  # None from a tracker without one
+            reply = _reset_reply(report.message)
+            inspection = reply.get("inspection")  # None from a tracker without one
+            if summary.object_name == UNNAMED_OBJECT and isinstance(reply.get("object"), str):
+                summary.object_name = reply["object"]  # what the tracker inspects
             initial = (spherical_pose(*self.get_parameter("initial_view").value)
                        if self.get_parameter("initial_acquisition").value else None)
             pending = [] if initial is None else [initial]
@@ -449,14 +457,14 @@ class InspectorNode(Node):
             self.get_logger().warning(f"frusta not drawn: {exc}")
 
 
-def _inspection_id(message: str) -> list | None:
-    """The inspection a tracker's reset reply names (its ``inspection``), None if it names
-    none (a tracker of another make): the check after each capture is then skipped."""
+def _reset_reply(message: str) -> dict:
+    """A tracker's reset reply as a mapping (its ``inspection``, ``object``); empty from a
+    tracker of another make, whose inspection id check after each capture is then skipped."""
     try:
         reply = json.loads(message)
     except ValueError:
-        return None
-    return reply.get("inspection") if isinstance(reply, dict) else None
+        return {}
+    return reply if isinstance(reply, dict) else {}
 
 
 def _same_inspection(inspection: list | None, report: dict, index: int) -> None:

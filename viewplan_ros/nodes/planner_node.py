@@ -53,7 +53,7 @@ from ..core.policies import (
 from ..core.poses import CameraPose, InvalidPoseError, spherical_box
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, CellChoice, ParameterRules, StampWaiter, call_service,
+    SEED_RANGE, CellChoice, ParameterRules, StampWaiter, call_service, change_refused,
     declare_object_parameters, declare_sensor_parameters, getter, guarded,
     object_from_parameters, remember, sensor_from_parameters, spin_node,
 )
@@ -218,8 +218,7 @@ class PlannerNode(Node):
         try:
             self._setup_policy(changes)
         except Exception as exc:  # noqa: BLE001 - a value that does not load is refused
-            self.get_logger().error(f"parameter change refused: {exc}")
-            return SetParametersResult(successful=False, reason=str(exc))
+            return change_refused(self, exc)
         return SetParametersResult(successful=True)
 
     @guarded("tracker cloud")
@@ -390,6 +389,10 @@ class PlannerNode(Node):
 
     def _plan(self, start: PoseStamped | None = None):
         policy, report = self._sync_inspection()
+        task = self.get_parameter("task").value
+        if report.get("task", task) != task:  # its policy would plan for the other task
+            raise PlanError(f"the tracker runs the {report['task']} task, this planner the "
+                            f"{task} task: set both alike")
         if isinstance(policy, CellPolicy):
             self._wait_for_goals(float(self.get_parameter("tracker_timeout").value))
         if report.get("views", 0) < 1 and report.get("task") != "roi":

@@ -31,8 +31,9 @@ brakes at that moment within its acceleration limits along its current direction
 rest; a motion that ends before that moment arrives instead. A check that took longer than
 the lookahead brakes the arm at once and is done again from where it stops (a goal's path
 then leads back to the checked start if no other is found). A trajectory sent while moving
-must therefore not start with a point at 0 s (the start is where the braking ends). A goal or trajectory re-sent with the same non-zero
-stamp is answered with its status again, never planned twice.
+must therefore not start with a point at 0 s (the start is where the braking ends). A goal
+or trajectory re-sent with the same non-zero stamp is answered with its status again, never
+planned twice.
 
 ``state_rate`` is at least 5 Hz, so the camera pose the scanner takes after an arrival is
 younger than its ``max_pose_age`` (0.5 s by default).

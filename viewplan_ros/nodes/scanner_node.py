@@ -28,7 +28,7 @@ from ..core.poses import INITIAL_VIEW, CameraPose, InvalidPoseError, spherical_p
 from ..core.scanner import Scanner
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, CellChoice, ParameterRules, StampWaiter,
+    SEED_RANGE, CellChoice, ParameterRules, StampWaiter, change_refused,
     declare_object_parameters, declare_sensor_parameters, getter, guarded,
     object_from_parameters, sensor_from_parameters, spin_node, trigger_json,
 )
@@ -147,9 +147,8 @@ class ScannerNode(Node):
         changes = {p.name: p.value for p in params}
         try:
             scanner, name = self._make_scanner(changes)
-        except (ValueError, FileNotFoundError) as exc:
-            self.get_logger().error(f"parameter change refused: {exc}")
-            return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:  # noqa: BLE001 - a value that does not load is refused
+            return change_refused(self, exc)
         with self._scan_lock:
             self.scanner, self.object_name = scanner, name
         self.get_logger().info(f"now scanning {name}")

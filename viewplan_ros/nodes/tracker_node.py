@@ -21,7 +21,7 @@ from ..core.rois import rois_from_points
 from ..core.sensor import MAX_PIXELS
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, ParameterRules, declare_object_parameters,
+    SEED_RANGE, ParameterRules, change_refused, declare_object_parameters,
     declare_sensor_parameters, getter, guarded, object_from_parameters, sensor_from_parameters,
     spin_node, trigger_json,
 )
@@ -173,9 +173,8 @@ class TrackerNode(Node):
             return SetParametersResult(successful=True)
         try:
             self._build_episode(changes)
-        except (ValueError, FileNotFoundError) as exc:
-            self.get_logger().error(f"parameter change refused: {exc}")
-            return SetParametersResult(successful=False, reason=str(exc))
+        except Exception as exc:  # noqa: BLE001 - a value that does not load is refused
+            return change_refused(self, exc)
         return SetParametersResult(successful=True)
 
     def _reset_locked(self, rois: list[np.ndarray] | None = None, seed: int | None = None
