@@ -164,14 +164,6 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
      "README.md is a file, not a folder"),
     (["evaluate", "--policy", "heuristic", "--overwrite"],
      "--overwrite replaces an --out file; none given"),
-    (["evaluate", "--policy", "heuristic", "--motors", "2", "--mesh", "prat.stl"],
-     "mesh file not found: prat.stl"),  # before the motors' episodes, not when it is drawn
-    (["cache", "build", "--motors", "2", "--mesh", "tests"], "mesh path is not a file: tests"),
-    # every policy checked before the first one's episodes (200: minutes, past the timeout)
-    (["evaluate", "--policy", "random", "--policy", "sl", "--episodes", "200"],
-     "policy 'sl' plans only the roi task, not 'coverage'"),
-    (["evaluate", "--policy", "random", "--policy", "rl", "--checkpoint", "/nowhere/x.pt",
-      "--episodes", "200"], "checkpoint not found: /nowhere/x.pt"),
     (["evaluate", "--task", "roi", "--policy", "rl", "--checkpoint",
       "viewplan_ros/checkpoints/sac_coverage_demo"],
      "sac_coverage_demo was trained for the coverage task, not roi"),
@@ -219,3 +211,22 @@ def test_evaluate_limits_and_plot_refuse_to_replace_a_result_unless_asked(tmp_pa
         assert out.returncode == 2 and message in out.stderr, (argv, out.stderr)
         assert out.stdout == "" and "episode" not in out.stderr, (argv, out)  # no work begun
     assert {p: p.read_text() for p in reports.iterdir()} == kept
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["evaluate", "--policy", "heuristic", "--motors", "2", "--mesh", "prat.stl"],
+     "mesh file not found: prat.stl"),  # not when an episode first draws it
+    (["cache", "build", "--motors", "2", "--mesh", "tests"], "mesh path is not a file: tests"),
+    (["evaluate", "--policy", "random", "--policy", "sl", "--episodes", "2"],
+     "policy 'sl' plans only the roi task, not 'coverage'"),
+    (["evaluate", "--policy", "random", "--policy", "rl", "--checkpoint", "/nowhere/x.pt",
+      "--episodes", "2"], "checkpoint not found: /nowhere/x.pt"),
+])
+def test_cli_refuses_what_it_would_fail_on_later_before_any_work(argv, message) -> None:
+    """A bad mesh or a policy that cannot run is named before the first episode or cache
+    (no progress shown), not after the work before it."""
+    out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", *argv], cwd=REPO,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and message in out.stderr, out.stderr
+    assert out.stderr.splitlines() == [next(line for line in out.stderr.splitlines()
+                                            if message in line)], out.stderr  # no progress
