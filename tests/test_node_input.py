@@ -493,8 +493,8 @@ def test_planner_refuses_to_plan_for_a_tracker_of_the_other_task(make_graph, sph
     planner = graph.nodes[1]
     assert planner.set_parameters([Parameter("task", value="roi")])[0].successful
     ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
-    assert not ok and ("the tracker runs the coverage task, this planner the roi task"
-                       in message), message
+    assert not ok and ("the tracker runs the coverage task, this planner's nbv policy the "
+                       "roi task" in message), message
     assert planner.set_parameters([Parameter("task", value="coverage")])[0].successful
     ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
     assert ok, message

@@ -211,6 +211,7 @@ def test_a_delayed_stop_runs_the_motion_on_then_brakes_to_the_rest_planned_ahead
     np.testing.assert_allclose(before[1], after[1], atol=1e-6)
     np.testing.assert_allclose(delayed.sample(delayed.duration)[1], 0.0, atol=1e-12)
     assert np.all((delayed.corner_times >= 0) & (delayed.corner_times <= delayed.duration))
+    assert np.all(np.diff(delayed.corner_times) > 0)  # each bend once: no state twice
     ts = np.linspace(0.0, delayed.duration, 400)
     q = np.array([delayed.sample(t)[0] for t in ts])
     assert check_motion(cell, ts, q, tolerance=0.02) == []

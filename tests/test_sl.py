@@ -62,7 +62,6 @@ def test_dataset_resumes_and_refuses_other_settings(dataset) -> None:
                          workers=1, progress=False)
 
 
-
 @pytest.mark.parametrize("text", ['[{"seed": 1}]', "{not json"])
 def test_dataset_refuses_a_folder_whose_manifest_is_not_a_dataset_s(tmp_path, text) -> None:
     """A generate-motors folder (its manifest a list) or a broken manifest: named, kept."""

@@ -240,7 +240,7 @@ def _inspect_core(args: argparse.Namespace) -> int:
     from ..core.cell_planning import cell_scanner
     from ..core.inspection import InspectionEpisode, TaskConfig
     from ..core.objects import load_object
-    from ..core.policies import RL_STALL, PolicyOptions, make_policy, policy_entry
+    from ..core.policies import RL_STALL, PolicyOptions, check_policy_task, make_policy
     from ..core.runner import run_inspection
 
     mesh, name = load_object(args.mesh, args.motor_seed, args.target_size)
@@ -249,9 +249,7 @@ def _inspect_core(args: argparse.Namespace) -> int:
                                   target_coverage=args.target)
     episode = InspectionEpisode.from_mesh(mesh, config, seed=args.seed)
     episode.reset(seed=args.seed)
-    entry = policy_entry(args.policy)
-    if config.task not in entry.tasks:
-        raise ValueError(f"policy {args.policy!r} plans only the {'/'.join(entry.tasks)} task")
+    check_policy_task(args.policy, config.task)
     cell = feasible = None
     if args.cell:  # the object on the cell's turntable: scanned among its occluders
         from ..core.cell_planning import FeasibleCandidates, load_cell

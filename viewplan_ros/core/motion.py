@@ -531,9 +531,10 @@ class DelayedStop:
         self.lead = max(float(stop_at) - self.offset, 0.0)
         self.duration = self.lead + float(brake.duration)
         corners = np.asarray(motion.corner_times, dtype=float) - self.offset
+        brake_corners = np.asarray(brake.corner_times, dtype=float)
         self.corner_times = np.concatenate([
             corners[(corners > 0.0) & (corners < self.lead)], [self.lead],
-            self.lead + np.asarray(brake.corner_times, dtype=float)])
+            self.lead + brake_corners[brake_corners > 0.0]])
         self.final = np.asarray(brake.final, dtype=float)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:

@@ -371,6 +371,14 @@ def policy_entry(name: str) -> PolicyEntry:
     return POLICIES[name]
 
 
+def check_policy_task(name: str, task: str) -> None:
+    """ValueError unless policy ``name`` plans ``task``."""
+    tasks = policy_entry(name).tasks
+    if task not in tasks:
+        raise ValueError(f"policy {name!r} plans only the {' / '.join(tasks)} task, "
+                         f"not {task!r}")
+
+
 def make_policy(name: str, options: PolicyOptions | None = None) -> Policy:
     """Build a registered policy by name (the only way callers build one); with
     ``options.cell`` wrapped so that it plans feasible views of that cell."""

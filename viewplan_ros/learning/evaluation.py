@@ -21,7 +21,9 @@ import numpy as np
 from ..core.cell_planning import CellObjects, CellPolicy, FeasibleCandidates, cycle_time
 from ..core.coverage import chamfer, seen_mask
 from ..core.inspection import TaskConfig
-from ..core.policies import RL_STALL, PolicyOptions, make_policy, policy_entry
+from ..core.policies import (
+    RL_STALL, PolicyOptions, check_policy_task, make_policy, policy_entry,
+)
 from ..core.poses import pose_to_five_parameters
 from ..core.runner import planning_request
 from .envs import InspectionEnv
@@ -123,13 +125,6 @@ class Limits:
         return out
 
 
-def _check_task(name: str, config: TaskConfig) -> None:
-    tasks = policy_entry(name).tasks
-    if config.task not in tasks:
-        raise ValueError(f"policy {name!r} plans only the {' / '.join(tasks)} task, "
-                         f"not {config.task!r}")
-
-
 def check_policies(names: list[str], config: TaskConfig,
                    checkpoints: dict[str, str | None] | None = None, **serving) -> None:
     """Before the first episode of several policies: each plans ``config``'s task, and each
@@ -137,7 +132,7 @@ def check_policies(names: list[str], config: TaskConfig,
     ``serving`` options (action_mode, sl_mode, rl_stall, critic_draws), so a bad one fails
     at once, not after the other policies' episodes."""
     for name in names:
-        _check_task(name, config)
+        check_policy_task(name, config.task)
         entry = policy_entry(name)
         if entry.needs_checkpoint and not entry.needs_scanner:
             make_policy(name, PolicyOptions(
@@ -175,7 +170,7 @@ def evaluate_policy(name: str, objects: list[ObjectSpec], config: TaskConfig, ep
     if episodes < 1:
         raise ValueError(f"need at least one episode, got {episodes}")
     entry = policy_entry(name)
-    _check_task(name, config)
+    check_policy_task(name, config.task)
     if limits is not None and limits.cell is not cell:
         raise ValueError("limits and the evaluation must be of the same cell (or both free)")
     env = InspectionEnv(objects, config, cell=cell)

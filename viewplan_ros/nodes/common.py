@@ -102,11 +102,12 @@ class ParameterRules:
         return None
 
 
-def change_refused(node: Node, exc: Exception) -> SetParametersResult:
-    """The refusal of a run-time change whose value did not load, logged: the reason as the
-    loader wrote it (a ValueError or OSError names file and field), else with its type."""
-    reason = str(exc) if isinstance(exc, (ValueError, OSError)) else (
-        f"{type(exc).__name__}: {exc}")
+def change_refused(node: Node, problem: Exception | str) -> SetParametersResult:
+    """The refusal of a run-time change, logged; the old values stay. An exception (a value
+    that did not load) as the loader wrote it where it names file and field (ValueError,
+    OSError), else with its type."""
+    reason = problem if isinstance(problem, str) else str(problem) if isinstance(
+        problem, (ValueError, OSError)) else f"{type(problem).__name__}: {problem}"
     node.get_logger().error(f"parameter change refused: {reason}")
     return SetParametersResult(successful=False, reason=reason)
 
@@ -347,9 +348,10 @@ def unknown_parameters(node: Node) -> list[str]:
 
 
 #: Seconds a node's teardown may take once its context is shut down (SIGINT/SIGTERM, or
-#: after a failed start) before the process exits without it. Seen in CI under load: a
-#: tracker node whose inspection had ended still alive 10 s after SIGINT and SIGTERM, with
-#: nothing in its log, then killed; the graph's grace per signal is 5 s.
+#: after a failed start) or the teardown has begun, before the process exits without it.
+#: Seen in CI under load: a tracker node whose inspection had ended still alive 10 s after
+#: SIGINT and SIGTERM, stuck in destroy_node with its context up, then killed; the graph's
+#: grace per signal is 5 s.
 TEARDOWN_S = 3.0
 
 
@@ -367,7 +369,8 @@ def _bounded_teardown(outcome: dict[str, int], started: threading.Event,
         started.wait(0.1)
     if done.wait(limit):
         return
-    print(f"stopped: the teardown did not finish within {limit:g} s of the shutdown; "
+    print(f"stopped: the teardown did not finish within {limit:g} s of the shutdown or its "
+          f"start; "
           f"exiting without it (stacks follow)", file=sys.stderr, flush=True)
     try:
         faulthandler.dump_traceback(file=sys.__stderr__, all_threads=True)

@@ -95,7 +95,8 @@ class PlannerNode(Node):
                       + "; ".join(f"{n} ({e.description})" for n, e in POLICIES.items()))
         rules.declare("checkpoint", "", "rl/sl/nbv: weights to serve (empty: the shipped ones "
                       "for the task)")
-        rules.declare("task", "coverage", "which shipped checkpoint by default", choices=TASKS)
+        rules.declare("task", "coverage", "which shipped checkpoint by default; with rl, sl or "
+                      "nbv it must be the tracker's task", choices=TASKS)
         rules.declare("action_mode", "checkpoint", "rl: 'mean' action, 'sample' from the "
                       "policy, 'critic' (best of sampled candidates by SAC's critics), or as "
                       "the checkpoint's policy.yaml says ('checkpoint')", choices=ACTION_MODES)
@@ -348,6 +349,11 @@ class PlannerNode(Node):
         if policy is None:
             raise PlanError(error or "no policy configured")
         report = self._tracker_report()
+        task, name = self.get_parameter("task").value, self.get_parameter("policy").value
+        if report.get("task", task) != task and policy_entry(name).needs_checkpoint:
+            # its weights are the other task's: it would plan for that one
+            raise PlanError(f"the tracker runs the {report['task']} task, this planner's "
+                            f"{name} policy the {task} task: set both alike")
         with self._policy_lock:
             if report.get("inspection") != self._inspection:  # tracker reset: new inspection
                 policy.reset()
@@ -389,10 +395,6 @@ class PlannerNode(Node):
 
     def _plan(self, start: PoseStamped | None = None):
         policy, report = self._sync_inspection()
-        task = self.get_parameter("task").value
-        if report.get("task", task) != task:  # its policy would plan for the other task
-            raise PlanError(f"the tracker runs the {report['task']} task, this planner the "
-                            f"{task} task: set both alike")
         if isinstance(policy, CellPolicy):
             self._wait_for_goals(float(self.get_parameter("tracker_timeout").value))
         if report.get("views", 0) < 1 and report.get("task") != "roi":

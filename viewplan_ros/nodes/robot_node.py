@@ -66,8 +66,8 @@ from ..core.motion import (
 from ..core.poses import CameraPose, InvalidPoseError
 from . import interfaces as ifc
 from .common import (
-    ParameterRules, declare_object_parameters, getter, guarded, object_from_parameters,
-    spin_node,
+    ParameterRules, change_refused, declare_object_parameters, getter, guarded,
+    object_from_parameters, spin_node,
 )
 from .conversions import check_frame, msg_to_pose, pose_stamped, stamp_key
 
@@ -129,7 +129,7 @@ class _Active:
     """The motion being executed and what it answers to."""
 
     motion: Motion
-    kind: str  # "goal" or "trajectory"
+    kind: str  # "goal", "trajectory", or "brake" (a preempted motion coming to rest)
     stamp: tuple[int, int]
     status: dict
     elapsed: float = 0.0  # motion time executed so far [s]
@@ -179,7 +179,8 @@ class RobotNode(Node):
         self._command = threading.Lock()  # held while a goal or trajectory is planned
         self._stopping = threading.Event()
         self._active: _Active | None = None
-        self._queued: _Active | None = None  # starts when the braking of a preempted one ends
+        self._queued: _Active | None = None  # starts when the active one (a brake, or a
+        # motion that arrives within the preemption lookahead) ends
         self._answered: dict[tuple[str, tuple[int, int]], list] = {}  # re-sent goals
         self._requests: dict[tuple[str, tuple[int, int]], tuple] = {}  # what each stamp asked
         self._object_marker: Marker | None = None
@@ -232,18 +233,18 @@ class RobotNode(Node):
         if not set(changes) & set(CELL_PARAMETERS):
             return SetParametersResult(successful=True)
         if not self._command.acquire(blocking=False):
-            return self._refuse_change("the robot is planning a motion: change the cell when "
-                                       "it has arrived")
+            return change_refused(self, "the robot is planning a motion: change the cell when "
+                                  "it has arrived")
         try:
             with self._lock:
                 moving = self._active is not None or self._queued is not None
             if moving:
-                return self._refuse_change("the robot is moving: change the cell when it has "
-                                           "arrived")
+                return change_refused(self, "the robot is moving: change the cell when it has "
+                                      "arrived")
             try:
                 cell, fk, name = self._build_cell(changes)
             except Exception as exc:  # noqa: BLE001 - CellError, a missing mesh, bad YAML ...
-                return self._refuse_change(f"{type(exc).__name__}: {exc}")
+                return change_refused(self, exc)
             with self._lock:
                 self.cell, self._fk, self.object_name = cell, fk, name
                 self._q = np.array(cell.home, dtype=float)
@@ -254,10 +255,6 @@ class RobotNode(Node):
         finally:
             self._command.release()
         return SetParametersResult(successful=True)
-
-    def _refuse_change(self, reason: str) -> SetParametersResult:
-        self.get_logger().error(f"parameter change refused, cell unchanged: {reason}")
-        return SetParametersResult(successful=False, reason=reason)
 
     def _publish_cell(self, cell) -> None:
         """robot_description and markers of a cell just loaded (both latched). Called with
