@@ -109,10 +109,10 @@ def bench_greedy(mesh: trimesh.Trimesh, cache_dir: str | None = None, decisions:
     from .policies import scan_gains
     from .visibility import build_cache
 
-    folder = cache_dir or tempfile.mkdtemp(prefix="viewplan_cache_")
-    start = time.perf_counter()
-    cache = build_cache(mesh, cache_dir=folder)
-    build_s = time.perf_counter() - start
+    with tempfile.TemporaryDirectory(prefix="viewplan_cache_") as scratch:  # gone after
+        start = time.perf_counter()
+        cache = build_cache(mesh, cache_dir=cache_dir or scratch)
+        build_s = time.perf_counter() - start
     scanner = Scanner(mesh)
     poses = [cache.pose(j) for j in range(len(cache))]
     rng = np.random.default_rng(seed)
