@@ -483,8 +483,8 @@ def test_default_planner_names_a_v1_state_and_keeps_serving(make_graph, sphere_p
     assert ok, message
 
 
-def test_planner_refuses_to_plan_for_a_tracker_of_the_other_task(make_graph, sphere_path
-                                                                  ) -> None:
+def test_planner_refuses_to_plan_for_a_tracker_of_the_other_task(
+        make_graph, sphere_path) -> None:
     """A planner set to the roi task beside a coverage tracker would plan the inspection with
     the other task's policy: the inspection fails naming both tasks, and once they agree the
     same planner serves it."""
