@@ -256,6 +256,10 @@ def tiny_run(tmp_path_factory) -> Path:
         nbv.train_nbv(cfg, run, progress=False)
     more = json.loads(json.dumps(cfg))
     more["dagger"]["rounds"] = 2
+    other = json.loads(json.dumps(more))
+    other["net"] = {**other.get("net", {}), "head": [8]}  # another network: refused
+    with pytest.raises(RunFolderError, match=r"these keys differ: net\.head\. Only dagger"):
+        nbv.train_nbv(other, run, resume=True, progress=False)
     nbv.train_nbv(more, run, resume=True, progress=False)
     return run
 

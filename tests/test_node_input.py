@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -26,6 +25,7 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from test_graph import _env
 from test_nodes_inprocess import (
     FAST_TRACKER, TIMEOUT, TrackerIO, scan_points, view_pose, wait_until,
 )
@@ -626,8 +626,7 @@ def test_a_node_process_whose_teardown_hangs_still_stops_when_asked(ros_domain) 
     with the stop's exit code, saying why and where it hung (the stacks, in its log); a
     SIGUSR1 first writes its stacks without stopping it (NodeGraph.stop asks before it
     kills)."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = _env(ros_domain)
     proc = subprocess.Popen([sys.executable, "-c", _STUCK_NODE], env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
@@ -676,8 +675,7 @@ sys.exit(common.spin_node(Stuck, args=[], teardown_s=1.0))
 def test_a_teardown_that_hangs_with_the_context_still_up_is_cut_short(ros_domain) -> None:
     """Seen in CI: a tracker node stuck in destroy_node after SIGINT with rclpy.ok() still
     true, killed only by the graph's SIGKILL. The bound runs from the teardown's start too."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = _env(ros_domain)
     proc = subprocess.run([sys.executable, "-c", _STUCK_WITH_CONTEXT_UP], env=env, text=True,
                           capture_output=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
@@ -732,8 +730,7 @@ def test_a_node_started_with_a_parameter_it_does_not_have_names_it_and_runs_on(
     params.write_text("inspector_node:\n  ros__parameters:\n    max_veiws: 3\n"
                       "    colour: blue\n    qos_overrides./tf.publisher.depth: 3\n")
     log = tmp_path / "inspector_node.log"
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = _env(ros_domain)
     with log.open("w") as out:
         proc = subprocess.Popen([sys.executable, "-m", "viewplan_ros.nodes.inspector_node",
                                  "--ros-args", "--params-file", str(params)],

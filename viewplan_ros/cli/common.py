@@ -34,9 +34,7 @@ def output_file(text: str) -> str:
     path = Path(text)
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"{text} is a folder; give a file name")
-    blocking = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
-    if blocking is not None:
-        raise argparse.ArgumentTypeError(f"{blocking} is a file, not a folder")
+    output_dir(str(path.parent))
     return text
 
 

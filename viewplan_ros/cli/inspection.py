@@ -168,7 +168,7 @@ def _graph_cell(args: argparse.Namespace, summary: dict, mesh) -> None:
         out["reachable_unknown"] = ("the RoIs' share is known to the core backend only: "
                                     "--backend core")
     else:
-        config = TaskConfig.from_flat(args.task, n_rois=args.n_rois or 1)
+        config = TaskConfig.from_flat(args.task)
         out["reachable_coverage"] = task_reachable_coverage(cell, mesh, config,
                                                             cache_dir=args.cache_dir)
     summary["cell"] = {**out, **(summary.get("cell") or {})}

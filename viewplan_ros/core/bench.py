@@ -105,13 +105,16 @@ def bench_greedy(mesh: trimesh.Trimesh, cache_dir: str | None = None, decisions:
     against scanning every candidate at full resolution (same candidates, same rule, same
     choice), on states a greedy inspection passes through."""
     import tempfile
+    from contextlib import nullcontext
 
     from .policies import scan_gains
     from .visibility import build_cache
 
-    with tempfile.TemporaryDirectory(prefix="viewplan_cache_") as scratch:  # gone after
+    folder = (nullcontext(cache_dir) if cache_dir
+              else tempfile.TemporaryDirectory(prefix="viewplan_cache_"))  # gone after
+    with folder as where:
         start = time.perf_counter()
-        cache = build_cache(mesh, cache_dir=cache_dir or scratch)
+        cache = build_cache(mesh, cache_dir=where)
         build_s = time.perf_counter() - start
     scanner = Scanner(mesh)
     poses = [cache.pose(j) for j in range(len(cache))]

@@ -527,20 +527,19 @@ class DelayedStop:
     so the next motion could be checked from there while this one still ran."""
 
     def __init__(self, motion: Motion, elapsed: float, stop_at: float, brake: Motion) -> None:
-        self.motion, self.offset, self.brake = motion, float(elapsed), brake
-        self.lead = max(float(stop_at) - self.offset, 0.0)
+        self.before, self.brake = RemainderMotion(motion, elapsed), brake
+        self.lead = max(float(stop_at) - float(elapsed), 0.0)
         self.duration = self.lead + float(brake.duration)
-        corners = np.asarray(motion.corner_times, dtype=float) - self.offset
         brake_corners = np.asarray(brake.corner_times, dtype=float)
         self.corner_times = np.concatenate([
-            corners[(corners > 0.0) & (corners < self.lead)], [self.lead],
+            self.before.corner_times[self.before.corner_times < self.lead], [self.lead],
             self.lead + brake_corners[brake_corners > 0.0]])
         self.final = np.asarray(brake.final, dtype=float)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         t = min(max(t, 0.0), self.duration)
         if t < self.lead:
-            return self.motion.sample(self.offset + t)
+            return self.before.sample(t)
         return self.brake.sample(t - self.lead)
 
 

@@ -1244,7 +1244,7 @@ def prepare_nbv_folder(run: Path, resume: bool, overwrite: bool) -> bool:
     """True to resume the DAgger run in ``run``; False for a fresh run in a folder made ready
     for it. The run-folder rules of ``training.prepare_run_folder``: a fresh run refuses a
     folder with results unless ``overwrite`` (which removes those outputs, nothing else)."""
-    from .training import RunFolderError, check_run_flags, clear_run_outputs
+    from .training import RunFolderError, check_run_flags, clear_run_outputs, run_outputs
 
     check_run_flags(run, resume, overwrite)
     if resume:
@@ -1252,8 +1252,7 @@ def prepare_nbv_folder(run: Path, resume: bool, overwrite: bool) -> bool:
             raise RunFolderError(f"no finished DAgger round to resume from in {run / 'dagger'}; "
                                  "drop --resume to start a new run")
         return True
-    found = sorted(p for name in NBV_RUN_OUTPUTS for p in run.glob(name)) if run.is_dir() else []
-    clear_run_outputs(run, found, overwrite)
+    clear_run_outputs(run, run_outputs(run, NBV_RUN_OUTPUTS), overwrite)
     return False
 
 
@@ -1437,21 +1436,14 @@ def train_nbv(cfg: dict, run_dir: str | Path, resume: bool = False, overwrite: b
     reference rows on the same episodes: round -2, greedy on the true visibility of the
     state points (the bound of any visibility model), and round -1, greedy on the geometric
     estimate without learning. ``--resume`` continues after the last finished round."""
-    from .training import RunFolderError, config_differences, object_list
+    from .training import check_resumed_config, object_list
 
     check_nbv_config(cfg)
     run = Path(run_dir)
     resuming = prepare_nbv_folder(run, resume, overwrite)
     run.mkdir(parents=True, exist_ok=True)
     if resuming:
-        saved = yaml.safe_load((run / "config.yaml").read_text()) or {}
-        differ = config_differences(full_config(saved), full_config(cfg),
-                                    NBV_RESUME_MAY_CHANGE)
-        if differ:
-            raise RunFolderError(f"run folder {run} was trained with other objects, labels or "
-                                 f"network (config.yaml; these keys differ: "
-                                 f"{', '.join(differ)}); only dagger.rounds, dagger.beta, "
-                                 "train and torch_threads may change on --resume")
+        check_resumed_config(run, cfg, NBV_RESUME_MAY_CHANGE, full_config)
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     full = full_config(cfg)
     labels_cfg, dagger, train = full["labels"], full["dagger"], full["train"]

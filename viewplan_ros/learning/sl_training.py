@@ -109,8 +109,11 @@ SL_OUTPUTS = ("model.pt", "model.yaml", "log.csv", "metrics.json", "model.pt.par
 
 
 def sl_outputs(run: Path) -> list[Path]:
-    """The outputs of an earlier SL run present in ``run`` (empty for a new folder)."""
-    return [run / n for n in SL_OUTPUTS if (run / n).exists()] if run.is_dir() else []
+    """The outputs of an earlier SL run present in ``run`` (empty for a new folder), the
+    model first."""
+    from .training import run_outputs
+
+    return run_outputs(run, SL_OUTPUTS, sort=False)
 
 
 def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: dict | None = None,

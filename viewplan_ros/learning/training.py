@@ -25,6 +25,7 @@ import shutil
 import time
 from dataclasses import fields
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -593,11 +594,15 @@ RUN_OUTPUTS = ("config.yaml", "checkpoints", "final", "best", "eval.csv", "progr
                "best_*", "validation_*.csv")  # the last two: viewplan validate's
 
 
-def run_outputs(run: Path) -> list[Path]:
-    """The outputs of an earlier run present in ``run`` (empty for a new folder)."""
+def run_outputs(run: Path, patterns: tuple[str, ...] = RUN_OUTPUTS, sort: bool = True
+                ) -> list[Path]:
+    """The outputs of an earlier run present in ``run`` (empty for a new folder): what the
+    glob ``patterns`` (a run kind's list of what it writes) find, sorted, or else in the
+    order of ``patterns``."""
     if not run.is_dir():
         return []
-    return sorted({p for pattern in RUN_OUTPUTS for p in run.glob(pattern)})
+    found = dict.fromkeys(p for pattern in patterns for p in sorted(run.glob(pattern)))
+    return sorted(found) if sort else list(found)
 
 
 def check_run_flags(run: Path, resume: bool, overwrite: bool) -> None:
@@ -616,20 +621,25 @@ def check_run_flags(run: Path, resume: bool, overwrite: bool) -> None:
 RESUME_MAY_CHANGE = ("total_timesteps", "torch_threads", "eval.every")
 
 
-def check_resumed_config(run: Path, cfg: dict) -> None:
+def check_resumed_config(run: Path, cfg: dict,
+                         may_change: tuple[str, ...] = RESUME_MAY_CHANGE,
+                         normalise: Callable[[dict], dict] | None = None) -> None:
     """Refuse (RunFolderError) a resume whose config differs from the run's ``config.yaml``
-    beyond ``RESUME_MAY_CHANGE``: the exported policy.yaml would describe the new config
-    (another network, seed or task) over the old weights, and config.yaml would be lost."""
+    beyond ``may_change`` (both first through ``normalise``, e.g. over the defaults): the
+    exported policy would describe the new config (another network, seed or task) over the
+    old weights, and config.yaml would be lost. ``train`` and ``train_nbv`` both ask it."""
     saved_file = run / "config.yaml"
     if not saved_file.is_file():
         return
     saved = yaml.safe_load(saved_file.read_text()) or {}
     as_saved = yaml.safe_load(yaml.safe_dump(cfg, sort_keys=False))
-    differ = config_differences(saved, as_saved, RESUME_MAY_CHANGE)
+    if normalise is not None:
+        saved, as_saved = normalise(saved), normalise(as_saved)
+    differ = config_differences(saved, as_saved, may_change)
     if differ:
         raise RunFolderError(
             f"run folder {run} was trained with another config ({saved_file}); these keys "
-            f"differ: {', '.join(differ)}. Only {', '.join(RESUME_MAY_CHANGE)} may change on "
+            f"differ: {', '.join(differ)}. Only {', '.join(may_change)} may change on "
             f"--resume: resume with that config, or start a new run")
 
 

@@ -106,8 +106,12 @@ def change_refused(node: Node, problem: Exception | str) -> SetParametersResult:
     """The refusal of a run-time change, logged; the old values stay. An exception (a value
     that did not load) as the loader wrote it where it names file and field (ValueError,
     OSError), else with its type."""
-    reason = problem if isinstance(problem, str) else str(problem) if isinstance(
-        problem, (ValueError, OSError)) else f"{type(problem).__name__}: {problem}"
+    if isinstance(problem, str):
+        reason = problem
+    elif isinstance(problem, (ValueError, OSError)):
+        reason = str(problem)
+    else:
+        reason = f"{type(problem).__name__}: {problem}"
     node.get_logger().error(f"parameter change refused: {reason}")
     return SetParametersResult(successful=False, reason=reason)
 

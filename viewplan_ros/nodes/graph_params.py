@@ -34,7 +34,7 @@ GRAPH_NODES = NODES + (ROBOT_NODE,)
 ROBOT_CHOICES = ("sim", "external")
 #: The object's parameters; robot_node takes them from the scanner (the object it must not
 #: hit is the one scanned).
-_OBJECT_PARAMETERS = ("mesh", "motor_seed", "target_size")
+OBJECT_PARAMETERS = ("mesh", "motor_seed", "target_size")
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
 PARAMS_DIR = CONFIG_DIR / "graph"
 #: Large 2 MB clouds need a shared-memory segment: found inside the package, so a colcon
@@ -63,14 +63,14 @@ SENSOR_PARAMETERS = ("width", "height", "fov_x_deg", "fov_y_deg", "near", "far",
 #: else is refused, as ROS would drop it without a word. A test checks it against the nodes.
 NODE_PARAMETERS: dict[str, frozenset[str]] = {
     "scanner_node": frozenset({
-        *_OBJECT_PARAMETERS, *SENSOR_PARAMETERS, "camera_frame", "cell", "cloud_frame",
+        *OBJECT_PARAMETERS, *SENSOR_PARAMETERS, "camera_frame", "cell", "cloud_frame",
         "max_pose_age", "max_pose_distance", "pose_source", "seed", "world_frame"}),
     "tracker_node": frozenset({
-        *_OBJECT_PARAMETERS, *SENSOR_PARAMETERS, "camera_frame", "gt_points", "max_cloud_points",
+        *OBJECT_PARAMETERS, *SENSOR_PARAMETERS, "camera_frame", "gt_points", "max_cloud_points",
         "max_point_distance", "max_roi_points", "n_rois", "roi_points", "roi_radius", "seed",
         "sensor_qos", "state", "state_points", "task", "world_frame"}),
     "planner_node": frozenset({
-        *_OBJECT_PARAMETERS, *SENSOR_PARAMETERS, "action_mode", "cache_dir", "cell", "checkpoint",
+        *OBJECT_PARAMETERS, *SENSOR_PARAMETERS, "action_mode", "cache_dir", "cell", "checkpoint",
         "critic_draws", "max_radius", "max_views", "policy", "rl_stall_cone_deg",
         "rl_stall_gain", "seed", "sl_mode", "target_coverage", "task", "tracker_timeout",
         "world_frame"}),
@@ -78,7 +78,7 @@ NODE_PARAMETERS: dict[str, frozenset[str]] = {
         "initial_acquisition", "initial_view", "max_failed_goals", "max_views", "object_name",
         "policy", "resend_interval", "robot_state_timeout", "robot_timeout", "step_timeout",
         "target_coverage", "use_robot", "world_frame"}),
-    "robot_node": frozenset({*_OBJECT_PARAMETERS, "cell", "cell_frame", "preempt_lookahead",
+    "robot_node": frozenset({*OBJECT_PARAMETERS, "cell", "cell_frame", "preempt_lookahead",
                              "speedup", "state_rate", "world_frame"}),
 }
 #: rclpy's own parameters, which every node has.
@@ -241,7 +241,7 @@ def _fill_robot(params: dict[str, dict[str, Any]], simulated: bool = True) -> No
     robot["cell"] = resolve_cell(cell) if cell == DEFAULT_CELL_CHOICE else cell
     params["planner_node"].setdefault("cell", robot["cell"])
     params["scanner_node"].setdefault("cell", robot["cell"])
-    for name in _OBJECT_PARAMETERS:
+    for name in OBJECT_PARAMETERS:
         if name in params["scanner_node"]:
             robot.setdefault(name, params["scanner_node"][name])
     if not simulated:

@@ -135,8 +135,6 @@ class PlannerNode(Node):
         self.policy: Policy | None = None
         self.policy_error = ""
         self._inspection: list | None = None  # the tracker's inspection the policy plans for
-        #: (inspection, views the robot refused in it) across a policy rebuild in that cell
-        self._refused: tuple[list | None, list] | None = None
         self._policy_lock = threading.Lock()
         self._goals = threading.Condition()  # camera goals seen, until the robot settles them
         self._goal_views: dict[tuple[int, int], CameraPose] = {}
@@ -199,12 +197,16 @@ class PlannerNode(Node):
         policy = make_policy(name, options)
         with self._policy_lock:
             # the views the robot refused stay refused for the rest of this inspection,
-            # whatever policy plans it now (reapplied after the new policy's reset)
+            # whatever policy plans it now in that cell; a tracker reset later clears them
             old = self.policy
-            same_cell = (isinstance(old, CellPolicy) and isinstance(policy, CellPolicy)
-                         and old.cell.name == policy.cell.name)
-            self._refused = (self._inspection, list(old.excluded)) if same_cell else None
-            self.policy, self.policy_error, self._inspection = policy, "", None
+            if (isinstance(old, CellPolicy) and isinstance(policy, CellPolicy)
+                    and old.cell.name == policy.cell.name):
+                policy.reset()
+                for view in old.excluded:
+                    policy.exclude(view)
+            else:
+                self._inspection = None  # the next plan resets it for the tracker's inspection
+            self.policy, self.policy_error = policy, ""
         where = f" ({options.checkpoint or 'shipped checkpoint'})" if entry.needs_checkpoint else ""
         within = f" in cell {cell.name}" if cell is not None else ""
         self.get_logger().info(f"policy {policy.label} ready{where}{within}")
@@ -358,10 +360,6 @@ class PlannerNode(Node):
             if report.get("inspection") != self._inspection:  # tracker reset: new inspection
                 policy.reset()
                 self._inspection = report.get("inspection")
-                if self._refused and self._refused[0] == self._inspection:  # a rebuild
-                    for view in self._refused[1]:
-                        policy.exclude(view)
-                self._refused = None
         return policy, report
 
     def _realise_goal(self, goal: PoseStamped) -> list[CameraPose]:

@@ -44,7 +44,7 @@ import json
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -67,12 +67,13 @@ from ..core.poses import CameraPose, InvalidPoseError
 from . import interfaces as ifc
 from .common import (
     ParameterRules, change_refused, declare_object_parameters, getter, guarded,
-    object_from_parameters, spin_node,
+    object_from_parameters, remember, spin_node,
 )
 from .conversions import check_frame, msg_to_pose, pose_stamped, stamp_key
+from .graph_params import OBJECT_PARAMETERS
 
 #: Parameters that rebuild the cell (the robot model and the object it must not hit).
-CELL_PARAMETERS = ("cell", "mesh", "motor_seed", "target_size")
+CELL_PARAMETERS = ("cell", *OBJECT_PARAMETERS)
 
 
 # -- messages (ROS types, no node) -------------------------------------------------------------
@@ -297,14 +298,12 @@ class RobotNode(Node):
             return False
         with self._lock:
             known = self._requests.get((kind, stamp))
-            self._requests[(kind, stamp)] = request
-            while len(self._requests) > 100:
-                self._requests.pop(next(iter(self._requests)))
-            answers = self._answered.get((kind, stamp))
-            if known is not None and known != request:
+            remember(self._requests, (kind, stamp), request, limit=100)
+            other = known is not None and known != request
+            answers = None if other else self._answered.get((kind, stamp))
+            if other:
                 self._answered.pop((kind, stamp), None)
-                answers = None
-        if known is not None and known != request:
+        if other:
             self.get_logger().warning(f"{kind} {stamp}: the stamp of an earlier {kind} with "
                                       f"another content; taken as a new {kind}")
         if answers is None:
@@ -364,20 +363,15 @@ class RobotNode(Node):
             return
         with self._lock:
             cell, current = self.cell, self._q.copy()
-            moving = self._active is not None or self._queued is not None
         feasibility = cell.feasible(view, current)
         if not feasibility.ok:
             self._status("goal", stamp, "failed", feasibility.reason,
                          collisions=[list(pair) for pair in feasibility.collisions])
             return
-        try:  # from where the running motion will rest, before anything brakes
-            ahead = self._stop_ahead() if moving else None
-            start = current if ahead is None else ahead.rest
-            waypoints = plan_path(cell, start, feasibility.config)
-            if moving:
-                rest = self._preempt(ahead)
-                if not np.allclose(rest, start, rtol=0.0, atol=1e-9):  # planned too late
-                    waypoints = _path_from(cell, rest, start, waypoints)
+        try:
+            waypoints = self._checked_from_rest(
+                lambda start: plan_path(cell, start, feasibility.config),
+                lambda rest, start, planned: _path_from(cell, rest, start, planned))
         except PathError as exc:
             self._status("goal", stamp, "failed", f"no collision-free path: {exc}")
             return
@@ -414,11 +408,9 @@ class RobotNode(Node):
                 cell, msg.joint_names,
                 [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points],
                 [list(p.positions) for p in msg.points], [list(p.velocities) for p in msg.points])
-            ahead = self._stop_ahead()
-            motion = trajectory_motion(cell, ahead.rest, points)
-            rest = self._preempt(ahead)
-            if not np.allclose(rest, ahead.rest, rtol=0.0, atol=1e-9):  # checked too late
-                motion = trajectory_motion(cell, rest, points)
+            motion = self._checked_from_rest(
+                lambda start: trajectory_motion(cell, start, points),
+                lambda rest, start, checked: trajectory_motion(cell, rest, points))
         except TrajectoryRefused as exc:
             self._status("trajectory", stamp, "refused", str(exc))
             return
@@ -429,6 +421,19 @@ class RobotNode(Node):
         self._start(_Active(motion, "trajectory", stamp, status))
 
     # -- execution -----------------------------------------------------------------------------
+    def _checked_from_rest(self, check: Callable[[np.ndarray], Any],
+                           again: Callable[[np.ndarray, np.ndarray, Any], Any]) -> Any:
+        """``check(start)`` from where the arm will rest (``_stop_ahead``; where it is, when
+        idle) while any motion runs on, then the preemption; if the arm came to rest
+        elsewhere (the check took longer than the lookahead), ``again(rest, start, result)``.
+        A check that raises leaves the running motion as it was."""
+        ahead = self._stop_ahead()
+        result = check(ahead.rest)
+        rest = self._preempt(ahead)
+        if np.allclose(rest, ahead.rest, rtol=0.0, atol=1e-9):
+            return result
+        return again(rest, ahead.rest, result)
+
     def _stop_ahead(self) -> _StopAhead:
         """Where the running motion comes to rest if it brakes ``preempt_lookahead`` from
         now (motion time: times ``speedup``): a new command is checked from there while the

@@ -32,7 +32,7 @@ from .common import (
     declare_object_parameters, declare_sensor_parameters, getter, guarded,
     object_from_parameters, sensor_from_parameters, spin_node, trigger_json,
 )
-from .graph_params import SENSOR_PARAMETERS
+from .graph_params import OBJECT_PARAMETERS, SENSOR_PARAMETERS
 from .conversions import (
     camera_info_msg, check_frame, cloud_to_msg, depth_image_msg, mono_image_msg, msg_to_pose,
     pose_stamped, stamp_key,
@@ -141,7 +141,7 @@ class ScannerNode(Node):
         refused = self.rules.refusal(params)
         if refused is not None:
             return refused
-        watched = {"mesh", "motor_seed", "target_size", "seed", "cell", *SENSOR_PARAMETERS}
+        watched = {*OBJECT_PARAMETERS, "seed", "cell", *SENSOR_PARAMETERS}
         if not any(p.name in watched for p in params):
             return SetParametersResult(successful=True)
         changes = {p.name: p.value for p in params}

@@ -25,7 +25,7 @@ from .common import (
     declare_sensor_parameters, getter, guarded, object_from_parameters, sensor_from_parameters,
     spin_node, trigger_json,
 )
-from .graph_params import SENSOR_PARAMETERS
+from .graph_params import OBJECT_PARAMETERS, SENSOR_PARAMETERS
 from .conversions import (
     CloudFormatError, check_frame, cloud_to_msg, msg_to_fields, msg_to_points, msg_to_pose,
     stamp_key,
@@ -119,46 +119,46 @@ class TrackerNode(Node):
     def _build_episode(self, overrides: dict | None = None) -> None:
         config = self._task_config(overrides)
         mesh, name = object_from_parameters(self, overrides)
-        seed = int(getter(self, overrides)("seed"))
+        get = getter(self, overrides)
+        seed = int(get("seed"))
         episode = InspectionEpisode.from_mesh(mesh, config, seed=seed)
-        radius = float(getter(self, overrides)("roi_radius"))
-        other_object = bool(set(overrides or {}) & {"mesh", "motor_seed", "target_size"})
+        other_object = bool(set(overrides or {}) & set(OBJECT_PARAMETERS))
         with self._lock:
             rois, kept = None, ""
             if other_object or config.task != "roi":
                 self._roi_input = None  # a detector's RoIs are of the object it looked at
             if self._roi_input is not None:
-                found = self._rois_on(episode, self._roi_input, radius)
-                on = [i for i, roi in enumerate(found) if len(roi)]
-                if on:
-                    kept = f", the detector's {len(on)} RoI(s) kept"
-                    if len(on) < len(found):
-                        self.get_logger().warning(
-                            f"{len(found) - len(on)} of the detector's {len(found)} RoIs lie "
-                            f"off the rebuilt object: left out")
-                    rois = [found[i] for i in on]
-                    self._roi_input = [self._roi_input[i] for i in on]
+                rois, self._roi_input = self._rois_on(
+                    episode, self._roi_input, float(get("roi_radius")),
+                    "the detector's RoIs, on the rebuilt object")
+                if rois:
+                    kept = f", the detector's {len(rois)} RoI(s) kept"
                 else:
                     self.get_logger().warning(
                         "the detector's RoIs do not lie on the rebuilt object: RoIs grown "
                         "instead (send them again)")
-                    self._roi_input = None
+                    rois = self._roi_input = None
             self.episode, self.object_name = episode, name
             self._reset_locked(rois, seed=seed)
         self.get_logger().info(f"tracking {name}: {len(episode.ground_truth)} ground-truth "
                                f"points, task {config.task}, state {config.state}{kept}")
 
-    @staticmethod
-    def _rois_on(episode: InspectionEpisode, inputs: list[np.ndarray], radius: float
-                 ) -> list[np.ndarray]:
-        """The ground-truth indices of each input RoI (within ``radius``, 0: the seen
-        threshold); empty for an RoI that misses the object."""
+    def _rois_on(self, episode: InspectionEpisode, inputs: list[np.ndarray], radius: float,
+                 what: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """(ground-truth indices, input points) of the input RoIs that lie on the object
+        (within ``radius``, 0: the seen threshold); those that miss it are left out, said in
+        the log as ``what``'s."""
         radius = radius or episode.ground_truth.seen_threshold
-        return [rois_from_points(episode.ground_truth.points, points, radius)
-                for points in inputs]
+        found = [rois_from_points(episode.ground_truth.points, points, radius)
+                 for points in inputs]
+        on = [i for i, roi in enumerate(found) if len(roi)]
+        if on and len(on) < len(found):
+            self.get_logger().warning(f"{len(found) - len(on)} of {len(found)} RoIs ({what}) "
+                                      f"lie off the object: left out")
+        return [found[i] for i in on], [inputs[i] for i in on]
 
     #: Parameters that define ground truth, RoIs or state: changing one rebuilds the episode.
-    _REBUILD = {"mesh", "motor_seed", "target_size", *SENSOR_PARAMETERS, "task", "state",
+    _REBUILD = {*OBJECT_PARAMETERS, *SENSOR_PARAMETERS, "task", "state",
                 "state_points", "gt_points", "n_rois", "roi_points", "seed"}
 
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -236,7 +236,7 @@ class TrackerNode(Node):
                         self._pending.popitem(last=False)
                     return
                 points = pose.to_world(points)
-            elif self._unknown_frame("cloud", msg.header.frame_id):
+            elif self._unknown_frame("cloud", msg.header.frame_id, world, camera):
                 return
             points = self._near_points(points, key)
             step = self.episode.record(pose, points)
@@ -249,10 +249,8 @@ class TrackerNode(Node):
             }
             self._publish_locked(Header(stamp=msg.header.stamp, frame_id=world))
 
-    def _unknown_frame(self, what: str, frame: str) -> bool:
+    def _unknown_frame(self, what: str, frame: str, world: str, camera: str) -> bool:
         """A cloud in neither the world nor the camera frame is ignored, said in the log."""
-        world = self.get_parameter("world_frame").value
-        camera = self.get_parameter("camera_frame").value
         if frame in (world, camera):
             return False
         self.get_logger().error(f"{what} ignored: frame {frame!r} is neither {world!r} nor "
@@ -296,7 +294,8 @@ class TrackerNode(Node):
                         f"stamp {stamp_key(msg.header.stamp)} (the last 100 are kept)")
                     return
                 points = pose.to_world(points)
-            elif self._unknown_frame("RoI cloud", msg.header.frame_id):
+            elif self._unknown_frame("RoI cloud", msg.header.frame_id,
+                                     self.get_parameter("world_frame").value, camera):
                 return
             labels = fields.get("roi", np.zeros(len(points)))
             distinct = np.unique(labels)
@@ -305,19 +304,13 @@ class TrackerNode(Node):
                     f"RoI cloud ignored: its roi field holds {len(distinct)} labels, at most "
                     f"{MAX_ROIS} RoIs are tracked (one label per RoI, not per point)")
                 return
-            inputs = [points[labels == label] for label in distinct]
-            found = self._rois_on(self.episode, inputs, float(
-                self.get_parameter("roi_radius").value))
-            on = [i for i, roi in enumerate(found) if len(roi)]
-            if not on:
+            rois, inputs = self._rois_on(
+                self.episode, [points[labels == label] for label in distinct],
+                float(self.get_parameter("roi_radius").value), "the RoI cloud's")
+            if not rois:
                 self.get_logger().error("RoI cloud ignored: no point lies on the object")
                 return
-            if len(on) < len(inputs):
-                self.get_logger().warning(
-                    f"{len(inputs) - len(on)} of the {len(inputs)} RoIs in the RoI cloud lie "
-                    f"off the object: left out")
-            rois = [found[i] for i in on]
-            self._roi_input = [inputs[i] for i in on]
+            self._roi_input = inputs
             self._reset_locked(rois)
         self.get_logger().info(f"{len(rois)} RoI(s) received: new RoI inspection")
 
