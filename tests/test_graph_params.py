@@ -12,8 +12,9 @@ from viewplan_ros.core.inspection import TaskConfig
 from viewplan_ros.core.policies import DEFAULT_POLICY
 from viewplan_ros.nodes.graph import GraphConfig
 from viewplan_ros.nodes.graph_params import (
-    FLOAT_PARAMETERS, LAUNCH_ARGUMENTS, NODE_PARAMETERS, RCLPY_PARAMETERS, ROUTES,
-    STRING_PARAMETERS, graph_parameters, load_params_file, params_file,
+    FLOAT_ARRAY_PARAMETERS, FLOAT_PARAMETERS, LAUNCH_ARGUMENTS, NODE_PARAMETERS,
+    RCLPY_PARAMETERS, ROUTES, STRING_PARAMETERS, graph_parameters, load_params_file,
+    params_file,
 )
 
 REPO = Path(__file__).resolve().parent.parent
@@ -201,8 +202,52 @@ def test_every_choice_reaches_nodes_that_declare_it() -> None:
     strings = {n for node in declared.values() for n, p in node.items()
                if p.type_ == Parameter.Type.STRING}
     assert FLOAT_PARAMETERS == floats and STRING_PARAMETERS == strings
+    assert FLOAT_ARRAY_PARAMETERS == {n for node in declared.values() for n, p in node.items()
+                                      if p.type_ == Parameter.Type.DOUBLE_ARRAY}
     assert {node: set(names) - RCLPY_PARAMETERS for node, names in declared.items()} == {
         node: set(names) for node, names in NODE_PARAMETERS.items()}
+
+
+def test_a_file_gives_one_object_camera_and_target_to_every_node(tmp_path) -> None:
+    """A mesh, sensor value or target written for one node is the graph's: a scanner alone
+    told another mesh scanned it while the tracker scored the default motor's ground truth
+    and the summary said success."""
+    path = tmp_path / "params.yaml"
+    path.write_text("scanner_node:\n  ros__parameters: {mesh: part.stl, fov_x_deg: 50}\n"
+                    "inspector_node:\n  ros__parameters: {target_coverage: 85}\n")
+    params = graph_parameters("coverage", path)
+    for node in ("scanner_node", "tracker_node", "planner_node"):
+        assert (params[node]["mesh"], params[node]["fov_x_deg"]) == ("part.stl", 50.0), node
+    assert params["planner_node"]["target_coverage"] == 85.0
+    assert "mesh" not in params["inspector_node"]
+    assert "seed" not in params["tracker_node"]  # each node's own stream: not shared
+    path.write_text("scanner_node:\n  ros__parameters: {seed: 3}\n")
+    assert "seed" not in graph_parameters("coverage", path)["tracker_node"]
+    path.write_text("scanner_node:\n  ros__parameters: {mesh: a.stl}\n"
+                    "tracker_node:\n  ros__parameters: {mesh: b.stl}\n")
+    with pytest.raises(ValueError, match="'mesh' differs between nodes \\(scanner_node 'a.stl', "
+                                         "tracker_node 'b.stl'\\)"):
+        graph_parameters("coverage", path)
+    path.write_text("planner_node:\n  ros__parameters: {target_coverage: 90}\n"
+                    "inspector_node:\n  ros__parameters: {target_coverage: 90.0}\n")
+    assert graph_parameters("coverage", path)["inspector_node"]["target_coverage"] == 90.0
+    assert graph_parameters("coverage", path, mesh="c.stl")["tracker_node"]["mesh"] == "c.stl"
+
+
+def test_empty_values_and_mixed_lists_in_a_file(tmp_path) -> None:
+    """An empty ``mesh:`` is YAML null, which became the text 'None' (a missing file the
+    user never named); ints among an array of doubles are doubles, as for a single one;
+    a list of other mixed types is refused here, not by a parser traceback in the node."""
+    path = tmp_path / "params.yaml"
+    path.write_text("scanner_node:\n  ros__parameters:\n    mesh:\n")
+    with pytest.raises(ValueError, match="scanner_node 'mesh' has no value"):
+        graph_parameters("coverage", path)
+    path.write_text("inspector_node:\n  ros__parameters: {initial_view: [1, 0.71, 0.47]}\n")
+    view = graph_parameters("coverage", path)["inspector_node"]["initial_view"]
+    assert view == [1.0, 0.71, 0.47] and all(type(v) is float for v in view)
+    path.write_text("inspector_node:\n  ros__parameters: {initial_view: [0.5, a, 0.47]}\n")
+    with pytest.raises(ValueError, match="'initial_view'.*mixes types"):
+        graph_parameters("coverage", path)
 
 
 def test_bad_parameter_files_are_refused_with_the_reason(tmp_path) -> None:

@@ -43,12 +43,13 @@ from viewplan_ros.core.scanner import Scanner
 from viewplan_ros.core.sensor import SensorModel
 from viewplan_ros.nodes import interfaces as ifc
 from viewplan_ros.nodes.conversions import (
-    cloud_to_msg, msg_to_fields, msg_to_points, msg_to_pose, pose_stamped, stamp_key,
+    CloudFormatError, cloud_to_msg, msg_to_fields, msg_to_points, msg_to_pose, pose_stamped,
+    stamp_key,
 )
 from viewplan_ros.nodes.inspector_node import InspectorNode
 from viewplan_ros.nodes.planner_node import PlannerNode
 from viewplan_ros.nodes.scanner_node import ScannerNode
-from viewplan_ros.nodes.tracker_node import TrackerNode
+from viewplan_ros.nodes.tracker_node import MAX_PENDING, TrackerNode
 
 RADIUS = 0.08
 #: Small tracker: fast ground truth and state.
@@ -436,6 +437,47 @@ def test_tracker_pairs_camera_cloud_with_later_pose(make_graph, sphere_path) -> 
     assert not tracker._pending
 
 
+class _Said:
+    """Stands in for a node's logger: keeps what it is told, as (level, message) (rclpy's
+    own refuses one call site of several severities, so nothing is passed on)."""
+
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+
+    def __getattr__(self, level: str) -> Callable[..., bool]:
+        def say(message: str, **_: Any) -> bool:
+            self.lines.append((level, message))
+            return True
+        return say
+
+
+def test_tracker_says_why_a_camera_cloud_waits_and_when_it_is_dropped(
+        make_graph, sphere_path, monkeypatch) -> None:
+    """A camera-frame cloud whose pose never comes (a driver's clock 1 ns off the robot's)
+    was dropped without a word, while the inspector's timeout pointed at the log."""
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, TrackerNode)
+    tracker = graph.nodes[0]
+    said = _Said()
+    monkeypatch.setattr(tracker, "get_logger", lambda: said)
+    io = TrackerIO(graph)
+    pose = view_pose()
+    points = scan_points(sphere_path, pose)[:200]
+    first = io.hold_back(tracker, points, pose)
+    off = Time(sec=first.sec, nanosec=first.nanosec + 1)
+    io.poses.publish(pose_stamped(pose, Header(stamp=off, frame_id=ifc.WORLD_FRAME)))
+    wait_until(lambda: stamp_key(off) in tracker._poses, TIMEOUT, "the pose 1 ns off")
+    assert ("info", f"cloud {stamp_key(first)} in {ifc.CAMERA_FRAME!r} held until a capture "
+            f"pose with its stamp comes") in said.lines
+    for _ in range(MAX_PENDING):
+        io.hold_back(tracker, points, pose)
+    assert stamp_key(first) not in tracker._pending and len(tracker._pending) == MAX_PENDING
+    dropped = [m for level, m in said.lines if level == "error"]
+    assert len(dropped) == 1 and dropped[0].startswith(f"cloud {stamp_key(first)} dropped: "), \
+        said.lines
+    assert f"nearest pose stamp: {stamp_key(off)}" in dropped[0]
+    assert graph.report()["views"] == 0
+
+
 def test_tracker_survives_malformed_clouds(make_graph, sphere_path) -> None:
     graph = make_graph({"mesh": sphere_path, **FAST_TRACKER}, TrackerNode)
     io = TrackerIO(graph)
@@ -453,8 +495,13 @@ def test_tracker_survives_malformed_clouds(make_graph, sphere_path) -> None:
     no_z = raw_cloud(["x", "y"], 8, 50, xyz[:, :2].tobytes(), ifc.WORLD_FRAME, graph.now())
     bad_step = raw_cloud(["x", "y", "z"], 16, 50, xyz.tobytes(), ifc.WORLD_FRAME, graph.now())
     wrong_frame = cloud_to_msg(xyz, Header(stamp=graph.now(), frame_id="map"))
+    stacked = raw_cloud(["x", "y", "z"], 12, 50, xyz.tobytes(), ifc.WORLD_FRAME, graph.now())
+    for field in stacked.fields:
+        field.offset = 0  # every coordinate read from the same bytes: (x, x, x)
+    twice = raw_cloud(["x", "y", "z", "z"], 16, 50, np.zeros((50, 4), np.float32).tobytes(),
+                      ifc.WORLD_FRAME, graph.now())
     views = before["views"]
-    for bad in (no_z, bad_step, wrong_frame):
+    for bad in (no_z, bad_step, wrong_frame, stacked, twice):
         io.clouds.publish(bad)
         io.send(sentinel())  # same subscription, in order: the bad cloud was handled first
         views += 1
@@ -473,6 +520,23 @@ def test_tracker_survives_malformed_clouds(make_graph, sphere_path) -> None:
         assert (report["views"], report["points"], report["gain"]) == (views, 0, 0.0)
         assert report["coverage"] == before["coverage"]
     assert io.last_coverage() == pytest.approx(before["coverage"], abs=1e-4)
+
+
+@pytest.mark.parametrize("names, offsets, message", [
+    (["x", "y", "z"], [0, 0, 0], r"fields 'x' \(bytes 0-3\) and 'y' \(bytes 0-3\) overlap"),
+    (["x", "y", "z"], [0, 2, 4], r"fields 'x' \(bytes 0-3\) and 'y' \(bytes 2-5\) overlap"),
+    (["x", "y", "z", "z"], [0, 4, 8, 12], r"names field\(s\) \['z'\] more than once"),
+])
+def test_clouds_with_overlapping_or_repeated_fields_are_refused(names, offsets, message
+                                                                ) -> None:
+    """numpy reads overlapping fields without a word, and a second field of one name hid
+    the first: both gave the tracker a wrong cloud it booked as a view."""
+    cloud = raw_cloud(names, 4 * len(names), 5, bytes(4 * len(names) * 5), ifc.WORLD_FRAME,
+                      Time())
+    for field, offset in zip(cloud.fields, offsets):
+        field.offset = offset
+    with pytest.raises(CloudFormatError, match=message):
+        msg_to_fields(cloud)
 
 
 def _cap_points(count: int = 2000) -> np.ndarray:
@@ -504,6 +568,13 @@ def test_tracker_takes_roi_input_in_roi_task(make_graph, sphere_path) -> None:
     report = graph.report()
     assert (report["views"], report["coverage"]) == (0, 0.0)
     np.testing.assert_array_equal(np.sort(tracker.episode.rois[0]), np.sort(expected))
+    # NaN labels are refused whole: half of them NaN gave one RoI of the other half
+    labels = np.where(np.arange(len(cap)) % 2, np.nan, 1.0)
+    published = len(io.coverage.items)
+    rois_in.publish(cloud_to_msg(cap, Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME),
+                                 {"roi": labels}))
+    assert io.coverage.stays_empty(lambda m: io.coverage.items.index(m) >= published)
+    assert graph.report()["rois"] == [len(expected)]
     assert np.all(gt.points[tracker.episode.rois[0]][:, 2] > 0.055)
     # a capture of the cap now counts towards the given RoI
     io.send(cloud_to_msg(scan_points(sphere_path, spherical_pose(0.0, 0.0, 0.42)),
@@ -624,3 +695,27 @@ def test_inspector_without_tracker_fails_naming_the_service(make_graph) -> None:
     error = json.loads(message)["error"]
     assert "tracker/reset" in error
     assert elapsed < 5.0
+
+
+@pytest.mark.parametrize("path_frame, pose_frame", [("map", "map"), (ifc.WORLD_FRAME, "map")])
+def test_inspector_refuses_a_plan_in_another_frame(make_graph, sphere_path, path_frame: str,
+                                                   pose_frame: str) -> None:
+    """A planner of another make that answers in 'map': its views were captured as if they
+    were in the world frame, and the inspection reported success."""
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER, "target_coverage": 99.0},
+                       ScannerNode, TrackerNode, InspectorNode)
+    answered = []
+
+    def answer(request: GetPlan.Request, response: GetPlan.Response) -> GetPlan.Response:
+        answered.append(request)
+        pose = pose_stamped(spherical_pose(3.0, 1.2, 0.45), Header(frame_id=pose_frame))
+        response.plan = PathMsg(header=Header(frame_id=path_frame), poses=[pose])
+        return response
+
+    graph.client.create_service(GetPlan, ifc.PLANNER_NEXT_VIEW, answer)
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=60.0)
+    summary = json.loads(message)
+    assert not ok and answered
+    assert "next_view plan is in frame(s)" in summary["error"], summary["error"]
+    assert "'map'" in summary["error"] and f"expected {ifc.WORLD_FRAME!r}" in summary["error"]
+    assert summary["num_views"] == 1  # the initial acquisition only

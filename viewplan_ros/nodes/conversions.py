@@ -58,6 +58,10 @@ def msg_to_fields(msg: PointCloud2, required: tuple[str, ...] = ("x", "y", "z"),
     than ``max_points`` points (checked before any work, so a huge cloud costs nothing).
     """
     fields = {f.name: f for f in msg.fields}
+    if len(fields) != len(msg.fields):
+        names = [f.name for f in msg.fields]
+        twice = sorted({name for name in names if names.count(name) > 1})
+        raise CloudFormatError(f"PointCloud2 names field(s) {twice} more than once")
     missing = [name for name in required if name not in fields]
     if missing:
         raise CloudFormatError(f"PointCloud2 lacks field(s) {missing}; has {sorted(fields)}")
@@ -80,21 +84,29 @@ def msg_to_fields(msg: PointCloud2, required: tuple[str, ...] = ("x", "y", "z"),
             f"{count * msg.point_step}")
     order = ">" if msg.is_bigendian else "<"
     formats, offsets, names = [], [], []
+    spans: list[tuple[int, int, str]] = []
     for field in fields.values():
         if field.datatype not in _NUMPY_OF_FIELD:
             raise CloudFormatError(f"PointCloud2 field {field.name!r} has unknown datatype "
                                    f"{field.datatype}")
         base = np.dtype(_NUMPY_OF_FIELD[field.datatype]).newbyteorder(order)
-        if field.offset + base.itemsize * max(field.count, 1) > msg.point_step:
+        end = field.offset + base.itemsize * max(field.count, 1)
+        if end > msg.point_step:
             raise CloudFormatError(f"PointCloud2 field {field.name!r} at offset {field.offset} "
                                    f"does not fit point_step {msg.point_step}")
+        for start, stop, other in spans:  # numpy lets fields overlap: x, y, z all at 0
+            if field.offset < stop and start < end:
+                raise CloudFormatError(
+                    f"PointCloud2 fields {other!r} (bytes {start}-{stop - 1}) and "
+                    f"{field.name!r} (bytes {field.offset}-{end - 1}) overlap")
+        spans.append((field.offset, end, field.name))
         names.append(field.name)
         formats.append(base)
         offsets.append(field.offset)
     try:
         dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
                           "itemsize": msg.point_step})
-    except (ValueError, TypeError) as exc:  # e.g. overlapping fields
+    except (ValueError, TypeError) as exc:  # e.g. a name numpy refuses
         raise CloudFormatError(f"PointCloud2 fields do not form a point layout: {exc}") from exc
     raw = np.frombuffer(bytes(msg.data), dtype=dtype, count=count)
     out = {name: raw[name].astype(np.float64) for name in names}

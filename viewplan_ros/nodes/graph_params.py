@@ -83,6 +83,21 @@ NODE_PARAMETERS: dict[str, frozenset[str]] = {
 }
 #: rclpy's own parameters, which every node has.
 RCLPY_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+#: Declared as lists of doubles: a file may write ints among them (``[1, 0.7, 0.5]``),
+#: which rclpy would refuse as a list of mixed types. A test checks it against the nodes.
+FLOAT_ARRAY_PARAMETERS = frozenset({"initial_view"})
+#: Node-local although several nodes declare them: each node's own random stream (``seed``),
+#: and what the task argument sets (``task``).
+_NODE_LOCAL = frozenset({"seed", "task"})
+#: Parameters that name one thing of the whole graph (the object, the camera model, the
+#: frames, the cell, the target and budget, the policy's name), with the nodes that declare
+#: them. A parameter file that gives one to some of these nodes gives it to all of them (a
+#: scanner told another mesh than the tracker would score one object's clouds against
+#: another's ground truth, without a word); one that gives two values is refused.
+SHARED_PARAMETERS: dict[str, tuple[str, ...]] = {
+    name: tuple(node for node in GRAPH_NODES if name in NODE_PARAMETERS[node])
+    for name in sorted(set().union(*NODE_PARAMETERS.values()) - _NODE_LOCAL)
+    if sum(name in declared for declared in NODE_PARAMETERS.values()) > 1}
 
 #: Which nodes take each user choice (a choice a node does not declare never reaches it).
 ROUTES: dict[str, tuple[str, ...]] = {
@@ -161,12 +176,33 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
         if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
             raise ValueError(f"parameter file {file}: {node} needs a 'ros__parameters:' mapping")
         known = NODE_PARAMETERS.get(node, frozenset()) | RCLPY_PARAMETERS
-        for name in section["ros__parameters"]:
+        for name, value in section["ros__parameters"].items():
             if name not in known:
                 raise ValueError(f"parameter file {file}: {node} has no parameter {name!r}"
                                  f"{did_you_mean(name, known)}; ROS would ignore it")
+            if value is None:
+                raise ValueError(f"parameter file {file}: {node} {name!r} has no value (an "
+                                 f"empty '{name}:'); give one ('' for text) or leave it out")
         out[node] = dict(section["ros__parameters"])
+    _share(out, file)
     return out
+
+
+def _share(params: dict[str, dict[str, Any]], file: Path) -> None:
+    """Give each :data:`SHARED_PARAMETERS` value a file sets to every node that declares it;
+    refuse one set to different values in different nodes, naming them."""
+    for name, nodes in SHARED_PARAMETERS.items():
+        given = {node: params[node][name] for node in nodes
+                 if name in params.get(node, {})}
+        values = {node: coerce(name, value) for node, value in given.items()}
+        if len({repr(value) for value in values.values()}) > 1:
+            listed = ", ".join(f"{node} {value!r}" for node, value in values.items())
+            raise ValueError(f"parameter file {file}: {name!r} differs between nodes ({listed}); "
+                             f"the graph has one {name}: give every node the same value")
+        if given:
+            value = next(iter(given.values()))
+            for node in nodes:
+                params.setdefault(node, {}).setdefault(name, value)
 
 
 def graph_parameters(task: str = "coverage", params_path: str | Path | None = None,
@@ -254,10 +290,18 @@ def graph_nodes(params: dict[str, dict[str, Any]]) -> tuple[str, ...]:
 
 
 def coerce(name: str, value: Any) -> Any:
-    """``value`` as the type the parameter is declared with (ints for doubles, text for
-    strings); anything else as it is, for rclpy to judge."""
+    """``value`` as the type the parameter is declared with (ints for doubles, also in lists
+    of doubles, text for strings); a list of mixed types, which rclpy would refuse with a
+    parser traceback in the node's process, is refused naming it; anything else as it is,
+    for rclpy to judge."""
     if name in FLOAT_PARAMETERS and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if name in FLOAT_ARRAY_PARAMETERS and isinstance(value, list):
+        value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                 for v in value]
+    if isinstance(value, list) and len({type(v) for v in value}) > 1:
+        raise ValueError(f"parameter {name!r}: {value!r} mixes types; a ROS parameter list "
+                         f"holds one type")
     if name in STRING_PARAMETERS and not isinstance(value, str):
         return str(value)
     return value

@@ -432,7 +432,7 @@ class InspectorNode(Node):
                                    f"{plan.header.frame_id}")
         if not plan.poses:
             raise InspectionFailed("planner answered the initial view with no pose")
-        return [msg_to_pose(plan.poses[0].pose)]
+        return self._plan_poses(plan, "initial view")[:1]
 
     def _next_views(self, path: Path) -> list[CameraPose]:
         request = GetPlan.Request()
@@ -442,6 +442,16 @@ class InspectorNode(Node):
         plan = self._call(self.plan_client, request, "next_view").plan
         if plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX):
             raise InspectionFailed(f"planner: {plan.header.frame_id}")
+        return self._plan_poses(plan, "next_view")
+
+    def _plan_poses(self, plan: Path, what: str) -> list[CameraPose]:
+        """The plan's poses, in the world frame or refused: there is no tf here, and a view
+        planned in another frame would be captured as if it were in this one."""
+        world = self.get_parameter("world_frame").value
+        frames = {plan.header.frame_id} | ({p.header.frame_id for p in plan.poses} - {""})
+        if plan.poses and frames != {world}:
+            raise InspectionFailed(f"planner's {what} plan is in frame(s) {sorted(frames)}, "
+                                   f"expected {world!r} (no tf here)")
         return [msg_to_pose(p.pose) for p in plan.poses]
 
     def _publish_progress(self, record: ViewRecord, path: Path) -> None:

@@ -37,6 +37,8 @@ DISPLAY_POINTS = 20_000
 
 #: Most RoIs one inspection tracks (grown, or labelled in an RoI cloud).
 MAX_ROIS = 64
+#: Camera-frame clouds kept waiting for the capture pose of their stamp.
+MAX_PENDING = 10
 
 
 class TrackerNode(Node):
@@ -231,9 +233,7 @@ class TrackerNode(Node):
             pose = self._poses.get(key)
             if msg.header.frame_id == camera:
                 if pose is None:  # wait for the matching capture pose
-                    self._pending[key] = msg
-                    while len(self._pending) > 10:
-                        self._pending.popitem(last=False)
+                    self._hold_locked(key, msg)
                     return
                 points = pose.to_world(points)
             elif self._unknown_frame("cloud", msg.header.frame_id, world, camera):
@@ -248,6 +248,22 @@ class TrackerNode(Node):
                 "reward": step.reward, "stamp": list(key),
             }
             self._publish_locked(Header(stamp=msg.header.stamp, frame_id=world))
+
+    def _hold_locked(self, key: tuple[int, int], msg: PointCloud2) -> None:
+        """Keep a camera-frame cloud until the capture pose of its stamp comes; past
+        :data:`MAX_PENDING` the oldest goes, said with the nearest pose stamp (a driver and a
+        robot on different clocks never match)."""
+        self._pending[key] = msg
+        self.get_logger().info(f"cloud {key} in {msg.header.frame_id!r} held until a capture "
+                               f"pose with its stamp comes")
+        while len(self._pending) > MAX_PENDING:
+            old, _ = self._pending.popitem(last=False)
+            nearest = min(self._poses, default=None,
+                          key=lambda k: abs((k[0] - old[0]) * 10**9 + k[1] - old[1]))
+            self.get_logger().error(
+                f"cloud {old} dropped: no capture pose came with its stamp in the "
+                f"{MAX_PENDING} clouds after it (nearest pose stamp: {nearest}); a camera-frame "
+                f"cloud needs a pose of the very same stamp")
 
     def _unknown_frame(self, what: str, frame: str, world: str, camera: str) -> bool:
         """A cloud in neither the world nor the camera frame is ignored, said in the log."""
@@ -298,6 +314,11 @@ class TrackerNode(Node):
                                      self.get_parameter("world_frame").value, camera):
                 return
             labels = fields.get("roi", np.zeros(len(points)))
+            if not np.all(np.isfinite(labels)):
+                self.get_logger().error(
+                    f"RoI cloud ignored: {int((~np.isfinite(labels)).sum())} of {len(labels)} "
+                    f"points have a non-finite roi label; each point needs its RoI's number")
+                return
             distinct = np.unique(labels)
             if len(distinct) > MAX_ROIS:
                 self.get_logger().error(
