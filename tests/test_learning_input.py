@@ -102,6 +102,90 @@ def test_resume_with_another_config_is_refused_naming_the_keys(tmp_path) -> None
     assert _snapshot(tmp_path) == before
 
 
+def test_resume_continues_the_runs_logs(tmp_path) -> None:
+    """SB3 starts monitor.monitor.csv and progress.csv afresh: a resumed run kept only its
+    own episodes and rows, the first run's were gone."""
+    cfg = dict(_tiny_config(30), save_replay_buffer=True)
+    train(cfg, tmp_path, device="cpu", progress=False)
+    monitor, progress = (tmp_path / "monitor.monitor.csv").read_text(), (
+        tmp_path / "progress.csv").read_text()
+    assert len(monitor.splitlines()) > 2
+    train(dict(cfg, total_timesteps=60), tmp_path, device="cpu", resume=True, progress=False)
+    assert json.loads((tmp_path / "training.json").read_text())["timesteps"] == 60
+    resumed = (tmp_path / "monitor.monitor.csv").read_text()
+    assert resumed.startswith(monitor) and len(resumed.splitlines()) > len(monitor.splitlines())
+    assert resumed.count("#{") == 1  # one header: rows appended, not a second file in it
+    assert len(progress.splitlines()) > 1
+    continued = (tmp_path / "progress.csv").read_text()
+    assert continued.startswith(progress) and len(continued) > len(progress)
+
+
+def test_a_resume_or_overwrite_that_cannot_start_leaves_the_folder_as_it_was(
+        tmp_path) -> None:
+    """A checkpoint cut short, a missing or broken config.yaml, a device or a mesh that is
+    not there: each failed after the monitor log had been cut to its header (or, with
+    --overwrite, after the earlier run had been removed), and the corrected rerun was then
+    refused for the config.yaml the failed start had written."""
+    cfg = _tiny_config(30)
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "sac_30_steps.zip").write_bytes(b"PK\x03\x04 cut short")
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    (tmp_path / "monitor.monitor.csv").write_text('#{"t_start": 1}\nr,l,t\n1.0,3,0.5\n')
+    before = _snapshot(tmp_path)
+    with pytest.raises(ValueError, match=r"checkpoint .*sac_30_steps\.zip does not load"):
+        train(cfg, tmp_path, device="cpu", resume=True, progress=False)
+    assert _snapshot(tmp_path) == before
+    (tmp_path / "config.yaml").write_text("seed: [1\n")
+    before = _snapshot(tmp_path)
+    with pytest.raises(ValueError, match=r"run config .*config\.yaml, line 2.*not valid YAML"):
+        train(cfg, tmp_path, device="cpu", resume=True, progress=False)
+    (tmp_path / "config.yaml").unlink()
+    with pytest.raises(ValueError, match="holds checkpoints but no config.yaml"):
+        train(cfg, tmp_path, device="cpu", resume=True, progress=False)
+    assert _snapshot(tmp_path) == {k: v for k, v in before.items() if k != "config.yaml"}
+
+    old = tmp_path / "old"
+    old.mkdir()
+    _old_results(old)
+    before = _snapshot(old)
+    with pytest.raises(ValueError, match="'foo' is not a torch device"):
+        train(cfg, old, device="foo", progress=False, overwrite=True)
+    with pytest.raises(ValueError, match="mesh file not found: /nowhere.stl"):
+        train(dict(cfg, meshes=["/nowhere.stl"]), old, device="cpu", progress=False,
+              overwrite=True)
+    assert _snapshot(old) == before
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"n_envs": 0}, "n_envs must be a whole number >= 1, got 0"),
+    ({"eval": {"every": 0}}, "eval.every must be a whole number >= 1"),
+    ({"eval": {"episodes": 0}}, "eval.episodes must be a whole number >= 1"),
+    ({"total_timesteps": -5}, "total_timesteps must be a whole number >= 1"),
+    ({"seed": -1}, "seed must be a whole number >= 0"),
+    ({"net_arch": "big"}, "net_arch must be a list of layer widths >= 1, got 'big'"),
+    ({"meshes": "/a/teapot.stl"}, "meshes must be a list of mesh files"),
+    ({"motors": {"train": "many"}}, "motors.train must be a whole number >= 0, got 'many'"),
+    ({"task": {"state_points": "lots"}}, "task.state_points must be a whole number >= 1"),
+    ({"task": {"target_coverage": 0}}, r"task.target_coverage must be a number in \(0, 100\]"),
+    ({"bf16": "yes"}, "bf16 must be true or false"),
+    ({"sac": {"learning_rate": "linear_abc"}}, "sac.learning_rate must be a number > 0 or"),
+    ({"sac": {"learning_rate": True}}, "sac.learning_rate must be a number > 0 or"),
+])
+def test_config_values_of_the_wrong_kind_are_refused_naming_the_key(tmp_path, change: dict,
+                                                                    message: str) -> None:
+    """Each ended in a traceback (IndexError, ZeroDivisionError, a TypeError from torch),
+    ran one character of a path at a time, or exported an untrained policy: now refused
+    before anything is written, naming the key and the file."""
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump({"base": str(CONFIG_DIR / "sac_coverage_v2.yaml"),
+                                    **change}))
+    with pytest.raises(ValueError, match=f"{path}.*{message}"):
+        load_config(path)
+    for good in ({"sac": {"learning_rate": "linear_0.001"}}, {"ppo": {"clip_range": 0.2}},
+                 {"task": {"max_views": 0}}, {"net_arch": []}):
+        training.validate_config(good, "good")
+
+
 def test_train_seed_overrides_the_config_and_is_refused_with_resume(tmp_path, monkeypatch,
                                                                     capsys) -> None:
     """``viewplan train --seed`` trains the config with another seed (the config file

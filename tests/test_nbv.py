@@ -264,6 +264,21 @@ def tiny_run(tmp_path_factory) -> Path:
     return run
 
 
+def test_an_nbv_overwrite_that_cannot_start_leaves_the_earlier_run(tmp_path) -> None:
+    """--overwrite removed the earlier run's policy, log and DAgger rounds before a config
+    value that cannot be read failed: the old run was gone and no new one there."""
+    (tmp_path / "dagger").mkdir()
+    for name in ("config.yaml", "policy.pt", "policy.yaml", "validation.csv"):
+        (tmp_path / name).write_text("old\n")
+    (tmp_path / "dagger" / "state.json").write_text("{}\n")
+    before = sorted((p.name, p.read_text()) for p in tmp_path.rglob("*") if p.is_file())
+    cfg = _tiny(tmp_path)
+    cfg["candidates"]["directions"] = "many"
+    with pytest.raises(ValueError, match="many"):
+        nbv.train_nbv(cfg, tmp_path, overwrite=True, progress=False)
+    assert sorted((p.name, p.read_text()) for p in tmp_path.rglob("*") if p.is_file()) == before
+
+
 @pytest.fixture(scope="module")
 def tiny_surface_run(tmp_path_factory) -> Path:
     """One DAgger round of TINY with the surface input (``geometry.surface_feature``)."""
@@ -483,7 +498,8 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
                             ("{beta: [1.0, 2]}", "dagger.beta must be a non-empty list"),
                             ("{rounds: 0}", "dagger.rounds must be a whole number >= 1"),
                             ("{subsets: 1.5}", "dagger.subsets must be a whole number >= 1"),
-                            ("{random_action: 3}", "dagger.random_action must lie in")):
+                            ("{random_action: 3}",
+                             r"dagger.random_action must be a number in \[0, 1\]")):
         bad.write_text(f"dagger: {dagger}\n")  # read only after the label caches are built
         with pytest.raises(ConfigError, match=message):
             nbv.load_nbv_config(bad)

@@ -1191,22 +1191,16 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
 
 def _dagger_problems(dagger: dict) -> list[str]:
     """What is wrong with the values of a config's ``dagger`` section (unknown keys aside)."""
-    def count(v) -> bool:
-        return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+    from ..core.values import ListOf, Number, Whole, value_problems
 
-    def share(v) -> bool:
-        return isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v <= 1.0
-
-    problems = [f"dagger.{key} must be a whole number >= 1, got {dagger[key]!r}"
-                for key in ("rounds", "episodes_per_object", "subsets", "val_subsets")
-                if key in dagger and not count(dagger[key])]
+    share = Number(0.0, 1.0)
+    problems = value_problems(dagger, {
+        "rounds": Whole(1), "episodes_per_object": Whole(1), "subsets": Whole(1),
+        "val_subsets": Whole(1), "random_action": share}, "dagger.")
     beta = dagger.get("beta", [1.0])
-    if not (isinstance(beta, list) and beta and all(share(b) for b in beta)):
+    if not (ListOf(share, "").ok(beta) and beta):
         problems.append(f"dagger.beta must be a non-empty list of oracle shares in [0, 1] "
                         f"(one per round), got {beta!r}")
-    if "random_action" in dagger and not share(dagger["random_action"]):
-        problems.append(f"dagger.random_action must lie in [0, 1], got "
-                        f"{dagger['random_action']!r}")
     return problems
 
 
@@ -1240,20 +1234,23 @@ def label_setup(cfg: dict) -> tuple[SensorModel, CoverageConfig, CandidateSpec]:
                           COVERAGE_MAX_RADIUS))
 
 
-def prepare_nbv_folder(run: Path, resume: bool, overwrite: bool) -> bool:
-    """True to resume the DAgger run in ``run``; False for a fresh run in a folder made ready
-    for it. The run-folder rules of ``training.prepare_run_folder``: a fresh run refuses a
-    folder with results unless ``overwrite`` (which removes those outputs, nothing else)."""
-    from .training import RunFolderError, check_run_flags, clear_run_outputs, run_outputs
+def prepare_nbv_folder(run: Path, resume: bool, overwrite: bool) -> list[Path] | None:
+    """None to resume the DAgger run in ``run``; for a fresh run the earlier run's outputs to
+    remove once everything else is checked (the run-folder rules of ``training.train``: a
+    fresh run refuses a folder with results unless ``overwrite``, which removes those
+    outputs, nothing else)."""
+    from .training import RunFolderError, check_run_flags, refuse_run_outputs, run_outputs
 
     check_run_flags(run, resume, overwrite)
     if resume:
         if not (run / "dagger" / "state.json").is_file():
             raise RunFolderError(f"no finished DAgger round to resume from in {run / 'dagger'}; "
                                  "drop --resume to start a new run")
-        return True
-    clear_run_outputs(run, run_outputs(run, NBV_RUN_OUTPUTS), overwrite)
-    return False
+        return None
+    earlier = run_outputs(run, NBV_RUN_OUTPUTS)
+    if not overwrite:
+        refuse_run_outputs(run, earlier)
+    return earlier
 
 
 #: What a resumed DAgger run may change: the number of rounds, beta and the optimiser;
@@ -1436,15 +1433,14 @@ def train_nbv(cfg: dict, run_dir: str | Path, resume: bool = False, overwrite: b
     reference rows on the same episodes: round -2, greedy on the true visibility of the
     state points (the bound of any visibility model), and round -1, greedy on the geometric
     estimate without learning. ``--resume`` continues after the last finished round."""
-    from .training import check_resumed_config, object_list
+    from .training import check_resumed_config, clear_run_outputs, object_list
 
     check_nbv_config(cfg)
     run = Path(run_dir)
-    resuming = prepare_nbv_folder(run, resume, overwrite)
-    run.mkdir(parents=True, exist_ok=True)
+    earlier = prepare_nbv_folder(run, resume, overwrite)
+    resuming = earlier is None
     if resuming:
         check_resumed_config(run, cfg, NBV_RESUME_MAY_CHANGE, full_config)
-    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     full = full_config(cfg)
     labels_cfg, dagger, train = full["labels"], full["dagger"], full["train"]
     seed, points = int(full["seed"]), int(full["state_points"])
@@ -1458,6 +1454,11 @@ def train_nbv(cfg: dict, run_dir: str | Path, resume: bool = False, overwrite: b
     train_specs, val_specs = object_list(full, "train"), object_list(full, "val")
     if not train_specs:
         raise ValueError("the config names no training objects (motors.train, parts.train)")
+    # only now, with the config checked through, is the folder touched: a run that does
+    # not start leaves an earlier one (even one --overwrite would replace) as it was
+    clear_run_outputs(run, earlier or [], overwrite=True)
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     start = time.perf_counter()
 
     bar = tqdm(total=len(train_specs) + len(val_specs), desc="label caches", unit="object",

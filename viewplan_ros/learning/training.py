@@ -20,9 +20,11 @@ import copy
 import csv
 import inspect
 import json
+import math
 import os
 import shutil
 import time
+import zipfile
 from dataclasses import fields
 from pathlib import Path
 from typing import Callable
@@ -32,13 +34,15 @@ import torch
 import yaml
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
+from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.utils import get_linear_fn
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 from tqdm import tqdm
 
 from ..core.inspection import TaskConfig
 from ..core.names import did_you_mean
+from ..core.values import Flag, Kind, ListOf, Number, Whole, value_problems
 from ..core.policies import RL_ACTION_MODES
 from .demonstrations import DEMO_KEYS, demonstration_problems, start_from_demonstrations
 from .envs import INFEASIBLE_MODES, InspectionEnv
@@ -112,9 +116,29 @@ def unknown_key_problems(mapping: dict, known, prefix: str = "",
     return problems
 
 
+#: The kinds of the values training reads (top level and per section): a config with
+#: ``n_envs: 0`` or ``eval.every: 0`` ended in an IndexError or ZeroDivisionError, and
+#: ``total_timesteps: -5`` exported an untrained policy.
+TOP_LEVEL_VALUES: dict[str, Kind] = {
+    "seed": Whole(0), "total_timesteps": Whole(1), "torch_threads": Whole(1),
+    "n_envs": Whole(1), "checkpoint_every": Whole(1), "bf16": Flag(),
+    "share_features_extractor": Flag(), "save_replay_buffer": Flag(),
+    "net_arch": ListOf(Whole(1), "layer widths >= 1"), "meshes": ListOf(str, "mesh files")}
+SECTION_VALUES: dict[str, dict[str, Kind]] = {
+    "eval": {"every": Whole(1), "episodes": Whole(1)},
+    "task": {"state_points": Whole(1), "gt_points": Whole(0), "n_rois": Whole(1),
+             "roi_points": Whole(1), "max_views": Whole(0),
+             "target_coverage": Number(0.0, 100.0, above=True)},
+    **{f"{family}s": {"set_seed": Whole(0), **{split: Whole(0) for split in SPLITS}}
+       for family in FAMILIES},
+}
+
+
 def validate_config(cfg: dict, source: str | Path = "training config") -> None:
-    """Refuse keys no part of training reads, naming them and ``source``."""
+    """Refuse keys no part of training reads, and values of the wrong kind, naming them and
+    ``source``."""
     problems = unknown_key_problems(cfg, TOP_LEVEL_KEYS | set(CONFIG_SCHEMA))
+    problems += value_problems(cfg, TOP_LEVEL_VALUES)
     for section, known in CONFIG_SCHEMA.items():
         if section not in cfg:
             continue
@@ -124,6 +148,9 @@ def validate_config(cfg: dict, source: str | Path = "training config") -> None:
             continue
         reserved = SET_BY_TRAIN if section in ALGOS else None
         problems += unknown_key_problems(value, known, f"{section}.", reserved)
+        problems += value_problems(value, SECTION_VALUES.get(section, {}), f"{section}.")
+        if section in ALGOS:
+            problems += _schedule_problems(value, section)
     algo = cfg.get("algo", "sac")
     if algo not in ALGOS:
         problems.append(f"unknown algo {algo!r}; choose one of {sorted(ALGOS)}")
@@ -137,6 +164,27 @@ def validate_config(cfg: dict, source: str | Path = "training config") -> None:
                         "(critic: SAC only)")
     if problems:
         raise ConfigError(f"training config {source}: " + "; ".join(problems))
+
+
+def _schedule_problems(section: dict, algo: str) -> list[str]:
+    """``learning_rate`` (and PPO's ``clip_range``): a number > 0 or ``linear_<start>``, as
+    :func:`_algo_kwargs` reads them."""
+    problems = []
+    for key in ("learning_rate", "clip_range"):
+        value = section.get(key)
+        if value is None or (key == "clip_range" and algo != "ppo"):
+            continue
+        start = value.split("_", 1)[1] if isinstance(value, str) and value.startswith(
+            "linear_") else value
+        try:
+            good = not isinstance(start, bool) and float(start) > 0.0 and math.isfinite(
+                float(start))
+        except (TypeError, ValueError):
+            good = False
+        if not good:
+            problems.append(f"{algo}.{key} must be a number > 0 or 'linear_<start>', got "
+                            f"{value!r}")
+    return problems
 
 
 def _roi_count_problems(cfg: dict) -> list[str]:
@@ -473,7 +521,7 @@ def revalidate(run_dir: str | Path, action_mode: str, episodes: int | None = Non
     rows, best = [], None
     for steps, path in tqdm(zips, desc=f"validation ({action_mode})", unit="checkpoint",
                             disable=not progress):
-        model = ALGOS[algo].load(path, device="cpu")
+        model = _load_checkpoint(ALGOS[algo], path, None, "cpu")
         row = {"timesteps": steps, **validation_summary(
             run_episodes(acting(model, action_mode), env, episodes, seed=10_000))}
         rows.append(row)
@@ -516,19 +564,30 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
     """Train per ``cfg`` into ``run_dir``; returns the exported final policy's path.
 
     A folder with results of an earlier run is refused unless ``resume`` (continue from its
-    latest checkpoint, which must exist) or ``overwrite`` (remove that run's outputs first,
-    and only those); both checks come before anything is written."""
+    latest checkpoint, which must exist and load; its logs are continued) or ``overwrite``
+    (remove that run's outputs, and only those). Every check, the objects, the environments
+    and the model come before anything in the folder is written or removed."""
     validate_config(cfg, "(as given to train)")
     run = Path(run_dir)
     algo = cfg.get("algo", "sac")
-    latest = prepare_run_folder(run, resume, overwrite)
-    if latest is not None:
+    check_run_flags(run, resume, overwrite)
+    earlier: list[Path] = []
+    if resume:
+        latest = _latest_checkpoint(run / "checkpoints")
+        if latest is None:
+            raise RunFolderError(f"no checkpoint to resume from in {run / 'checkpoints'}; "
+                                 "drop --resume to start a new run")
         check_resumed_config(run, cfg)
-    run.mkdir(parents=True, exist_ok=True)
+    else:
+        latest, earlier = None, run_outputs(run)
+        if not overwrite:
+            refuse_run_outputs(run, earlier)
+    # everything that can fail comes before the folder is touched: a run that does not start
+    # leaves an earlier run (even one --overwrite would replace) and its logs as they were
+    _check_device(device)
     total = int(total_timesteps or cfg.get("total_timesteps", 10_000))
     seed = int(cfg.get("seed", 0))
     torch.set_num_threads(int(cfg.get("torch_threads", max(1, os.cpu_count() or 1))))
-    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     config = task_config(cfg)
     train_objects, val_objects = object_list(cfg, "train"), object_list(cfg, "val")
     if not train_objects:
@@ -539,20 +598,33 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
     fns = [make_env_fn(train_objects, config, seed + i, roi_counts, cell, infeasible)
            for i in range(n_envs)]
     vec = SubprocVecEnv(fns, start_method="forkserver") if n_envs > 1 else DummyVecEnv(fns)
-    vec = VecMonitor(vec, filename=str(run / "monitor"))
+    vec = VecMonitor(vec)  # its file once the folder is ready, below
     vec.seed(seed)
     checkpoints = run / "checkpoints"
     cls = ALGOS[algo]
+    try:
+        if latest is not None:
+            model = _load_checkpoint(cls, latest, vec, device)
+        else:
+            model = cls("MlpPolicy", vec, policy_kwargs=policy_kwargs(cfg), seed=seed,
+                        device=device, verbose=0, **_algo_kwargs(cfg, algo))
+    except BaseException:
+        vec.close()
+        raise
+    clear_run_outputs(run, earlier, overwrite=True)
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    # a resumed run continues the episode log and progress.csv (SB3 starts both afresh)
+    vec.results_writer = ResultsWriter(str(run / "monitor"),
+                                       header={"t_start": vec.t_start, "env_id": "None"},
+                                       override_existing=latest is None)
     if latest is not None:
-        model = cls.load(latest, env=vec, device=device)
         buffer = checkpoints / "replay_buffer.pkl"
         if algo == "sac" and buffer.exists():
             model.load_replay_buffer(buffer)
         print(f"resuming from {latest} at {model.num_timesteps} steps", flush=True)
-    else:
-        model = cls("MlpPolicy", vec, policy_kwargs=policy_kwargs(cfg), seed=seed,
-                    device=device, verbose=0, **_algo_kwargs(cfg, algo))
-    model.set_logger(configure(str(run), ["csv", "tensorboard"]))
+    model.set_logger(Logger(str(run), [_ContinuedCSV(str(run / "progress.csv")),
+                                       make_output_format("tensorboard", str(run))]))
     eval_cfg = cfg.get("eval", {})
     callbacks = [CheckpointCallback(int(cfg.get("checkpoint_every", 1000)) // n_envs or 1,
                                     str(checkpoints), name_prefix=algo)]
@@ -585,6 +657,42 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
         {"timesteps": int(model.num_timesteps), "seconds": round(time.time() - start, 1),
          "algo": algo}, indent=2) + "\n")
     return out
+
+
+def _check_device(device: str) -> None:
+    """A torch device name (``cpu``, ``cuda``, ``cuda:1``, ``auto``), or a ValueError."""
+    if device == "auto":
+        return
+    try:
+        torch.device(device)
+    except RuntimeError as exc:
+        raise ValueError(f"--device {device!r} is not a torch device: {exc}") from None
+
+
+def _load_checkpoint(cls, path: Path, env, device: str):
+    """An SB3 checkpoint to resume from; one that does not load (cut short by a crash, of
+    another algorithm) is a RunFolderError naming it, not a traceback."""
+    try:
+        return cls.load(path, env=env, device=device)
+    except (AssertionError, ValueError, KeyError, OSError, EOFError,
+            zipfile.BadZipFile, RuntimeError) as exc:
+        raise RunFolderError(f"checkpoint {path} does not load ({type(exc).__name__}: {exc});"
+                             f" remove it to resume from the one before") from None
+
+
+class _ContinuedCSV(CSVOutputFormat):
+    """SB3's progress.csv writer, continuing a file that is there (a resumed run) instead
+    of starting it afresh: its header's keys are kept and new rows go at its end."""
+
+    def __init__(self, filename: str) -> None:
+        if not Path(filename).is_file() or Path(filename).stat().st_size == 0:
+            super().__init__(filename)
+            return
+        self.file = open(filename, "r+")  # noqa: SIM115 - SB3 closes it (close())
+        header = self.file.readline().strip()
+        self.keys = header.split(",") if header else []
+        self.separator, self.quotechar = ",", '"'
+        self.file.seek(0, os.SEEK_END)
 
 
 #: What a run writes into its folder (names or glob patterns): what ``overwrite`` removes,
@@ -630,8 +738,11 @@ def check_resumed_config(run: Path, cfg: dict,
     old weights, and config.yaml would be lost. ``train`` and ``train_nbv`` both ask it."""
     saved_file = run / "config.yaml"
     if not saved_file.is_file():
-        return
-    saved = yaml.safe_load(saved_file.read_text()) or {}
+        raise RunFolderError(
+            f"run folder {run} holds checkpoints but no config.yaml: nothing says which "
+            f"network, seed and task they are of. Put the run's config.yaml back, or start "
+            f"a new run")
+    saved = read_yaml(saved_file, "run config")
     as_saved = yaml.safe_load(yaml.safe_dump(cfg, sort_keys=False))
     if normalise is not None:
         saved, as_saved = normalise(saved), normalise(as_saved)
@@ -659,23 +770,6 @@ def config_differences(saved: dict, cfg: dict, may_change: tuple[str, ...]) -> l
     a, b = flat(saved), flat(cfg)
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k)
                   and k not in may_change and k.split(".")[0] not in may_change)
-
-
-def prepare_run_folder(run: Path, resume: bool, overwrite: bool) -> Path | None:
-    """The checkpoint to resume from, or None for a fresh run in a folder made ready for it.
-
-    Refuses (RunFolderError) rather than mixing runs: a fresh run over old results would
-    keep stale checkpoints that a later ``--resume`` picks up, and best/ and eval.csv of a
-    run it has nothing to do with."""
-    check_run_flags(run, resume, overwrite)
-    if resume:
-        latest = _latest_checkpoint(run / "checkpoints")
-        if latest is None:
-            raise RunFolderError(f"no checkpoint to resume from in {run / 'checkpoints'}; "
-                                 "drop --resume to start a new run")
-        return latest
-    clear_run_outputs(run, run_outputs(run), overwrite)
-    return None
 
 
 def refuse_run_outputs(run: Path, found: list[Path], resumable: bool = True) -> None:

@@ -1,0 +1,78 @@
+"""Checks of config values, shared by the training, nbv and SL configs: a value of the wrong
+kind is refused naming its key before any work, instead of a traceback (or an untrained
+policy, or a log of NaN) deep in the run. YAML's ``true`` is no number here."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+
+class Kind(Protocol):
+    def ok(self, value: Any) -> bool: ...
+
+
+@dataclass(frozen=True)
+class Whole:
+    """A whole number >= ``minimum``."""
+
+    minimum: int = 0
+
+    def ok(self, value: Any) -> bool:
+        return isinstance(value, int) and not isinstance(value, bool) and value >= self.minimum
+
+    def __str__(self) -> str:
+        return f"a whole number >= {self.minimum}"
+
+
+@dataclass(frozen=True)
+class Number:
+    """A finite number in [low, high] (above ``low`` if ``above``)."""
+
+    low: float = -math.inf
+    high: float = math.inf
+    above: bool = False
+
+    def ok(self, value: Any) -> bool:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        low_ok = value > self.low if self.above else value >= self.low
+        return math.isfinite(value) and low_ok and value <= self.high
+
+    def __str__(self) -> str:
+        if self.high == math.inf:
+            return f"a number {'>' if self.above else '>='} {self.low:g}"
+        return f"a number in {'(' if self.above else '['}{self.low:g}, {self.high:g}]"
+
+
+@dataclass(frozen=True)
+class Flag:
+    """true or false."""
+
+    def ok(self, value: Any) -> bool:
+        return isinstance(value, bool)
+
+    def __str__(self) -> str:
+        return "true or false"
+
+
+@dataclass(frozen=True)
+class ListOf:
+    """A list whose items are all of ``item`` (a kind, or a Python type), said as ``what``."""
+
+    item: Any
+    what: str
+
+    def ok(self, value: Any) -> bool:
+        def item_ok(v: Any) -> bool:
+            return self.item.ok(v) if hasattr(self.item, "ok") else isinstance(v, self.item)
+        return isinstance(value, list) and all(item_ok(v) for v in value)
+
+    def __str__(self) -> str:
+        return f"a list of {self.what}"
+
+
+def value_problems(mapping: dict, spec: dict[str, Kind], prefix: str = "") -> list[str]:
+    """One line per key of ``spec`` present in ``mapping`` with a value not of its kind."""
+    return [f"{prefix}{key} must be {kind}, got {mapping[key]!r}"
+            for key, kind in spec.items() if key in mapping and not kind.ok(mapping[key])]
