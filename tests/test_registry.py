@@ -162,6 +162,14 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
      "README.md is a file, not a folder"),
     (["inspect", "--backend", "core", "--report-dir", "README.md"],
      "README.md is a file, not a folder"),
+    (["evaluate", "--policy", "heuristic", "--out", "/proc/vp/result.json"],
+     "/proc/vp: nothing can be written in /proc"),  # refused before the episodes
+    (["inspect", "--backend", "core", "--report-dir", "/proc/vp_report"],
+     "/proc/vp_report: nothing can be written in /proc"),
+    (["plot", "--evals", "viewplan_ros/checkpoints/reports/limits.json", "--out",
+      "figure.xyz"], "figure.xyz: matplotlib writes no '.xyz' figure; use one of"),
+    (["limits", "--motors", "1", "--parts", "0", "--policy", "heuristic", "--out", "lim/r.md"],
+     "lim/r.md would be written twice (the JSON report at lim/r.md, its table at lim/r.md)"),
     (["evaluate", "--policy", "heuristic", "--overwrite"],
      "--overwrite replaces an --out file; none given"),
     (["evaluate", "--task", "roi", "--policy", "rl", "--checkpoint",
@@ -205,6 +213,9 @@ def test_evaluate_limits_and_plot_refuse_to_replace_a_result_unless_asked(tmp_pa
              "viewplan_ros/checkpoints/reports/limits.md, viewplan_ros/checkpoints/reports/"
              "limits_test_motors.png already exist: give another --out or --overwrite"),
             (["plot", "--evals", str(evaluation), "--out", str(reports / "figure.png")],
+             "figure.png already exists: give another --out or --overwrite"),
+            # matplotlib writes "figure" as figure.png: the file checked is that one
+            (["plot", "--evals", str(evaluation), "--out", str(reports / "figure")],
              "figure.png already exists: give another --out or --overwrite")):
         out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", *argv], cwd=tmp_path,
                              env=env, capture_output=True, text=True, timeout=120)

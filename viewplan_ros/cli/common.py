@@ -6,6 +6,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 
@@ -48,12 +49,38 @@ def refuse_existing(paths: list[Path], overwrite: bool) -> None:
 
 
 def output_dir(text: str) -> str:
-    """A folder to write results into, checked before the work that makes them."""
+    """A folder to write results into, checked before the work that makes them: no file in
+    its place or above it, and the nearest folder that exists takes a new file (a run that
+    only failed at its end lost every result: a read-only disk, /proc)."""
     path = Path(text)
     blocking = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), None)
     if blocking is not None:
         raise argparse.ArgumentTypeError(f"{blocking} is a file, not a folder")
+    nearest = next((p for p in (path, *path.parents) if p.is_dir()), Path.cwd())
+    try:
+        with tempfile.TemporaryFile(dir=nearest):
+            pass
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(
+            f"{text}: nothing can be written in {nearest} ({exc.strerror or exc})") from None
     return text
+
+
+def figure_file(text: str) -> str:
+    """:func:`output_file` for a figure. matplotlib writes a name without a suffix as
+    ``name.png``: that is the name checked (and told), not the one given; a suffix it
+    cannot write is refused naming those it can."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    path = Path(output_file(text))
+    if not path.suffix:
+        path = path.with_suffix(".png")
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if path.suffix[1:].lower() not in formats:
+        raise argparse.ArgumentTypeError(
+            f"{text}: matplotlib writes no {path.suffix!r} figure; use one of "
+            f"{', '.join('.' + f for f in sorted(formats))}")
+    return str(path)
 
 
 def add_rl_serving_args(parser: argparse.ArgumentParser,

@@ -10,9 +10,9 @@ from ..core.policies import (
     POLICY_NAMES, RL_ACTION_MODES, RL_STALL, SL_MODES,
 )
 from .common import (
-    add_object_set_args, add_rl_serving_args, add_state_points_arg, add_task_args, object_set,
-    output_file, positive_float, positive_int, preload_tcmalloc, refuse_existing, seed_int,
-    task_from_args,
+    add_object_set_args, add_rl_serving_args, add_state_points_arg, add_task_args,
+    figure_file, object_set, output_file, positive_float, positive_int, preload_tcmalloc,
+    refuse_existing, seed_int, task_from_args,
 )
 
 
@@ -131,7 +131,8 @@ def register(sub) -> None:
     plot = sub.add_parser("plot", help="plot evaluation results (PNG)",
                           description="Coverage-vs-views curves and chosen view directions.")
     plot.add_argument("--evals", nargs="+", required=True, help="JSON files of evaluate --out")
-    plot.add_argument("--out", type=output_file, required=True, help="PNG file")
+    plot.add_argument("--out", type=figure_file, required=True,
+                      help="figure file (.png if no suffix; .pdf, .svg, ...)")
     plot.add_argument("--overwrite", action="store_true",
                       help="replace an --out that exists (refused without)")
     plot.set_defaults(func=run_plot)
@@ -246,9 +247,6 @@ def run_evaluate(args: argparse.Namespace) -> int:
     output = {"task": config.task, "split": args.split, "results": results}
     if cell is not None:
         output["cell"] = cell.describe()
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(output, indent=1) + "\n")
     if args.json:
         print(json.dumps(output))
     else:
@@ -270,6 +268,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
                              f"{r['mean_coverage_short_of_reachable']:.2f} (max "
                              f"{r['max_coverage_short_of_reachable']:.2f})")
             print(line)
+    if args.out:  # after the figures are out: a write that fails still leaves them seen
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(output, indent=1) + "\n")
     return 0
 
 

@@ -35,8 +35,16 @@ def set_files(out: Path, set_name: str) -> tuple[Path, Path]:
 
 def limits_files(out: Path, set_names: list[str]) -> list[Path]:
     """Every file a limits or cell report at ``out`` writes: ``out``, ``out.md`` and each
-    set's ``set_files``."""
-    return [out, out.with_suffix(".md"), *(f for name in set_names for f in set_files(out, name))]
+    set's ``set_files``; a ValueError where two would be one file (``--out r.md``: the
+    table was written over the JSON report)."""
+    files = [out, out.with_suffix(".md"),
+             *(f for name in set_names for f in set_files(out, name))]
+    twice = sorted({str(f) for f in files if files.count(f) > 1})
+    if twice:
+        raise ValueError(f"report {out}: {', '.join(twice)} would be written twice (the JSON "
+                         f"report at {out}, its table at {out.with_suffix('.md')}): give a "
+                         f".json name")
+    return files
 
 
 def limits_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config: TaskConfig,
