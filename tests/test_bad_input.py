@@ -62,6 +62,24 @@ def test_real_meshes_load_centred_and_scaled(shared_meshes) -> None:
         assert scan.num_points > 1000, path.name
 
 
+def test_a_mesh_in_other_units_is_refused_as_it_is_with_the_fix(tmp_path, shared_meshes
+                                                                ) -> None:
+    """Read as metres, the teapot (mm) was 63 m across and every view inside it: inspected
+    to 0 % without a word; a 1 mm part to 0.04 %. Now refused, naming the size and the
+    target size that fixes it; scaled, both load."""
+    with pytest.raises(MeshLoadError, match=r"teapot.stl is 63.17 across as it is \(its units "
+                                            r"read as metres\): larger than .* target size"):
+        load_mesh(shared_meshes / "teapot.stl")
+    tiny = tmp_path / "tiny.stl"
+    trimesh.creation.box(extents=(0.001, 0.001, 0.0005)).export(tiny)
+    with pytest.raises(MeshLoadError, match=r"tiny.stl is 0.001 across .*: smaller than"):
+        load_mesh(tiny)
+    assert load_mesh(tiny, target_size=0.1).extents.max() == pytest.approx(0.1)
+    metres = tmp_path / "metres.stl"
+    trimesh.creation.box(extents=(1.9, 0.5, 0.5)).export(metres)
+    assert load_mesh(metres).extents.max() == pytest.approx(1.9)  # as it is, in range
+
+
 def test_open_mesh_still_scans(shared_meshes) -> None:
     teapot = load_mesh(shared_meshes / "teapot.stl", target_size=0.2)
     assert not teapot.is_watertight

@@ -10,6 +10,11 @@ import trimesh
 #: The smallest object a target size may scale to [m]: below it the ground truth holds a
 #: handful of points and the sensor's noise is the object's size.
 MIN_TARGET_SIZE = 0.01
+#: The largest object taken as it is [m] (no target size): twice the farthest view radius
+#: (``inspection.COVERAGE_MAX_RADIUS``), beyond which every view lies inside it. Larger, or
+#: below MIN_TARGET_SIZE, a file is in other units (mm, inches) far more often than not: a
+#: teapot read as 63 m was inspected to 0 % without a word.
+MAX_AS_IS_SIZE = 2.0
 
 
 class MeshLoadError(ValueError):
@@ -64,11 +69,18 @@ def prepare_mesh(
         raise MeshLoadError(f"{name} has only degenerate triangles")
     if centre:
         out.apply_translation(-out.bounds.mean(axis=0))
+    extent = float(out.extents.max())
+    if target_size is None and not MIN_TARGET_SIZE <= extent <= MAX_AS_IS_SIZE:
+        raise MeshLoadError(
+            f"{name} is {extent:.4g} across as it is (its units read as metres): "
+            f"{'larger' if extent > MAX_AS_IS_SIZE else 'smaller'} than an object this "
+            f"system inspects ({MIN_TARGET_SIZE:g} to {MAX_AS_IS_SIZE:g} m). In millimetres or "
+            f"inches? Give a target size (--target-size, parameter target_size) in metres, "
+            f"e.g. 0.2, to scale its largest extent to it")
     if target_size is not None:
         if not (np.isfinite(target_size) and target_size >= MIN_TARGET_SIZE):
             raise MeshLoadError(f"target size must be a number of metres >= "
                                 f"{MIN_TARGET_SIZE:g}: {target_size}")
-        extent = float(out.extents.max())
         if extent <= 0:
             raise MeshLoadError(f"{name} has zero extent and cannot be scaled")
         out.apply_scale(target_size / extent)
