@@ -83,6 +83,26 @@ def figure_file(text: str) -> str:
     return str(path)
 
 
+#: Which policies read each serving option of ``inspect`` and ``evaluate``.
+SERVING_OPTIONS = {"action_mode": ("rl",), "critic_draws": ("rl",), "rl_stall": ("rl",),
+                   "sl_mode": ("sl",)}
+
+
+def check_serving_options(policies: list[str], args: argparse.Namespace,
+                          stall_default: tuple[float, float] | None = None) -> None:
+    """A serving option that none of the chosen policies reads is an error, not ignored (the
+    result would be the policy's own default under the option's name); ``stall_default``:
+    the parser's default of ``--rl-stall``, which is not a choice."""
+    for option, readers in SERVING_OPTIONS.items():
+        value = getattr(args, option, None)
+        if value is None or (option == "rl_stall" and stall_default is not None
+                             and tuple(value) == tuple(stall_default)):
+            continue
+        if not set(policies) & set(readers):
+            raise ValueError(f"--{option.replace('_', '-')} is read by {' and '.join(readers)}"
+                             f", not by {', '.join(policies)}")
+
+
 def add_rl_serving_args(parser: argparse.ArgumentParser,
                         stall_default: tuple[float, float] | None = None) -> None:
     """rl serving: the stall rule and the critic's draws (``stall_default`` None: as the

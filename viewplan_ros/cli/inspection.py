@@ -8,8 +8,8 @@ from pathlib import Path
 from ..core.inspection import TASKS
 from ..core.policies import DEFAULT_POLICY, POLICIES, POLICY_NAMES, RL_ACTION_MODES, SL_MODES
 from .common import (
-    add_object_args, add_rl_serving_args, output_dir, percent, positive_float, positive_int,
-    seed_int,
+    add_object_args, add_rl_serving_args, check_serving_options, output_dir, percent,
+    positive_float, positive_int, seed_int,
 )
 
 
@@ -80,8 +80,14 @@ GRAPH_ONLY = ("params", "log_dir", "ready_timeout", "inspect_timeout")
 
 
 def run_inspect(args: argparse.Namespace) -> int:
+    from ..core.policies import policy_entry
+
     if args.task == "coverage" and (args.n_rois is not None or args.roi_points is not None):
         raise ValueError("--n-rois and --roi-points apply to --task roi")  # not ignored
+    check_serving_options([args.policy], args)
+    if args.checkpoint and not policy_entry(args.policy).needs_checkpoint:
+        readers = [n for n in POLICY_NAMES if policy_entry(n).needs_checkpoint]
+        raise ValueError(f"--checkpoint is read by {', '.join(readers)}, not by {args.policy}")
     if args.backend == "graph":
         return _inspect_graph(args)
     given = [f"--{k.replace('_', '-')}" for k in GRAPH_ONLY if getattr(args, k) is not None]

@@ -11,8 +11,8 @@ from ..core.policies import (
 )
 from .common import (
     add_object_set_args, add_rl_serving_args, add_state_points_arg, add_task_args,
-    figure_file, object_set, output_file, positive_float, positive_int, preload_tcmalloc,
-    refuse_existing, seed_int, task_from_args,
+    check_serving_options, figure_file, object_set, output_file, positive_float, positive_int,
+    preload_tcmalloc, refuse_existing, seed_int, task_from_args,
 )
 
 
@@ -201,6 +201,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     policies = args.policy or ["rl"]
     check_checkpoint_flags(policies, args.checkpoint, args.checkpoint_sl)
+    check_serving_options(policies, args, RL_STALL)
     if args.overwrite and not args.out:
         raise ValueError("--overwrite replaces an --out file; none given")
     if args.out:
