@@ -288,6 +288,14 @@ def test_checkpoints_load_safely_and_fail_clearly(trained, tmp_path) -> None:
         (wrong / "policy.yaml").write_text(yaml.safe_dump({**meta, key: value}))
         with pytest.raises(CheckpointError, match="policy.yaml does not describe a policy"):
             load_policy(wrong / "policy.pt")
+    for key, value, message in (  # said naming the file, before any view is taken
+            ("observation_shape", [-256, 4], "observation_shape must be two whole numbers"),
+            ("observation_shape", [0, 4], "observation_shape must be two whole numbers"),
+            ("task", "roi", "task must be a mapping"),  # skipped the trained-task check
+            ("action_mode", 3, "action_mode must be one of")):
+        (wrong / "policy.yaml").write_text(yaml.safe_dump({**meta, key: value}))
+        with pytest.raises(CheckpointError, match=f"policy.yaml: {message}"):
+            load_policy(wrong / "policy.pt")
     with pytest.raises(CheckpointError, match="not found"):
         load_policy(tmp_path / "missing" / "policy.pt")
     # a checkpoint is served only for the task it was trained for

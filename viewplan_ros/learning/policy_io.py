@@ -24,6 +24,7 @@ from ..core.policies import (
 from ..core.poses import (
     CameraPose, direction_from_angles, outside_cones, spherical_box, spherical_pose,
 )
+from ..core.values import ListOf, Whole, value_problems
 from .extractors import PointCloudExtractor
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent.parent / "checkpoints"
@@ -83,6 +84,18 @@ def load_policy(path: str | Path):
         algo = meta.get("algo", "sac")
     except Exception as exc:
         raise CheckpointError(f"checkpoint description {meta_file} is unreadable: {exc}") from exc
+    problems = value_problems(meta, {"observation_shape": ListOf(Whole(1), "")})
+    if problems or len(shape) != 2:
+        problems = [f"observation_shape must be two whole numbers >= 1 (state points, "
+                    f"channels), got {meta['observation_shape']!r}"]
+    if not isinstance(meta.get("task", {}), dict):
+        problems.append(f"task must be a mapping (the task it was trained for), got "
+                        f"{meta['task']!r}")
+    if meta.get("action_mode", RL_ACTION_MODES[0]) not in RL_ACTION_MODES:
+        problems.append(f"action_mode must be one of {RL_ACTION_MODES}, got "
+                        f"{meta['action_mode']!r}")
+    if problems:
+        raise CheckpointError(f"checkpoint description {meta_file}: " + "; ".join(problems))
     observation_space = gym.spaces.Box(-2.0, 2.0, shape, np.float32)
     action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
     if algo == "sac":
