@@ -296,6 +296,15 @@ def test_sl_config_keys_are_checked(tmp_path) -> None:
     (tmp_path / "sl.yaml").write_text("data: somewhere\nbatch_sise: 8\n")
     with pytest.raises(ValueError, match=r"sl\.yaml.*'batch_sise'.*'batch_size'"):
         sl_training.load_sl_config(tmp_path / "sl.yaml")
+    # values of the wrong kind: ZeroDivisionError, a missing model.pt.part, before
+    for text, message in (("batch_size: 0", "batch_size must be a whole number >= 1"),
+                          ("val_fraction: 1.5", r"val_fraction must be a number in \(0, 1\)"),
+                          ("epochs: -1", "epochs must be a whole number >= 1"),
+                          ("phi_encoding: polar", "phi_encoding must be one of"),
+                          ("head: 256", "head must be a list of layer widths")):
+        (tmp_path / "sl.yaml").write_text(text + "\n")
+        with pytest.raises(ValueError, match=f"sl\\.yaml: {message}"):
+            sl_training.load_sl_config(tmp_path / "sl.yaml")
 
 
 @pytest.mark.parametrize("module, loader", [(training, "load_config"),

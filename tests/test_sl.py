@@ -51,11 +51,25 @@ def test_dataset_round_trip_rescan_reproduces_d(dataset) -> None:
         assert _rescanned_d(data, i, CFG).sum() > 0  # the skip rule: no empty targets
 
 
+def test_more_points_than_the_dataset_holds_are_refused(dataset, tmp_path) -> None:
+    """``points: 1000`` on 256-point clouds trained on all 256 without a word."""
+    with pytest.raises(ValueError, match="points: 1000 asked, but the clouds of .* hold 256"):
+        train_sl(dataset, "pointnet", tmp_path / "run", {"points": 1000}, progress=False)
+    assert not (tmp_path / "run").exists()
+
+
 def test_dataset_resumes_and_refuses_other_settings(dataset) -> None:
     shard = dataset / "shard_00001.npz"
     before = load_dataset(dataset)["clouds"]
     shard.unlink()
     generate_dataset(dataset, CFG, workers=1, progress=False)  # rewrites only the gap
+    assert np.array_equal(load_dataset(dataset)["clouds"], before)
+    whole = shard.read_bytes()  # a shard cut short (a copy): named, then made again
+    shard.write_bytes(whole[:len(whole) // 2])
+    with pytest.raises(ValueError, match=r"dataset shard .*shard_00001\.npz is unreadable .*"
+                                         r"'viewplan dataset' with the same arguments"):
+        load_dataset(dataset)
+    generate_dataset(dataset, CFG, workers=1, progress=False)
     assert np.array_equal(load_dataset(dataset)["clouds"], before)
     with pytest.raises(ValueError, match="other settings"):
         generate_dataset(dataset, DatasetConfig(motors=3, samples=120, shard_size=40),

@@ -27,22 +27,26 @@ class Whole:
 
 @dataclass(frozen=True)
 class Number:
-    """A finite number in [low, high] (above ``low`` if ``above``)."""
+    """A finite number in [low, high] (above ``low`` if ``above``, below ``high`` if
+    ``below``)."""
 
     low: float = -math.inf
     high: float = math.inf
     above: bool = False
+    below: bool = False
 
     def ok(self, value: Any) -> bool:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return False
         low_ok = value > self.low if self.above else value >= self.low
-        return math.isfinite(value) and low_ok and value <= self.high
+        high_ok = value < self.high if self.below else value <= self.high
+        return math.isfinite(value) and low_ok and high_ok
 
     def __str__(self) -> str:
         if self.high == math.inf:
             return f"a number {'>' if self.above else '>='} {self.low:g}"
-        return f"a number in {'(' if self.above else '['}{self.low:g}, {self.high:g}]"
+        return (f"a number in {'(' if self.above else '['}{self.low:g}, {self.high:g}"
+                f"{')' if self.below else ']'}")
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import zipfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -103,7 +104,10 @@ def _write_shard(args: tuple) -> str:
     cfg = DatasetConfig(**cfg_dict)
     path = Path(out) / f"shard_{shard:05d}.npz"
     if path.exists():
-        return path.name
+        problem = _shard_problem(path)
+        if problem is None:
+            return path.name
+        print(f"{path}: {problem}; made again", flush=True)  # from the seed: the same shard
     objects = cfg.objects()
     first = shard * cfg.shard_size
     rows = [make_sample(objects, i, cfg)
@@ -188,8 +192,31 @@ def dataset_shards(folder: str | Path) -> list[Path]:
     return shards
 
 
+#: What every shard holds.
+SHARD_KEYS = ("clouds", "labels", "poses", "motors", "seen_thresholds", "sample_ids")
+
+
+def _read_shard(path: Path) -> dict[str, np.ndarray]:
+    """One shard's arrays; ValueError naming the shard and the fix when it does not read
+    (shards are written atomically, so this is damage from outside: a copy cut short)."""
+    try:
+        with np.load(path) as data:
+            return {key: data[key] for key in SHARD_KEYS}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"dataset shard {path} is unreadable ({type(exc).__name__}: {exc}); "
+                         f"'viewplan dataset' with the same arguments makes it again") from None
+
+
+def _shard_problem(path: Path) -> str | None:
+    """Why a shard on disk does not read, or None."""
+    try:
+        _read_shard(path)
+    except ValueError as exc:
+        return str(exc).split("; ")[0].replace(f"dataset shard {path} ", "")
+    return None
+
+
 def load_dataset(folder: str | Path) -> dict[str, np.ndarray]:
     """All shards concatenated (clouds, labels, poses, motors, seen_thresholds, sample_ids)."""
-    shards = dataset_shards(folder)
-    parts = [dict(np.load(s)) for s in shards]
+    parts = [_read_shard(s) for s in dataset_shards(folder)]
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}

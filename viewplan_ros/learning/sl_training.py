@@ -18,6 +18,7 @@ from torch import nn
 from tqdm import tqdm
 
 from ..core.poses import five_parameter_pose, position_error, rotation_error
+from ..core.values import Flag, ListOf, Number, Whole, value_problems
 from .encoders import build_encoder, count_parameters
 from .sl_dataset import LABEL_BOX, dataset_shards, load_dataset
 
@@ -27,13 +28,25 @@ DEFAULTS = {"phi_encoding": "sincos", "points": 0, "bf16": False, "epochs": 12,
             "seed": 0, "sizes": "cpu", "head": [256, 128], "huber_delta": 1.0,
             "torch_threads": 2}
 SL_CONFIG_KEYS = frozenset(DEFAULTS) | {"data"}
+#: The kinds of those values (``batch_size: 0`` and ``val_fraction: 1.5`` ended in a
+#: ZeroDivisionError, ``epochs: -1`` in a missing model.pt.part).
+SL_VALUES = {"points": Whole(0), "bf16": Flag(), "epochs": Whole(1), "batch_size": Whole(1),
+             "learning_rate": Number(0.0, above=True), "patience": Whole(0), "seed": Whole(0),
+             "val_fraction": Number(0.0, 1.0, above=True, below=True),
+             "head": ListOf(Whole(1), "layer widths >= 1"),
+             "huber_delta": Number(0.0, above=True), "torch_threads": Whole(1)}
+PHI_ENCODINGS = ("sincos", "linear")
 
 
 def check_sl_config(cfg: dict, source: str | Path = "(as given to train_sl)") -> None:
-    """Refuse keys train_sl does not read: a typo would silently train with the default."""
+    """Refuse keys train_sl does not read (a typo would silently train with the default)
+    and values of the wrong kind, naming them."""
     from .training import ConfigError, unknown_key_problems
 
-    problems = unknown_key_problems(cfg, SL_CONFIG_KEYS)
+    problems = unknown_key_problems(cfg, SL_CONFIG_KEYS) + value_problems(cfg, SL_VALUES)
+    if cfg.get("phi_encoding", PHI_ENCODINGS[0]) not in PHI_ENCODINGS:
+        problems.append(f"phi_encoding must be one of {PHI_ENCODINGS}, got "
+                        f"{cfg['phi_encoding']!r}")
     if problems:
         raise ConfigError(f"SL config {source}: " + "; ".join(problems))
 
@@ -132,6 +145,9 @@ def train_sl(data_dir: str | Path, encoder: str, run_dir: str | Path, config: di
     if not overwrite:
         refuse_run_outputs(run, found, resumable=False)
     data = load_dataset(data_dir)  # read before an earlier run's files are removed
+    if int(cfg["points"]) > data["clouds"].shape[1]:
+        raise ValueError(f"SL config points: {cfg['points']} asked, but the clouds of "
+                         f"{data_dir} hold {data['clouds'].shape[1]} points")
     clear_run_outputs(run, found, overwrite=True)
     torch.manual_seed(int(cfg["seed"]))
     torch.set_num_threads(int(cfg["torch_threads"]))
