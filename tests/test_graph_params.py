@@ -266,5 +266,14 @@ def test_bad_parameter_files_are_refused_with_the_reason(tmp_path) -> None:
         graph_parameters("coverage", path)
     with pytest.raises(FileNotFoundError):
         graph_parameters("coverage", tmp_path / "missing.yaml")
+    with pytest.raises(ValueError, match="is a folder; give a YAML file"):
+        graph_parameters("coverage", tmp_path)
+    path.write_bytes(bytes(range(128, 256)))  # binary: the file is named, no codec trace
+    with pytest.raises(ValueError, match=f"parameter file {path} is not valid YAML"):
+        graph_parameters("coverage", path)
+    path.write_text("scanner_node:\n  ros__parameters: {near: 0.6, far: 0.2}\n")
+    with pytest.raises(ValueError, match=r"scanner_node: sensor parameters .*near \(0.6 m\) "
+                                         r"must be smaller than far \(0.2 m\)"):
+        graph_parameters("coverage", path)  # before any node starts
     with pytest.raises(ValueError, match="unknown graph choice"):
         graph_parameters("coverage", bogus=1)

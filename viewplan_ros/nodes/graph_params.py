@@ -160,11 +160,13 @@ def params_file(task: str) -> Path:
 def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
     """``{node: {parameter: value}}`` from a nav2-style file; a clear error for bad files."""
     file = Path(path)
+    if file.is_dir():
+        raise ValueError(f"parameter file {file} is a folder; give a YAML file")
     if not file.is_file():
         raise FileNotFoundError(f"parameter file not found: {file}")
     try:
         data = yaml.safe_load(file.read_text()) or {}
-    except yaml.YAMLError as exc:
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise ValueError(f"parameter file {file} is not valid YAML: {exc}") from exc
     if not isinstance(data, dict):
         raise ValueError(f"parameter file {file}: expected 'node_name: ros__parameters: ...'")
@@ -235,8 +237,24 @@ def graph_parameters(task: str = "coverage", params_path: str | Path | None = No
             params[node][name] = value
     _fill_task(params, task)
     _fill_robot(params, simulated=robot == "sim")
-    return {node: {name: coerce(name, value) for name, value in values.items()}
-            for node, values in params.items()}
+    params = {node: {name: coerce(name, value) for name, value in values.items()}
+              for node, values in params.items()}
+    _check_sensor(params)
+    return params
+
+
+def _check_sensor(params: dict[str, dict[str, Any]]) -> None:
+    """The camera model every node gets, checked as the core checks it (near < far, ...)
+    before any process starts: a node refusing it at start-up said so only in its log,
+    and the inspection failed with 'no object loaded'."""
+    from ..core.sensor import SensorModel
+
+    for node, values in params.items():
+        given = {name: values[name] for name in SENSOR_PARAMETERS if name in values}
+        try:
+            SensorModel(**given)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{node}: sensor parameters {given}: {exc}") from None
 
 
 def _fill_task(params: dict[str, dict[str, Any]], task: str) -> None:
