@@ -274,7 +274,11 @@ def test_an_nbv_overwrite_that_cannot_start_leaves_the_earlier_run(tmp_path) -> 
     before = sorted((p.name, p.read_text()) for p in tmp_path.rglob("*") if p.is_file())
     cfg = _tiny(tmp_path)
     cfg["candidates"]["directions"] = "many"
-    with pytest.raises(ValueError, match="many"):
+    with pytest.raises(ValueError, match="candidates.directions must be a whole number >= 1"):
+        nbv.train_nbv(cfg, tmp_path, overwrite=True, progress=False)
+    cfg = _tiny(tmp_path)
+    cfg["meshes"] = ["/nowhere.stl"]  # a problem only the objects show
+    with pytest.raises(ValueError, match="mesh file not found: /nowhere.stl"):
         nbv.train_nbv(cfg, tmp_path, overwrite=True, progress=False)
     assert sorted((p.name, p.read_text()) for p in tmp_path.rglob("*") if p.is_file()) == before
 
@@ -501,6 +505,16 @@ def test_config_refuses_unknown_keys(tmp_path: Path) -> None:
                             ("{random_action: 3}",
                              r"dagger.random_action must be a number in \[0, 1\]")):
         bad.write_text(f"dagger: {dagger}\n")  # read only after the label caches are built
+        with pytest.raises(ConfigError, match=message):
+            nbv.load_nbv_config(bad)
+    for text, message in (("state_points: 0", "state_points must be a whole number >= 1"),
+                          ("labels: {gt_points: lots}", "labels.gt_points must be a whole"),
+                          ("candidates: {range_fractions: [0.5, 2]}",
+                           r"candidates.range_fractions must be a list of fractions in \[0, 1\]"),
+                          ("train: {epochs: 0}", "train.epochs must be a whole number >= 1"),
+                          ("net: {head: 64}", "net.head must be a list of layer widths"),
+                          ("parts: {train: -1}", "parts.train must be a whole number >= 0")):
+        bad.write_text(text + "\n")
         with pytest.raises(ConfigError, match=message):
             nbv.load_nbv_config(bad)
     for shipped in ("nbv_coverage.yaml", "nbv_roi.yaml", "nbv_coverage_occluders.yaml",

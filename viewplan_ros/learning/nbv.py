@@ -1165,11 +1165,42 @@ def exact_chooser():
 # ---------------------------------------------------------------- config and run folder
 
 
+def _nbv_values() -> dict[str, dict]:
+    """The kinds of an nbv config's values, per section ('' for the top level); geometry's
+    serving choices and dagger have their own checks. A ``candidates.directions: many``
+    ended in int()'s message, naming neither the key nor the file."""
+    from ..core.values import Flag, ListOf, Number, Whole
+    from .training import SECTION_VALUES
+
+    widths, weight = ListOf(Whole(1), "layer widths >= 1"), Number(0.0)
+    positive = Number(0.0, above=True)
+    return {
+        "": {"seed": Whole(0), "torch_threads": Whole(1), "state_points": Whole(1),
+             "meshes": ListOf(str, "mesh files")},
+        "candidates": {"directions": Whole(1),
+                       "range_fractions": ListOf(Number(0.0, 1.0), "fractions in [0, 1]")},
+        "labels": {"sensor_scale": positive, "gt_points": Whole(1), "max_views": Whole(1),
+                   "target_coverage": Number(0.0, 100.0, above=True)},
+        "geometry": {"gammas": ListOf(positive, "numbers > 0"), "zbuffer_width": Whole(1),
+                     "surfel_radius": positive, "depth_tolerance": weight,
+                     "occluder_points": Whole(0)},
+        "net": {"head": widths, "visibility": widths, "residual": Flag(), "xyz_scale": positive},
+        "train": {"epochs": Whole(1), "subsets_per_batch": Whole(1),
+                  "states_per_subset": Whole(1), "learning_rate": positive,
+                  "weight_decay": weight, "visibility_weight": weight, "mse_weight": weight,
+                  "listwise_weight": weight, "temperature": positive},
+        "motors": SECTION_VALUES["motors"], "parts": SECTION_VALUES["parts"],
+    }
+
+
 def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") -> None:
-    """Refuse keys train_nbv does not read: a typo would silently train with the default."""
+    """Refuse keys train_nbv does not read (a typo would silently train with the default)
+    and values of the wrong kind, naming them."""
+    from ..core.values import value_problems
     from .training import ConfigError, unknown_key_problems
 
-    problems = unknown_key_problems(cfg, set(NBV_SCHEMA))
+    kinds = _nbv_values()
+    problems = unknown_key_problems(cfg, set(NBV_SCHEMA)) + value_problems(cfg, kinds[""])
     for section, known in NBV_SCHEMA.items():
         if known is None or section not in cfg:
             continue
@@ -1177,6 +1208,7 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
             problems.append(f"{section!r} must be a mapping, got {type(cfg[section]).__name__}")
             continue
         problems += unknown_key_problems(cfg[section], known, f"{section}.")
+        problems += value_problems(cfg[section], kinds.get(section, {}), f"{section}.")
     if isinstance(cfg.get("dagger"), dict):  # read only after the label caches are built
         problems += _dagger_problems(cfg["dagger"])
     if isinstance(cfg.get("geometry"), dict):  # written to policy.yaml as given
