@@ -6,4 +6,9 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/launch_scripts/setup.sh"
 source "$ROOT/launch_scripts/env.sh"
 cd "$ROOT"
-exec viewplan inspect --report-dir "$ROOT/reports/demo" "$@"
+# its own report folder is replaced on every run; one the user names (--report-dir) is not
+REPORT=(--report-dir "$ROOT/reports/demo" --overwrite)
+for arg in "$@"; do
+  if [[ $arg == --report-dir* ]]; then REPORT=(); fi
+done
+exec viewplan inspect "${REPORT[@]}" "$@"

@@ -172,6 +172,8 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
      "lim/r.md would be written twice (the JSON report at lim/r.md, its table at lim/r.md)"),
     (["evaluate", "--policy", "heuristic", "--overwrite"],
      "--overwrite replaces an --out file; none given"),
+    (["inspect", "--backend", "core", "--overwrite"],
+     "--overwrite replaces a --report-dir report; none given"),
     (["evaluate", "--task", "roi", "--policy", "rl", "--checkpoint",
       "viewplan_ros/checkpoints/sac_coverage_demo"],
      "sac_coverage_demo was trained for the coverage task, not roi"),
@@ -214,7 +216,7 @@ def test_evaluate_limits_and_plot_refuse_to_replace_a_result_unless_asked(tmp_pa
     reports.mkdir(parents=True)
     evaluation = REPO / "viewplan_ros/checkpoints/reports/limits_test_motors.json"
     kept = {reports / name: f"kept {name}" for name in (
-        "limits.md", "limits_test_motors.png", "result.json", "figure.png")}
+        "limits.md", "limits_test_motors.png", "result.json", "figure.png", "inspection.json")}
     for path, text in kept.items():
         path.write_text(text)
     env = dict(os.environ, PYTHONPATH=str(REPO))
@@ -228,7 +230,10 @@ def test_evaluate_limits_and_plot_refuse_to_replace_a_result_unless_asked(tmp_pa
              "figure.png already exists: give another --out or --overwrite"),
             # matplotlib writes "figure" as figure.png: the file checked is that one
             (["plot", "--evals", str(evaluation), "--out", str(reports / "figure")],
-             "figure.png already exists: give another --out or --overwrite")):
+             "figure.png already exists: give another --out or --overwrite"),
+            # an earlier inspection's report was replaced after the inspection
+            (["inspect", "--backend", "core", "--policy", "heuristic", "--report-dir",
+              str(reports)], "inspection.json already exists: give another --report-dir or")):
         out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", *argv], cwd=tmp_path,
                              env=env, capture_output=True, text=True, timeout=120)
         assert out.returncode == 2 and message in out.stderr, (argv, out.stderr)

@@ -39,13 +39,13 @@ def output_file(text: str) -> str:
     return text
 
 
-def refuse_existing(paths: list[Path], overwrite: bool) -> None:
+def refuse_existing(paths: list[Path], overwrite: bool, option: str = "--out") -> None:
     """Before the work: ValueError naming the ``paths`` that exist unless ``overwrite`` (a
     result someone kept is not replaced by a rerun's without being asked)."""
     there = [str(p) for p in paths if p.exists()]
     if there and not overwrite:
         raise ValueError(f"{', '.join(there)} already exist{'s' if len(there) == 1 else ''}: "
-                         "give another --out or --overwrite to replace")
+                         f"give another {option} or --overwrite to replace")
 
 
 def output_dir(text: str) -> str:

@@ -9,7 +9,7 @@ from ..core.inspection import TASKS
 from ..core.policies import DEFAULT_POLICY, POLICIES, POLICY_NAMES, RL_ACTION_MODES, SL_MODES
 from .common import (
     add_object_args, add_rl_serving_args, check_serving_options, output_dir, percent,
-    positive_float, positive_int, seed_int,
+    positive_float, positive_int, refuse_existing, seed_int,
 )
 
 
@@ -65,6 +65,8 @@ def register(sub) -> None:
                          help="seed of sampling, RoIs and policy")
     inspect.add_argument("--report-dir", type=output_dir, default=None,
                          help="write inspection.json/.png here")
+    inspect.add_argument("--overwrite", action="store_true",
+                         help="replace a report that --report-dir holds (refused without)")
     inspect.add_argument("--json", action="store_true", help="print the summary as JSON")
     inspect.set_defaults(func=run_inspect)
 
@@ -85,6 +87,13 @@ def run_inspect(args: argparse.Namespace) -> int:
     if args.task == "coverage" and (args.n_rois is not None or args.roi_points is not None):
         raise ValueError("--n-rois and --roi-points apply to --task roi")  # not ignored
     check_serving_options([args.policy], args)
+    if args.overwrite and not args.report_dir:
+        raise ValueError("--overwrite replaces a --report-dir report; none given")
+    if args.report_dir:  # before the inspection: an earlier one's report is not lost after it
+        from ..core.report import report_files
+
+        refuse_existing(list(report_files(args.report_dir).values()), args.overwrite,
+                        "--report-dir")
     if args.checkpoint and not policy_entry(args.policy).needs_checkpoint:
         readers = [n for n in POLICY_NAMES if policy_entry(n).needs_checkpoint]
         raise ValueError(f"--checkpoint is read by {', '.join(readers)}, not by {args.policy}")

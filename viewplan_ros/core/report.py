@@ -12,15 +12,19 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def report_files(out_dir: str | Path) -> dict[str, Path]:
+    """The files an inspection report in ``out_dir`` is: ``inspection.json``, ``.png``."""
+    return {"json": Path(out_dir) / "inspection.json", "png": Path(out_dir) / "inspection.png"}
+
+
 def write_inspection_report(
     summary: dict, out_dir: str | Path, object_points: np.ndarray | None = None
 ) -> dict[str, Path]:
-    """Write ``inspection.json`` and ``inspection.png`` into ``out_dir``; returns the paths."""
+    """Write :func:`report_files` into ``out_dir``; returns their paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    json_path = out / "inspection.json"
+    json_path, png_path = report_files(out).values()
     json_path.write_text(json.dumps(summary, indent=2) + "\n")
-    png_path = out / "inspection.png"
     views = summary.get("views", [])
     cell = summary.get("cell")
     panels = 3 if cell else 2
