@@ -7,8 +7,10 @@ bash "$ROOT/launch_scripts/setup.sh"
 source "$ROOT/launch_scripts/env.sh"
 cd "$ROOT"
 # its own report folder is replaced on every run; one the user names (--report-dir) is not
+# (argparse takes any unambiguous prefix: --report, --report-d=DIR)
 REPORT=(--report-dir "$ROOT/reports/demo" --overwrite)
 for arg in "$@"; do
-  if [[ $arg == --report-dir* ]]; then REPORT=(); fi
+  option="${arg%%=*}"
+  if [[ ${#option} -ge 4 && "--report-dir" == "$option"* ]]; then REPORT=(); fi
 done
-exec viewplan inspect "${REPORT[@]}" "$@"
+exec viewplan inspect ${REPORT[@]+"${REPORT[@]}"} "$@"

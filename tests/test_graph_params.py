@@ -232,6 +232,13 @@ def test_a_file_gives_one_object_camera_and_target_to_every_node(tmp_path) -> No
                     "inspector_node:\n  ros__parameters: {target_coverage: 90.0}\n")
     assert graph_parameters("coverage", path)["inspector_node"]["target_coverage"] == 90.0
     assert graph_parameters("coverage", path, mesh="c.stl")["tracker_node"]["mesh"] == "c.stl"
+    # with a cell, a choice over the file reaches robot_node too: it must not hit the object
+    # the scanner scans, not the file's (it got the file's 0.3 while the scanner scanned 0.2)
+    path.write_text("scanner_node:\n  ros__parameters: {target_size: 0.3}\n")
+    params = graph_parameters("coverage", path, cell="default", target_size=0.2, mesh="t.stl")
+    assert {(params[n]["target_size"], params[n]["mesh"]) for n in (
+        "scanner_node", "tracker_node", "planner_node", "robot_node")} == {(0.2, "t.stl")}
+    assert "robot_node" not in graph_parameters("coverage", path, mesh="t.stl")
 
 
 def test_empty_values_and_mixed_lists_in_a_file(tmp_path) -> None:

@@ -118,6 +118,9 @@ def test_resume_continues_the_runs_logs(tmp_path) -> None:
     assert len(progress.splitlines()) > 1
     continued = (tmp_path / "progress.csv").read_text()
     assert continued.startswith(progress) and len(continued) > len(progress)
+    (tmp_path / "monitor.monitor.csv").unlink()  # a log that is gone starts afresh, headed
+    train(dict(cfg, total_timesteps=90), tmp_path, device="cpu", resume=True, progress=False)
+    assert (tmp_path / "monitor.monitor.csv").read_text().startswith('#{"t_start"')
 
 
 def test_a_resume_or_overwrite_that_cannot_start_leaves_the_folder_as_it_was(
@@ -182,8 +185,13 @@ def test_config_values_of_the_wrong_kind_are_refused_naming_the_key(tmp_path, ch
     with pytest.raises(ValueError, match=f"{path}.*{message}"):
         load_config(path)
     for good in ({"sac": {"learning_rate": "linear_0.001"}}, {"ppo": {"clip_range": 0.2}},
-                 {"task": {"max_views": 0}}, {"net_arch": []}):
+                 {"task": {"max_views": 0}}, {"net_arch": []},
+                 {"ppo": {"clip_range": "2e-1"}}):  # YAML's text for 2e-1
         training.validate_config(good, "good")
+    # one reading for the check and for training: "2e-1" passed the check, then failed
+    assert training._algo_kwargs({"ppo": {"clip_range": "2e-1"}}, "ppo")["clip_range"] == 0.2
+    with pytest.raises(ValueError, match="ppo.clip_range must be a number > 0"):
+        training.validate_config({"ppo": {"clip_range": "linear_"}}, "bad")
 
 
 def test_train_seed_overrides_the_config_and_is_refused_with_resume(tmp_path, monkeypatch,
@@ -305,6 +313,9 @@ def test_sl_config_keys_are_checked(tmp_path) -> None:
         (tmp_path / "sl.yaml").write_text(text + "\n")
         with pytest.raises(ValueError, match=f"sl\\.yaml: {message}"):
             sl_training.load_sl_config(tmp_path / "sl.yaml")
+    # YAML reads 1e-3 (no dot) as text, which float() has always read: still a number
+    (tmp_path / "sl.yaml").write_text("learning_rate: 1e-3\nhuber_delta: 2\n")
+    assert sl_training.load_sl_config(tmp_path / "sl.yaml")["learning_rate"] == "1e-3"
 
 
 @pytest.mark.parametrize("module, loader", [(training, "load_config"),

@@ -207,6 +207,17 @@ def test_cli_refuses_counts_below_one_with_the_reason(argv, message) -> None:
     assert "Traceback" not in out.stderr
 
 
+def test_plot_checks_the_file_it_writes(tmp_path) -> None:
+    """``--out fig`` is written as fig.png: that is the name checked (a folder fig.png made
+    savefig fail after the work)."""
+    (tmp_path / "fig.png").mkdir()
+    evaluation = REPO / "viewplan_ros/checkpoints/reports/limits_test_motors.json"
+    out = subprocess.run([sys.executable, "-m", "viewplan_ros.cli", "plot", "--evals",
+                          str(evaluation), "--out", str(tmp_path / "fig")], cwd=REPO,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and f"{tmp_path / 'fig.png'} is a folder" in out.stderr, out
+
+
 def test_evaluate_limits_and_plot_refuse_to_replace_a_result_unless_asked(tmp_path) -> None:
     """A result that exists is refused by name before any work (no progress shown), and
     stays as it was; limits' default --out is the shipped report, so a bare run in a clone

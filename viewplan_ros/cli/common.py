@@ -72,9 +72,10 @@ def figure_file(text: str) -> str:
     cannot write is refused naming those it can."""
     from matplotlib.backend_bases import FigureCanvasBase
 
-    path = Path(output_file(text))
+    path = Path(text)
     if not path.suffix:
         path = path.with_suffix(".png")
+    output_file(str(path))  # the file that will be written
     formats = FigureCanvasBase.get_supported_filetypes()
     if path.suffix[1:].lower() not in formats:
         raise argparse.ArgumentTypeError(

@@ -36,7 +36,16 @@ class Number:
     below: bool = False
 
     def ok(self, value: Any) -> bool:
+        if isinstance(value, str):  # YAML 1.1 reads 1e-3 (no dot) as text; float() reads it
+            try:
+                value = float(value)
+            except ValueError:
+                return False
         if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return False
+        try:
+            value = float(value)
+        except OverflowError:  # an int beyond any float
             return False
         low_ok = value > self.low if self.above else value >= self.low
         high_ok = value < self.high if self.below else value <= self.high

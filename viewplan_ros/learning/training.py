@@ -20,7 +20,6 @@ import copy
 import csv
 import inspect
 import json
-import math
 import os
 import shutil
 import time
@@ -166,24 +165,34 @@ def validate_config(cfg: dict, source: str | Path = "training config") -> None:
         raise ConfigError(f"training config {source}: " + "; ".join(problems))
 
 
+def schedule_start(value) -> tuple[float, bool]:
+    """(start, linear) of a ``learning_rate`` or PPO ``clip_range``: a number > 0, or
+    ``linear_<start>`` (from start to 0 over the run); ValueError otherwise. The one
+    reading of both, for the config check and for training (:func:`schedule`)."""
+    text = value.split("_", 1)[1] if isinstance(value, str) and value.startswith(
+        "linear_") else None
+    number = text if text is not None else value
+    if not Number(0.0, above=True).ok(number):
+        raise ValueError(f"must be a number > 0 or 'linear_<start>', got {value!r}")
+    return float(number), text is not None
+
+
+def schedule(value):
+    """What SB3 takes for :func:`schedule_start`'s value: the number, or its schedule."""
+    start, linear = schedule_start(value)
+    return get_linear_fn(start, 0.0, 1.0) if linear else start
+
+
 def _schedule_problems(section: dict, algo: str) -> list[str]:
-    """``learning_rate`` (and PPO's ``clip_range``): a number > 0 or ``linear_<start>``, as
-    :func:`_algo_kwargs` reads them."""
+    """``learning_rate`` (and PPO's ``clip_range``), as :func:`schedule_start` reads them."""
     problems = []
     for key in ("learning_rate", "clip_range"):
-        value = section.get(key)
-        if value is None or (key == "clip_range" and algo != "ppo"):
+        if section.get(key) is None or (key == "clip_range" and algo != "ppo"):
             continue
-        start = value.split("_", 1)[1] if isinstance(value, str) and value.startswith(
-            "linear_") else value
         try:
-            good = not isinstance(start, bool) and float(start) > 0.0 and math.isfinite(
-                float(start))
-        except (TypeError, ValueError):
-            good = False
-        if not good:
-            problems.append(f"{algo}.{key} must be a number > 0 or 'linear_<start>', got "
-                            f"{value!r}")
+            schedule_start(section[key])
+        except ValueError as exc:
+            problems.append(f"{algo}.{key} {exc}")
     return problems
 
 
@@ -352,15 +361,9 @@ def policy_kwargs(cfg: dict) -> dict:
 
 def _algo_kwargs(cfg: dict, algo: str) -> dict:
     kwargs = copy.deepcopy(cfg.get(algo, {}))
-    lr = kwargs.pop("learning_rate", 3e-4)
-    if isinstance(lr, str) and lr.startswith("linear_"):
-        start = float(lr.split("_", 1)[1])
-        kwargs["learning_rate"] = get_linear_fn(start, 0.0, 1.0)
-    else:
-        kwargs["learning_rate"] = float(lr)
-    if algo == "ppo" and isinstance(kwargs.get("clip_range"), str):
-        start = float(kwargs["clip_range"].split("_", 1)[1])
-        kwargs["clip_range"] = get_linear_fn(start, 0.0, 1.0)
+    kwargs["learning_rate"] = schedule(kwargs.get("learning_rate", 3e-4))
+    if algo == "ppo" and kwargs.get("clip_range") is not None:
+        kwargs["clip_range"] = schedule(kwargs["clip_range"])
     return kwargs
 
 
@@ -521,7 +524,8 @@ def revalidate(run_dir: str | Path, action_mode: str, episodes: int | None = Non
     rows, best = [], None
     for steps, path in tqdm(zips, desc=f"validation ({action_mode})", unit="checkpoint",
                             disable=not progress):
-        model = _load_checkpoint(ALGOS[algo], path, None, "cpu")
+        model = _load_checkpoint(ALGOS[algo], path, None, "cpu",
+                                 "remove it (or put the whole file back) to validate the rest")
         row = {"timesteps": steps, **validation_summary(
             run_episodes(acting(model, action_mode), env, episodes, seed=10_000))}
         rows.append(row)
@@ -615,9 +619,10 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
     run.mkdir(parents=True, exist_ok=True)
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     # a resumed run continues the episode log and progress.csv (SB3 starts both afresh)
+    monitor = run / "monitor.monitor.csv"  # ResultsWriter's name for "monitor"
     vec.results_writer = ResultsWriter(str(run / "monitor"),
                                        header={"t_start": vec.t_start, "env_id": "None"},
-                                       override_existing=latest is None)
+                                       override_existing=latest is None or not monitor.is_file())
     if latest is not None:
         buffer = checkpoints / "replay_buffer.pkl"
         if algo == "sac" and buffer.exists():
@@ -660,24 +665,33 @@ def train(cfg: dict, run_dir: str | Path, device: str = "auto", resume: bool = F
 
 
 def _check_device(device: str) -> None:
-    """A torch device name (``cpu``, ``cuda``, ``cuda:1``, ``auto``), or a ValueError."""
+    """A torch device name (``cpu``, ``cuda``, ``cuda:1``, ``auto``) this machine has
+    (SB3 runs ``cuda`` on the CPU where there is none), or a ValueError."""
     if device == "auto":
         return
     try:
-        torch.device(device)
+        chosen = torch.device(device)
     except RuntimeError as exc:
         raise ValueError(f"--device {device!r} is not a torch device: {exc}") from None
+    if (chosen.type == "cuda" and chosen.index is not None and torch.cuda.is_available()
+            and chosen.index >= torch.cuda.device_count()):
+        raise ValueError(f"--device {device!r}: this machine has "
+                         f"{torch.cuda.device_count()} CUDA device(s)")
 
 
-def _load_checkpoint(cls, path: Path, env, device: str):
-    """An SB3 checkpoint to resume from; one that does not load (cut short by a crash, of
-    another algorithm) is a RunFolderError naming it, not a traceback."""
+def _load_checkpoint(cls, path: Path, env, device: str,
+                     advice: str = "remove it to resume from the one before"):
+    """An SB3 checkpoint; one that does not load (cut short by a crash, of another
+    algorithm) is a RunFolderError naming it and ``advice``, not a traceback. Running out
+    of memory is no fault of the file and is raised as it is."""
     try:
         return cls.load(path, env=env, device=device)
+    except torch.OutOfMemoryError:
+        raise
     except (AssertionError, ValueError, KeyError, OSError, EOFError,
-            zipfile.BadZipFile, RuntimeError) as exc:
+            zipfile.BadZipFile, RuntimeError) as exc:  # RuntimeError: torch's zip reader
         raise RunFolderError(f"checkpoint {path} does not load ({type(exc).__name__}: {exc});"
-                             f" remove it to resume from the one before") from None
+                             f" {advice}") from None
 
 
 class _ContinuedCSV(CSVOutputFormat):

@@ -101,9 +101,10 @@ SHARED_PARAMETERS: dict[str, tuple[str, ...]] = {
 
 #: Which nodes take each user choice (a choice a node does not declare never reaches it).
 ROUTES: dict[str, tuple[str, ...]] = {
-    "mesh": _OBJECT_NODES,
-    "motor_seed": _OBJECT_NODES,
-    "target_size": _OBJECT_NODES,
+    # robot_node too: the object it must not hit is the one scanned (dropped without a cell)
+    "mesh": _OBJECT_NODES + (ROBOT_NODE,),
+    "motor_seed": _OBJECT_NODES + (ROBOT_NODE,),
+    "target_size": _OBJECT_NODES + (ROBOT_NODE,),
     "seed": _OBJECT_NODES,
     "policy": ("planner_node", "inspector_node"),
     "checkpoint": ("planner_node",),
