@@ -341,21 +341,27 @@ def test_inspector_stamps_every_request_anew_on_a_coarse_clock(make_graph) -> No
     assert stamps == [(5, 999_999_999), (6, 0), (6, 1)]
 
 
-def test_planner_refuses_a_free_space_view_to_realise_out_of_its_box(make_graph, sphere_path
-                                                                     ) -> None:
+@pytest.mark.parametrize("cell", ["", "default"])
+def test_planner_refuses_a_view_to_realise_out_of_its_box(make_graph, sphere_path,
+                                                          cell: str) -> None:
+    """In free space and in a cell alike: in the cell a view 1e308 m away failed with
+    'cannot convert float infinity to integer', and one past max_radius or at the centre
+    was moved to a feasible view instead of refused."""
     from nav_msgs.srv import GetPlan
 
-    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", **FAST_TRACKER},
+    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", "max_radius": 0.5,
+                        **({"cell": cell} if cell else {}), **FAST_TRACKER},
                        TrackerNode, PlannerNode)
-    for x, reason in ((1e308, "max_radius"), (1e-300, "outside"), (0.4, None)):
+    for x, reason in ((1e308, "max_radius"), (1e-300, "outside"), (1e-4, "outside"),
+                      (0.6, "outside [0.001, max_radius 0.5] m"), (0.4, None)):
         request = GetPlan.Request()
         request.goal = pose_stamped(view_pose(), Header(frame_id=ifc.WORLD_FRAME))
         request.goal.pose.position.x, request.goal.pose.position.y = x, 0.0
         request.goal.pose.position.z = 0.0
-        plan = graph.call(GetPlan, ifc.PLANNER_NEXT_VIEW, request).plan
+        plan = graph.call(GetPlan, ifc.PLANNER_NEXT_VIEW, request, timeout=120.0).plan
         if reason is None:
             assert plan.header.frame_id == ifc.WORLD_FRAME and len(plan.poses) == 1
-            assert plan.poses[0].pose.position.x == 0.4
+            assert cell or plan.poses[0].pose.position.x == 0.4  # a cell may move it
         else:
             assert plan.header.frame_id.startswith(ifc.PLAN_ERROR_PREFIX), plan.header
             assert reason in plan.header.frame_id and not plan.poses

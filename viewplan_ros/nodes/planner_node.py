@@ -371,14 +371,14 @@ class PlannerNode(Node):
             view = msg_to_pose(goal.pose)
         except InvalidPoseError as exc:
             raise PlanError(f"view to realise: {exc}") from exc
+        limit = float(self.get_parameter("max_radius").value)
+        with np.errstate(over="ignore"):  # 1e308 m away: inf, refused below
+            distance = float(np.linalg.norm(view.position))
+        if not MIN_VIEW_DISTANCE <= distance <= limit:  # in a cell too: it moved such a view
+            raise PlanError(f"view to realise: {distance:.3g} m from the object centre, "
+                            f"outside [{MIN_VIEW_DISTANCE}, max_radius {limit}] m")
         policy, _ = self._sync_inspection()
         if not isinstance(policy, CellPolicy):
-            limit = float(self.get_parameter("max_radius").value)
-            with np.errstate(over="ignore"):  # 1e308 m away: inf, refused below
-                distance = float(np.linalg.norm(view.position))
-            if not MIN_VIEW_DISTANCE <= distance <= limit:
-                raise PlanError(f"view to realise: {distance:.3g} m from the object centre, "
-                                f"outside [{MIN_VIEW_DISTANCE}, max_radius {limit}] m")
             return [view]
         self._wait_for_goals(float(self.get_parameter("tracker_timeout").value))
         request = PlanningRequest(
