@@ -27,7 +27,7 @@ from visualization_msgs.msg import MarkerArray
 
 from test_graph import _env
 from test_nodes_inprocess import (
-    FAST_TRACKER, TIMEOUT, TrackerIO, scan_points, view_pose, wait_until,
+    FAST_TRACKER, TIMEOUT, TrackerIO, _Said, scan_points, view_pose, wait_until,
 )
 from viewplan_ros.core.coverage import CoverageTracker
 from viewplan_ros.core.poses import CameraPose
@@ -756,3 +756,24 @@ def test_a_node_started_with_a_parameter_it_does_not_have_names_it_and_runs_on(
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+@pytest.mark.parametrize("data, message", [
+    ("[]", "robot status is not a JSON object: '[]'"),
+    ("null", "robot status is not a JSON object"),
+    ('{"kind": "goal", "state": "failed", "goal": null}',
+     "robot status 'goal' must be the goal's stamp [sec, nanosec], got None"),
+    ('{"kind": "goal", "state": "failed", "goal": [1.5, "x"]}',
+     "robot status 'goal' must be the goal's stamp"),
+])
+def test_planner_names_what_is_wrong_with_a_robot_status(make_graph, monkeypatch, data: str,
+                                                         message: str) -> None:
+    """Garbage on robot/status was logged as a Python error ('list' object has no attribute
+    'get'); the planner plans on either way."""
+    graph = make_graph({}, PlannerNode)
+    planner = graph.nodes[0]
+    said = _Said()
+    monkeypatch.setattr(planner, "get_logger", lambda: said)
+    planner._on_robot_status(String(data=data))
+    assert len(said.lines) == 1 and said.lines[0][0] == "error", said.lines
+    assert said.lines[0][1].startswith(f"robot status refused: ValueError: {message}"), said

@@ -26,7 +26,7 @@ from visualization_msgs.msg import MarkerArray
 
 from conftest import next_domain_id
 from test_graph import _env, _wait
-from test_nodes_inprocess import FAST_TRACKER, set_parameter_msg, wait_until
+from test_nodes_inprocess import FAST_TRACKER, _Said, set_parameter_msg, wait_until
 from viewplan_ros.core.cell import DEFAULT_CELL, Cell
 from viewplan_ros.core.objects import load_object
 from viewplan_ros.core.poses import CameraPose, spherical_pose
@@ -39,7 +39,7 @@ from viewplan_ros.nodes.graph_params import (
 from viewplan_ros.core.motion import (
     MAX_TRAJECTORY_DURATION, MAX_TRAJECTORY_POINTS, BrakeMotion, PathError, SegmentMotion,
     TrajectoryRefused, check_motion, parse_trajectory, plan_path, segment_profile,
-    stop_motion, time_parameterize, trajectory_from_points,
+    stop_motion, time_parameterize, trajectory_from_points, trajectory_motion,
 )
 from viewplan_ros.nodes.robot_node import RobotNode
 from viewplan_ros.nodes.scanner_node import ScannerNode
@@ -290,6 +290,26 @@ def test_trajectory_checks_that_need_no_start_state(cell) -> None:
     wobble = [cell.home + (0.0 if i % 2 else 3.0) * np.eye(len(names))[0] for i in range(50)]
     with pytest.raises(TrajectoryRefused, match="joint path of .* rad, longer than"):
         parse_trajectory(cell, names, list(np.arange(1, 51) * 10.0), wobble, [[]] * 50)
+    # every knot at home, the velocities swinging the joints between them: the straight
+    # path is 0 rad, the curve executed was 280 rad for 50 segments (1,699 rad for 299)
+    swing = [[(-0.95 if k % 2 else 0.95) * float(j < 6) * float(k < 49) for j in
+              range(len(names))] for k in range(50)]
+    points = parse_trajectory(cell, names, list(np.arange(1, 51) * 2.0), [cell.home] * 50,
+                              swing)
+    with pytest.raises(TrajectoryRefused, match="joint path of more than 100 rad along the "
+                                                "curve by point"):
+        trajectory_motion(cell, cell.home, points)
+    with pytest.raises(TrajectoryRefused, match="empty .*takes that as a stop, this robot"):
+        parse_trajectory(cell, [], [], [], [])
+    # accelerations (MoveIt sends them): checked, said as not followed; they were ignored
+    target = [cell.home + 0.1 * np.eye(len(names))[0]]
+    assert parse_trajectory(cell, names, [2.0], target, [[]],
+                            [[0.0] * len(names)]).accelerations_given
+    assert not parse_trajectory(cell, names, [2.0], target, [[]], [[]]).accelerations_given
+    with pytest.raises(TrajectoryRefused, match="point 0 has 3 accelerations for 7 joints"):
+        parse_trajectory(cell, names, [2.0], target, [[]], [[0.0] * 3])
+    with pytest.raises(TrajectoryRefused, match="point 0 has NaN/inf accelerations"):
+        parse_trajectory(cell, names, [2.0], target, [[]], [[float("nan")] * len(names)])
 
 
 # -- in process: one robot_node --------------------------------------------------------------
@@ -503,7 +523,8 @@ def test_a_goal_sent_as_the_motion_ends_within_the_lookahead_lets_it_arrive(
     assert recheck(cell, io.states.items, 1.0) == []
 
 
-def test_unreachable_colliding_and_bad_goals_fail_naming_why(make_graph, cell) -> None:
+def test_unreachable_colliding_and_bad_goals_fail_naming_why(make_graph, cell, monkeypatch
+                                                             ) -> None:
     graph = make_graph(FAST, RobotNode)
     io = RobotIO(graph)
     far = io.goal(spherical_pose(*UNREACHABLE))
@@ -518,6 +539,12 @@ def test_unreachable_colliding_and_bad_goals_fail_naming_why(make_graph, cell) -
     nan.pose.position.x = float("nan")
     io.goals.publish(nan)
     assert "NaN" in io.answer(nan.header.stamp, ("failed",))["reason"]
+    said = _Said()  # re-sent as it was, it is the same goal (NaN != NaN took it as another)
+    monkeypatch.setattr(graph.nodes[0], "get_logger", lambda: said)
+    answers = len(io.status.items)
+    io.goals.publish(nan)
+    wait_until(lambda: len(io.status.items) > answers, TIMEOUT, "the answer again")
+    assert not [m for _, m in said.lines if "another content" in m], said.lines
     np.testing.assert_allclose(io.states.items[-1].position, cell.home, atol=1e-12)
     assert io.goal(spherical_pose(*REACHABLE[0]))["state"] == "arrived"  # still answers
 

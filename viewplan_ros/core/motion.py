@@ -616,17 +616,27 @@ class TrajectoryPoints:
     times: np.ndarray               # (k,) time_from_start [s]
     positions: np.ndarray           # (k, n)
     velocities: np.ndarray | None   # (k, n) when every point has them, else None
+    accelerations_given: bool = False  # checked (sizes, finite) but not followed: the curve
+    #                                    is cubic Hermite through positions and velocities
 
 
 def parse_trajectory(cell: Cell, names: Sequence[str], times: Sequence[float],
                      positions: Sequence[Sequence[float]],
-                     velocities: Sequence[Sequence[float]]) -> TrajectoryPoints:
+                     velocities: Sequence[Sequence[float]],
+                     accelerations: Sequence[Sequence[float]] | None = None
+                     ) -> TrajectoryPoints:
     """The checks of a joint trajectory that do not depend on where the arm is, so a bad
-    trajectory is refused before it stops a running motion. Raises TrajectoryRefused."""
+    trajectory is refused before it stops a running motion. Raises TrajectoryRefused.
+    ``accelerations`` (MoveIt sends them) must have one per joint and be finite where given;
+    they are not followed (:class:`TrajectoryPoints`)."""
     from .cell import LIMIT_TOLERANCE
 
     known = list(cell.joint_names)
     names = list(names)
+    if not names and not len(positions):
+        raise TrajectoryRefused("empty (no joint names, no points): joint_trajectory_"
+                                "controller takes that as a stop, this robot does not; any "
+                                "new goal or trajectory brakes the running motion first")
     if not names:
         raise TrajectoryRefused("no joint names")
     repeated = sorted({n for n in names if names.count(n) > 1})
@@ -650,6 +660,13 @@ def parse_trajectory(cell: Cell, names: Sequence[str], times: Sequence[float],
     if any(with_velocity) and not all(with_velocity):
         raise TrajectoryRefused("velocities given for some points but not all (give them "
                                 "for every point, or for none)")
+    for i, acceleration in enumerate(accelerations or []):
+        if len(acceleration) not in (0, len(known)):
+            raise TrajectoryRefused(f"point {i} has {len(acceleration)} accelerations for "
+                                    f"{len(known)} joints")
+        if not np.all(np.isfinite(np.asarray(acceleration, dtype=float))):
+            raise TrajectoryRefused(f"point {i} has NaN/inf accelerations: "
+                                    f"{list(acceleration)}")
     rows, speeds = [], []
     for i, (point, velocity) in enumerate(zip(positions, velocities)):
         if len(point) != n:
@@ -696,7 +713,8 @@ def parse_trajectory(cell: Cell, names: Sequence[str], times: Sequence[float],
                                 f"longer than the {MAX_TRAJECTORY_PATH:.0f} rad this robot "
                                 f"checks in one trajectory")
     return TrajectoryPoints(np.array(stamps), np.array(rows),
-                            np.array(speeds) if any(with_velocity) else None)
+                            np.array(speeds) if any(with_velocity) else None,
+                            any(len(a) for a in accelerations or []))
 
 
 def _hermite_limits(plan: JointTrajectoryPlan, names: Sequence[str], max_velocity: np.ndarray,
@@ -731,14 +749,23 @@ def _refuse_beyond(peak: np.ndarray, limit: np.ndarray, names: Sequence[str], wh
 
 
 def _dense_times(plan: JointTrajectoryPlan, step: float) -> np.ndarray:
-    """Times along a curved trajectory at which no joint moves more than about ``step``."""
-    out = [0.0]
+    """Times along a curved trajectory at which no joint moves more than about ``step``.
+    The curve's joint path (as :func:`joint_path_length` measures it) is capped at
+    MAX_TRAJECTORY_PATH here, before any collision check: knots at one pose with large
+    velocities between them travel far along the curve while their straight path is 0."""
+    out, travelled = [0.0], 0.0
     for k in range(len(plan.times) - 1):
         t0, t1 = float(plan.times[k]), float(plan.times[k + 1])
         fine = np.linspace(t0, t1, 33)
         q = np.array([plan.sample(t)[0] for t in fine])
-        length = float(np.max(np.sum(np.abs(np.diff(q, axis=0)), axis=0)))
-        count = max(1, int(math.ceil(length / step)))
+        moved = np.sum(np.abs(np.diff(q, axis=0)), axis=0)
+        travelled += float(np.sum(moved))
+        if travelled > MAX_TRAJECTORY_PATH:
+            raise TrajectoryRefused(
+                f"joint path of more than {MAX_TRAJECTORY_PATH:.0f} rad along the curve by "
+                f"point {k + 1} (the velocities carry the joints far beyond the knots), "
+                f"longer than this robot checks in one trajectory")
+        count = max(1, int(math.ceil(float(np.max(moved)) / step)))
         out += list(np.linspace(t0, t1, count + 1)[1:])
     return np.array(out)
 

@@ -262,9 +262,16 @@ class PlannerNode(Node):
     @guarded("robot status")
     def _on_robot_status(self, msg: String) -> None:
         status = json.loads(msg.data)
+        if not isinstance(status, dict):
+            raise ValueError(f"robot status is not a JSON object: {msg.data[:80]!r}")
         if status.get("kind") != "goal" or status.get("state") not in GOAL_FINAL:
             return
-        key = tuple(int(v) for v in status["goal"])
+        goal = status.get("goal")
+        if not (isinstance(goal, list) and len(goal) == 2
+                and all(isinstance(v, int) and not isinstance(v, bool) for v in goal)):
+            raise ValueError(f"robot status 'goal' must be the goal's stamp [sec, nanosec], "
+                             f"got {goal!r}")
+        key = (goal[0], goal[1])
         with self._goals:
             if key in self._ambiguous:
                 return

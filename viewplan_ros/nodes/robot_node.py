@@ -296,6 +296,7 @@ class RobotNode(Node):
         coarse clock) is a new one: planned, and said in the log."""
         if stamp == (0, 0):
             return False
+        request = repr(request)  # NaN == NaN as text: a re-sent NaN goal is the same goal
         with self._lock:
             known = self._requests.get((kind, stamp))
             remember(self._requests, (kind, stamp), request, limit=100)
@@ -407,13 +408,19 @@ class RobotNode(Node):
             points = parse_trajectory(
                 cell, msg.joint_names,
                 [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in msg.points],
-                [list(p.positions) for p in msg.points], [list(p.velocities) for p in msg.points])
+                [list(p.positions) for p in msg.points], [list(p.velocities) for p in msg.points],
+                [list(p.accelerations) for p in msg.points])
             motion = self._checked_from_rest(
                 lambda start: trajectory_motion(cell, start, points),
                 lambda rest, start, checked: trajectory_motion(cell, rest, points))
         except TrajectoryRefused as exc:
             self._status("trajectory", stamp, "refused", str(exc))
             return
+        if points.accelerations_given:
+            self.get_logger().info(
+                f"trajectory {stamp}: its accelerations are checked but not followed: this "
+                f"robot runs a cubic Hermite curve through the positions and velocities",
+                throttle_duration_sec=60.0)
         path = np.array([motion.sample(float(t))[0] for t in motion.corner_times])
         status = self._status("trajectory", stamp, "moving",
                               motion_time=round(motion.duration, 4),
