@@ -78,6 +78,10 @@ def test_a_mesh_in_other_units_is_refused_as_it_is_with_the_fix(tmp_path, shared
     metres = tmp_path / "metres.stl"
     trimesh.creation.box(extents=(1.9, 0.5, 0.5)).export(metres)
     assert load_mesh(metres).extents.max() == pytest.approx(1.9)  # as it is, in range
+    from viewplan_ros.core.inspection import COVERAGE_MAX_RADIUS
+    from viewplan_ros.core.mesh_io import MAX_AS_IS_SIZE
+
+    assert MAX_AS_IS_SIZE == 2 * COVERAGE_MAX_RADIUS  # the bound is the view sphere's
 
 
 def test_open_mesh_still_scans(shared_meshes) -> None:

@@ -254,11 +254,15 @@ def test_training_with_dagger_stores_its_rows_for_a_resumed_run(tmp_path) -> Non
 
 
 @pytest.mark.parametrize("section, names", [
-    ({"episodes_per_object": -1}, "'demonstrations.episodes_per_object' must be >= 1"),
-    ({"epsilon": 1.5}, "'demonstrations.epsilon' must be in"),
-    ({"bc_epochs": 2.5}, "'demonstrations.bc_epochs' must be an integer"),
-    ({"keep_in_buffer": "yes"}, "'demonstrations.keep_in_buffer' must be true or false"),
-    ({"range_fractions": [0.2, 1.4]}, "'demonstrations.range_fractions'"),
+    ({"episodes_per_object": -1},
+     "demonstrations.episodes_per_object must be a whole number >= 1, got -1"),
+    ({"epsilon": 1.5}, r"demonstrations.epsilon must be a number in \[0, 1\]"),
+    ({"bc_epochs": 2.5}, "demonstrations.bc_epochs must be a whole number >= 0"),
+    ({"keep_in_buffer": "yes"}, "demonstrations.keep_in_buffer must be true or false"),
+    ({"range_fractions": [0.2, 1.4]}, r"demonstrations.range_fractions must be a list of "
+                                      r"fractions in \[0, 1\]"),
+    ({"range_fractions": [True, 0.5]}, "demonstrations.range_fractions must be a list"),
+    ({"range_fractions": []}, "demonstrations.range_fractions must not be empty"),
     ({"epsilom": 0.1}, "unknown key 'demonstrations.epsilom' \\(did you mean "
                        "'demonstrations.epsilon'\\?\\)"),
 ])

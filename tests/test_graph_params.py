@@ -253,7 +253,8 @@ def test_empty_values_and_mixed_lists_in_a_file(tmp_path) -> None:
     view = graph_parameters("coverage", path)["inspector_node"]["initial_view"]
     assert view == [1.0, 0.71, 0.47] and all(type(v) is float for v in view)
     path.write_text("inspector_node:\n  ros__parameters: {initial_view: [0.5, a, 0.47]}\n")
-    with pytest.raises(ValueError, match="'initial_view'.*mixes types"):
+    with pytest.raises(ValueError, match=f"parameter file {path}: parameter 'initial_view'.*"
+                                         f"mixes types"):
         graph_parameters("coverage", path)
 
 

@@ -123,6 +123,15 @@ def test_resume_continues_the_runs_logs(tmp_path) -> None:
     assert (tmp_path / "monitor.monitor.csv").read_text().startswith('#{"t_start"')
 
 
+def test_a_progress_log_cut_short_is_continued_on_a_line_of_its_own(tmp_path) -> None:
+    log = tmp_path / "progress.csv"
+    log.write_text("a,b\n1,2\n3,")  # the last row cut short by a crash
+    writer = training._ContinuedCSV(str(log))
+    writer.write({"a": 5, "b": 6}, {})
+    writer.close()
+    assert log.read_text() == "a,b\n1,2\n3,\n5,6\n"
+
+
 def test_a_resume_or_overwrite_that_cannot_start_leaves_the_folder_as_it_was(
         tmp_path) -> None:
     """A checkpoint cut short, a missing or broken config.yaml, a device or a mesh that is

@@ -539,6 +539,18 @@ def test_clouds_with_overlapping_or_repeated_fields_are_refused(names, offsets, 
         msg_to_fields(cloud)
 
 
+def test_padding_fields_may_repeat_and_overlap() -> None:
+    """PCL pads points with fields named '_': not read, so never refused."""
+    xyz = np.arange(15, dtype=np.float32).reshape(5, 3)
+    data = np.concatenate([xyz, np.zeros((5, 1), np.float32)], axis=1).tobytes()
+    cloud = raw_cloud(["x", "y", "z", "_"], 16, 5, data, ifc.WORLD_FRAME, Time())
+    cloud.fields += [PointField(name="_", offset=12, datatype=PointField.FLOAT32, count=1),
+                     PointField(name="_", offset=8, datatype=PointField.UINT8, count=1)]
+    fields = msg_to_fields(cloud)
+    assert sorted(fields) == ["x", "y", "z"]
+    np.testing.assert_array_equal(np.stack([fields[k] for k in "xyz"], axis=1), xyz)
+
+
 def _cap_points(count: int = 2000) -> np.ndarray:
     """Points on the sphere of radius RADIUS with z > 0.06 (a cap around +z)."""
     rng = np.random.default_rng(3)

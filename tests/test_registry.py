@@ -183,7 +183,7 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
     (["inspect", "--critic-draws", "0"], "--critic-draws: must be >= 1"),
     # options the chosen policy does not read: refused, not ignored
     (["inspect", "--backend", "core", "--policy", "heuristic", "--checkpoint",
-      "/nowhere/policy.pt"], "--checkpoint is read by rl, sl, nbv, not by heuristic"),
+      "/nowhere/policy.pt"], "--checkpoint is read by rl, sl and nbv, not by heuristic"),
     (["inspect", "--policy", "greedy", "--action-mode", "critic"],
      "--action-mode is read by rl, not by greedy"),
     (["inspect", "--policy", "nbv", "--sl-mode", "aim"], "--sl-mode is read by sl, not by nbv"),

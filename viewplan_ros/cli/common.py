@@ -84,6 +84,29 @@ def figure_file(text: str) -> str:
     return str(path)
 
 
+def check_checkpoint_options(policies: list[str], checkpoint: str | None,
+                             checkpoint_sl: str | None = None, sl_separate: bool = True
+                             ) -> None:
+    """A checkpoint option that none of the chosen policies reads is an error, not ignored
+    (the result would be the shipped policy's under the given path's name). ``sl_separate``:
+    sl reads ``--checkpoint-sl`` (evaluate), not ``--checkpoint`` (inspect: one for all)."""
+    from ..core.policies import POLICY_NAMES, policy_entry
+
+    readers = [n for n in POLICY_NAMES if policy_entry(n).needs_checkpoint
+               and not (sl_separate and n == "sl")]
+    if checkpoint and not set(policies) & set(readers):
+        hint = " (sl takes --checkpoint-sl)" if sl_separate and "sl" in policies else ""
+        raise ValueError(f"--checkpoint is read by {_listed(readers)}, not by "
+                         f"{', '.join(policies)}{hint}")
+    if checkpoint_sl and "sl" not in policies:
+        raise ValueError(f"--checkpoint-sl is read by sl only, not by {', '.join(policies)}")
+
+
+def _listed(names: list[str]) -> str:
+    """'a', 'a and b', 'a, b and c'."""
+    return " and ".join(names) if len(names) < 3 else f"{', '.join(names[:-1])} and {names[-1]}"
+
+
 #: Which policies read each serving option of ``inspect`` and ``evaluate``.
 SERVING_OPTIONS = {"action_mode": ("rl",), "critic_draws": ("rl",), "rl_stall": ("rl",),
                    "sl_mode": ("sl",)}

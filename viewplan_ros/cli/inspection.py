@@ -8,8 +8,8 @@ from pathlib import Path
 from ..core.inspection import TASKS
 from ..core.policies import DEFAULT_POLICY, POLICIES, POLICY_NAMES, RL_ACTION_MODES, SL_MODES
 from .common import (
-    add_object_args, add_rl_serving_args, check_serving_options, output_dir, percent,
-    positive_float, positive_int, refuse_existing, seed_int,
+    add_object_args, add_rl_serving_args, check_checkpoint_options, check_serving_options,
+    output_dir, percent, positive_float, positive_int, refuse_existing, seed_int,
 )
 
 
@@ -82,11 +82,10 @@ GRAPH_ONLY = ("params", "log_dir", "ready_timeout", "inspect_timeout")
 
 
 def run_inspect(args: argparse.Namespace) -> int:
-    from ..core.policies import policy_entry
-
     if args.task == "coverage" and (args.n_rois is not None or args.roi_points is not None):
         raise ValueError("--n-rois and --roi-points apply to --task roi")  # not ignored
     check_serving_options([args.policy], args)
+    check_checkpoint_options([args.policy], args.checkpoint, sl_separate=False)
     if args.overwrite and not args.report_dir:
         raise ValueError("--overwrite replaces a --report-dir report; none given")
     if args.report_dir:  # before the inspection: an earlier one's report is not lost after it
@@ -94,9 +93,6 @@ def run_inspect(args: argparse.Namespace) -> int:
 
         refuse_existing(list(report_files(args.report_dir).values()), args.overwrite,
                         "--report-dir")
-    if args.checkpoint and not policy_entry(args.policy).needs_checkpoint:
-        readers = [n for n in POLICY_NAMES if policy_entry(n).needs_checkpoint]
-        raise ValueError(f"--checkpoint is read by {', '.join(readers)}, not by {args.policy}")
     if args.backend == "graph":
         return _inspect_graph(args)
     given = [f"--{k.replace('_', '-')}" for k in GRAPH_ONLY if getattr(args, k) is not None]

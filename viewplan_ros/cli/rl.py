@@ -11,8 +11,8 @@ from ..core.policies import (
 )
 from .common import (
     add_object_set_args, add_rl_serving_args, add_state_points_arg, add_task_args,
-    check_serving_options, figure_file, object_set, output_file, positive_float, positive_int,
-    preload_tcmalloc, refuse_existing, seed_int, task_from_args,
+    check_checkpoint_options, check_serving_options, figure_file, object_set, output_file,
+    positive_float, positive_int, preload_tcmalloc, refuse_existing, seed_int, task_from_args,
 )
 
 
@@ -179,28 +179,13 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def check_checkpoint_flags(policies: list[str], checkpoint: str | None,
-                           checkpoint_sl: str | None) -> None:
-    """A checkpoint option that none of the chosen policies reads is an error, not ignored
-    (the result would be the shipped policy's under the given path's name)."""
-    from ..core.policies import policy_entry
-
-    readers = [n for n in policies if n != "sl" and policy_entry(n).needs_checkpoint]
-    if checkpoint and not readers:
-        hint = " (sl takes --checkpoint-sl)" if "sl" in policies else ""
-        raise ValueError(f"--checkpoint is read by rl and nbv, not by {', '.join(policies)}"
-                         f"{hint}")
-    if checkpoint_sl and "sl" not in policies:
-        raise ValueError(f"--checkpoint-sl is read by sl only, not by {', '.join(policies)}")
-
-
 def run_evaluate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ..learning.evaluation import Limits, check_policies, evaluate_policy
 
     policies = args.policy or ["rl"]
-    check_checkpoint_flags(policies, args.checkpoint, args.checkpoint_sl)
+    check_checkpoint_options(policies, args.checkpoint, args.checkpoint_sl)
     check_serving_options(policies, args, RL_STALL)
     if args.overwrite and not args.out:
         raise ValueError("--overwrite replaces an --out file; none given")

@@ -89,3 +89,9 @@ def value_problems(mapping: dict, spec: dict[str, Kind], prefix: str = "") -> li
     """One line per key of ``spec`` present in ``mapping`` with a value not of its kind."""
     return [f"{prefix}{key} must be {kind}, got {mapping[key]!r}"
             for key, kind in spec.items() if key in mapping and not kind.ok(mapping[key])]
+
+
+#: Kinds several configs share.
+LAYER_WIDTHS = ListOf(Whole(1), "layer widths >= 1")
+PERCENT = Number(0.0, 100.0, above=True)
+MESH_FILES = ListOf(str, "mesh files")

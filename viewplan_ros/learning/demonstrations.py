@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -53,6 +54,7 @@ from tqdm import tqdm
 
 from ..core.encodings import encode_v2
 from ..core.inspection import TaskConfig
+from ..core.values import Flag, ListOf, Number, Whole, value_problems
 from ..core.visibility import CandidateSpec, VisibilityCache, build_cache
 from .envs import InspectionEnv
 from .objects import ObjectSpec, object_assets
@@ -174,26 +176,14 @@ def demonstration_problems(cfg: dict) -> list[str]:
     section = cfg.get("demonstrations")
     if not isinstance(section, dict):
         return []
-    problems = []
-    for key, (low, high) in DEMO_RANGES.items():
-        if key not in section:
-            continue
-        value = section[key]
-        integer = key in _INTEGER_KEYS
-        if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
-            kind = "an integer" if integer else "a number"
-            problems.append(f"'demonstrations.{key}' must be {kind}, got {value!r}")
-        elif (low is not None and value < low) or (high is not None and value > high):
-            bounds = f">= {low}" if high is None else f"in [{low}, {high}]"
-            problems.append(f"'demonstrations.{key}' must be {bounds}, got {value!r}")
-    for key in ("enabled", "keep_in_buffer"):
-        if key in section and not isinstance(section[key], bool):
-            problems.append(f"'demonstrations.{key}' must be true or false, got {section[key]!r}")
-    fractions = section.get("range_fractions", DemoSettings.range_fractions)
-    if (not isinstance(fractions, (list, tuple)) or not fractions
-            or not all(isinstance(f, (int, float)) and 0.0 <= f <= 1.0 for f in fractions)):
-        problems.append("'demonstrations.range_fractions' must be a list of numbers in [0, 1], "
-                        f"got {fractions!r}")
+    kinds: dict = {key: Whole(int(low)) if key in _INTEGER_KEYS else
+                   Number(float(low), math.inf if high is None else float(high))
+                   for key, (low, high) in DEMO_RANGES.items()}
+    kinds.update(enabled=Flag(), keep_in_buffer=Flag(),
+                 range_fractions=ListOf(Number(0.0, 1.0), "fractions in [0, 1]"))
+    problems = value_problems(section, kinds, "demonstrations.")
+    if section.get("range_fractions", DemoSettings.range_fractions) in ([], ()):
+        problems.append("demonstrations.range_fractions must not be empty")
     if "cache_dir" in section and not isinstance(section["cache_dir"], str):
         problems.append(f"'demonstrations.cache_dir' must be a path, got {section['cache_dir']!r}")
     if section.get("enabled", True) and cfg.get("algo", "sac") != "sac":

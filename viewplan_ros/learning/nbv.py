@@ -1169,18 +1169,18 @@ def _nbv_values() -> dict[str, dict]:
     """The kinds of an nbv config's values, per section ('' for the top level); geometry's
     serving choices and dagger have their own checks. A ``candidates.directions: many``
     ended in int()'s message, naming neither the key nor the file."""
-    from ..core.values import Flag, ListOf, Number, Whole
+    from ..core.values import LAYER_WIDTHS, MESH_FILES, PERCENT, Flag, ListOf, Number, Whole
     from .training import SECTION_VALUES
 
-    widths, weight = ListOf(Whole(1), "layer widths >= 1"), Number(0.0)
+    widths, weight = LAYER_WIDTHS, Number(0.0)
     positive = Number(0.0, above=True)
     return {
         "": {"seed": Whole(0), "torch_threads": Whole(1), "state_points": Whole(1),
-             "meshes": ListOf(str, "mesh files")},
+             "meshes": MESH_FILES},
         "candidates": {"directions": Whole(1),
                        "range_fractions": ListOf(Number(0.0, 1.0), "fractions in [0, 1]")},
         "labels": {"sensor_scale": positive, "gt_points": Whole(1), "max_views": Whole(1),
-                   "target_coverage": Number(0.0, 100.0, above=True)},
+                   "target_coverage": PERCENT},
         "geometry": {"gammas": ListOf(positive, "numbers > 0"), "zbuffer_width": Whole(1),
                      "surfel_radius": positive, "depth_tolerance": weight,
                      "occluder_points": Whole(0)},

@@ -196,23 +196,31 @@ def dataset_shards(folder: str | Path) -> list[Path]:
 SHARD_KEYS = ("clouds", "labels", "poses", "motors", "seen_thresholds", "sample_ids")
 
 
+class ShardError(ValueError):
+    """A dataset shard that does not read; ``reason`` says why."""
+
+    def __init__(self, path: Path, reason: str) -> None:
+        super().__init__(f"dataset shard {path} is unreadable ({reason}); 'viewplan dataset' "
+                         f"with the same arguments makes it again")
+        self.reason = reason
+
+
 def _read_shard(path: Path) -> dict[str, np.ndarray]:
-    """One shard's arrays; ValueError naming the shard and the fix when it does not read
+    """One shard's arrays; ShardError naming the shard and the fix when it does not read
     (shards are written atomically, so this is damage from outside: a copy cut short)."""
     try:
         with np.load(path) as data:
             return {key: data[key] for key in SHARD_KEYS}
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        raise ValueError(f"dataset shard {path} is unreadable ({type(exc).__name__}: {exc}); "
-                         f"'viewplan dataset' with the same arguments makes it again") from None
+        raise ShardError(path, f"{type(exc).__name__}: {exc}") from None
 
 
 def _shard_problem(path: Path) -> str | None:
     """Why a shard on disk does not read, or None."""
     try:
         _read_shard(path)
-    except ValueError as exc:
-        return str(exc).split("; ")[0].replace(f"dataset shard {path} ", "")
+    except ShardError as exc:
+        return f"unreadable ({exc.reason})"
     return None
 
 

@@ -18,7 +18,7 @@ from torch import nn
 from tqdm import tqdm
 
 from ..core.poses import five_parameter_pose, position_error, rotation_error
-from ..core.values import Flag, ListOf, Number, Whole, value_problems
+from ..core.values import LAYER_WIDTHS, Flag, Number, Whole, value_problems
 from .encoders import build_encoder, count_parameters
 from .sl_dataset import LABEL_BOX, dataset_shards, load_dataset
 
@@ -33,7 +33,7 @@ SL_CONFIG_KEYS = frozenset(DEFAULTS) | {"data"}
 SL_VALUES = {"points": Whole(0), "bf16": Flag(), "epochs": Whole(1), "batch_size": Whole(1),
              "learning_rate": Number(0.0, above=True), "patience": Whole(0), "seed": Whole(0),
              "val_fraction": Number(0.0, 1.0, above=True, below=True),
-             "head": ListOf(Whole(1), "layer widths >= 1"),
+             "head": LAYER_WIDTHS,
              "huber_delta": Number(0.0, above=True), "torch_threads": Whole(1)}
 PHI_ENCODINGS = ("sincos", "linear")
 

@@ -41,7 +41,9 @@ from tqdm import tqdm
 
 from ..core.inspection import TaskConfig
 from ..core.names import did_you_mean
-from ..core.values import Flag, Kind, ListOf, Number, Whole, value_problems
+from ..core.values import (
+    LAYER_WIDTHS, MESH_FILES, PERCENT, Flag, Kind, ListOf, Number, Whole, value_problems,
+)
 from ..core.policies import RL_ACTION_MODES
 from .demonstrations import DEMO_KEYS, demonstration_problems, start_from_demonstrations
 from .envs import INFEASIBLE_MODES, InspectionEnv
@@ -122,12 +124,12 @@ TOP_LEVEL_VALUES: dict[str, Kind] = {
     "seed": Whole(0), "total_timesteps": Whole(1), "torch_threads": Whole(1),
     "n_envs": Whole(1), "checkpoint_every": Whole(1), "bf16": Flag(),
     "share_features_extractor": Flag(), "save_replay_buffer": Flag(),
-    "net_arch": ListOf(Whole(1), "layer widths >= 1"), "meshes": ListOf(str, "mesh files")}
+    "net_arch": LAYER_WIDTHS, "meshes": MESH_FILES}
 SECTION_VALUES: dict[str, dict[str, Kind]] = {
     "eval": {"every": Whole(1), "episodes": Whole(1)},
     "task": {"state_points": Whole(1), "gt_points": Whole(0), "n_rois": Whole(1),
              "roi_points": Whole(1), "max_views": Whole(0),
-             "target_coverage": Number(0.0, 100.0, above=True)},
+             "target_coverage": PERCENT},
     **{f"{family}s": {"set_seed": Whole(0), **{split: Whole(0) for split in SPLITS}}
        for family in FAMILIES},
 }
@@ -203,9 +205,8 @@ def _roi_count_problems(cfg: dict) -> list[str]:
         else None
     if counts is None:
         return []
-    if (not isinstance(counts, (list, tuple)) or not counts
-            or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 1
-                       for n in counts)):
+    if not (ListOf(Whole(1), "").ok(list(counts) if isinstance(counts, tuple) else counts)
+            and counts):
         return [f"'task.roi_counts' must be a list of integers >= 1, got {counts!r}"]
     return []
 
@@ -707,6 +708,8 @@ class _ContinuedCSV(CSVOutputFormat):
         self.keys = header.split(",") if header else []
         self.separator, self.quotechar = ",", '"'
         self.file.seek(0, os.SEEK_END)
+        if self.file.tell() and not Path(filename).read_bytes().endswith(b"\n"):
+            self.file.write("\n")  # a row cut short by a crash stays a row of its own
 
 
 #: What a run writes into its folder (names or glob patterns): what ``overwrite`` removes,

@@ -50,6 +50,10 @@ def cloud_to_msg(points: np.ndarray, header: Header, extra: dict[str, np.ndarray
     return msg
 
 
+#: Field names that only pad a point (PCL's ``_``), never read: they may repeat and overlap.
+PADDING_FIELDS = ("", "_")
+
+
 def msg_to_fields(msg: PointCloud2, required: tuple[str, ...] = ("x", "y", "z"),
                   max_points: int | None = None) -> dict[str, np.ndarray]:
     """Fields of a PointCloud2 as float64 arrays; rows with non-finite x/y/z are dropped.
@@ -57,9 +61,10 @@ def msg_to_fields(msg: PointCloud2, required: tuple[str, ...] = ("x", "y", "z"),
     Anything malformed raises CloudFormatError naming the problem, also a cloud of more
     than ``max_points`` points (checked before any work, so a huge cloud costs nothing).
     """
-    fields = {f.name: f for f in msg.fields}
-    if len(fields) != len(msg.fields):
-        names = [f.name for f in msg.fields]
+    named = [f for f in msg.fields if f.name not in PADDING_FIELDS]
+    fields = {f.name: f for f in named}
+    if len(fields) != len(named):
+        names = [f.name for f in named]
         twice = sorted({name for name in names if names.count(name) > 1})
         raise CloudFormatError(f"PointCloud2 names field(s) {twice} more than once")
     missing = [name for name in required if name not in fields]

@@ -197,7 +197,10 @@ def _share(params: dict[str, dict[str, Any]], file: Path) -> None:
     for name, nodes in SHARED_PARAMETERS.items():
         given = {node: params[node][name] for node in nodes
                  if name in params.get(node, {})}
-        values = {node: coerce(name, value) for node, value in given.items()}
+        try:
+            values = {node: coerce(name, value) for node, value in given.items()}
+        except ValueError as exc:
+            raise ValueError(f"parameter file {file}: {exc}") from None
         if len({repr(value) for value in values.values()}) > 1:
             listed = ", ".join(f"{node} {value!r}" for node, value in values.items())
             raise ValueError(f"parameter file {file}: {name!r} differs between nodes ({listed}); "
@@ -238,8 +241,11 @@ def graph_parameters(task: str = "coverage", params_path: str | Path | None = No
             params[node][name] = value
     _fill_task(params, task)
     _fill_robot(params, simulated=robot == "sim")
-    params = {node: {name: coerce(name, value) for name, value in values.items()}
-              for node, values in params.items()}
+    try:
+        params = {node: {name: coerce(name, value) for name, value in values.items()}
+                  for node, values in params.items()}
+    except ValueError as exc:
+        raise ValueError(f"parameter file {params_path or params_file(task)}: {exc}") from None
     _check_sensor(params)
     return params
 

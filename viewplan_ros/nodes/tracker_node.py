@@ -255,7 +255,7 @@ class TrackerNode(Node):
         robot on different clocks never match)."""
         self._pending[key] = msg
         self.get_logger().info(f"cloud {key} in {msg.header.frame_id!r} held until a capture "
-                               f"pose with its stamp comes")
+                               f"pose with its stamp comes", throttle_duration_sec=5.0)
         while len(self._pending) > MAX_PENDING:
             old, _ = self._pending.popitem(last=False)
             nearest = min(self._poses, default=None,
