@@ -85,6 +85,16 @@ class ListOf:
         return f"a list of {self.what}"
 
 
+def checked(mapping: dict, key: str, kind: Kind, default: Any, prefix: str = "",
+            note: str = "") -> Any:
+    """``mapping[key]`` (``default`` when absent) if it is of ``kind``; else a ValueError
+    naming ``prefix + key``, what it must be (and ``note``) and what it is."""
+    value = mapping.get(key, default)
+    if not kind.ok(value):
+        raise ValueError(f"{prefix}{key} must be {kind}{note}, got {value!r}")
+    return value
+
+
 def value_problems(mapping: dict, spec: dict[str, Kind], prefix: str = "") -> list[str]:
     """One line per key of ``spec`` present in ``mapping`` with a value not of its kind."""
     return [f"{prefix}{key} must be {kind}, got {mapping[key]!r}"

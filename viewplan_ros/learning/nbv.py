@@ -65,6 +65,9 @@ from ..core.poses import (
     outside_cones, pose_to_five_parameters, spherical_pose,
 )
 from ..core.sensor import SensorModel
+from ..core.values import (
+    LAYER_WIDTHS, MESH_FILES, PERCENT, Flag, ListOf, Number, Whole, checked, value_problems,
+)
 from ..core.visibility import CandidateSpec, VisibilityCache, build_cache
 from .encoders import build_encoder, count_parameters, shared_mlp
 from .extractors import summarise_unseen
@@ -567,11 +570,7 @@ def whole_state_options(meta: dict) -> tuple[int, bool]:
     network's own; ``surface_gate``, the serving choice of NBVPolicy.surface). Networks
     described before either option have neither."""
     geo = meta["geometry"]
-    points = geo.get("occluder_points", 0)
-    if isinstance(points, bool) or not isinstance(points, int) or points < 0:
-        raise ValueError(f"geometry.occluder_points must be a whole number >= 0, got "
-                         f"{points!r}")
-    return points, surface_gate(geo)
+    return checked(geo, "occluder_points", Whole(0), 0, "geometry."), surface_gate(geo)
 
 
 def surface_feature(geometry: dict) -> bool:
@@ -584,41 +583,28 @@ def surface_feature(geometry: dict) -> bool:
             raise ValueError(f"geometry.pair_features must be {list(PAIR_FEATURES)}, with or "
                              f"without {SURFACE_FEATURE!r} last; got {list(names)}")
         return names[-1] == SURFACE_FEATURE
-    flag = geometry.get("surface_feature", False)
-    if not isinstance(flag, bool):
-        raise ValueError(f"geometry.surface_feature must be true or false, got {flag!r}")
-    return flag
+    return checked(geometry, "surface_feature", Flag(), False, "geometry.")
 
 
 def surface_gate(geometry: dict) -> bool:
     """A ``geometry`` section's ``surface_gate`` (default off), which must be a boolean:
     the text "false" would read as on. Checked in configs and in ``policy.yaml`` alike."""
-    gate = geometry.get("surface_gate", False)
-    if not isinstance(gate, bool):
-        raise ValueError(f"geometry.surface_gate must be true or false, got {gate!r}")
-    return gate
+    return checked(geometry, "surface_gate", Flag(), False, "geometry.")
 
 
 def evidence_deg(geometry: dict) -> float:
     """A ``geometry`` section's ``evidence_deg`` (NBVPolicy.with_evidence's kernel width in
     degrees; 0, the default: off), a number in [0, 180]."""
-    width = geometry.get("evidence_deg", 0.0)
-    if (isinstance(width, bool) or not isinstance(width, (int, float))
-            or not 0.0 <= float(width) <= 180.0):
-        raise ValueError(f"geometry.evidence_deg must be a number of degrees in [0, 180] "
-                         f"(0: off), got {width!r}")
-    return float(width)
+    return float(checked(geometry, "evidence_deg", Number(0.0, 180.0), 0.0, "geometry.",
+                         " degrees (0: off)"))
 
 
 def serve_points(geometry: dict) -> int:
     """A ``geometry`` section's ``serve_points``: how many of a request's state points the
     network is served on, at most (a serving choice; 0, the default: the ``state_points``
     it was trained on, the state resampled to that many), a whole number >= 0."""
-    points = geometry.get("serve_points", 0)
-    if isinstance(points, bool) or not isinstance(points, int) or points < 0:
-        raise ValueError(f"geometry.serve_points must be a whole number >= 0 (0: the "
-                         f"trained state_points), got {points!r}")
-    return points
+    return checked(geometry, "serve_points", Whole(0), 0, "geometry.",
+                   " (0: the trained state_points)")
 
 
 def load_nbv(path: str | Path) -> tuple[GainNet, dict]:
@@ -1169,7 +1155,6 @@ def _nbv_values() -> dict[str, dict]:
     """The kinds of an nbv config's values, per section ('' for the top level); geometry's
     serving choices and dagger have their own checks. A ``candidates.directions: many``
     ended in int()'s message, naming neither the key nor the file."""
-    from ..core.values import LAYER_WIDTHS, MESH_FILES, PERCENT, Flag, ListOf, Number, Whole
     from .training import SECTION_VALUES
 
     widths, weight = LAYER_WIDTHS, Number(0.0)
@@ -1196,7 +1181,6 @@ def _nbv_values() -> dict[str, dict]:
 def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") -> None:
     """Refuse keys train_nbv does not read (a typo would silently train with the default)
     and values of the wrong kind, naming them."""
-    from ..core.values import value_problems
     from .training import ConfigError, unknown_key_problems
 
     kinds = _nbv_values()
@@ -1223,7 +1207,6 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
 
 def _dagger_problems(dagger: dict) -> list[str]:
     """What is wrong with the values of a config's ``dagger`` section (unknown keys aside)."""
-    from ..core.values import ListOf, Number, Whole, value_problems
 
     share = Number(0.0, 1.0)
     problems = value_problems(dagger, {
