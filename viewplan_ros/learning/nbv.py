@@ -1207,7 +1207,6 @@ def check_nbv_config(cfg: dict, source: str | Path = "(as given to train_nbv)") 
 
 def _dagger_problems(dagger: dict) -> list[str]:
     """What is wrong with the values of a config's ``dagger`` section (unknown keys aside)."""
-
     share = Number(0.0, 1.0)
     problems = value_problems(dagger, {
         "rounds": Whole(1), "episodes_per_object": Whole(1), "subsets": Whole(1),
