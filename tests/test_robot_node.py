@@ -93,9 +93,13 @@ class RobotIO:
         """Send a camera goal; its final status (arrived or failed)."""
         return self.answer(self.send(view, frame), ("arrived", "failed"))
 
-    def trajectory(self, names: list[str], points: list[tuple[float, list, list]]) -> dict:
-        """Send a JointTrajectory of (time_from_start, positions, velocities); its answer."""
-        stamp = self.graph.now()
+    def trajectory(self, names: list[str], points: list[tuple[float, list, list]],
+                   ahead: float = 0.0) -> dict:
+        """Send a JointTrajectory of (time_from_start, positions, velocities), stamped now
+        plus ``ahead`` seconds; its answer."""
+        now = self.graph.now()
+        ns = now.sec * 10**9 + now.nanosec + int(ahead * 1e9)
+        stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
         msg = JointTrajectory(header=Header(stamp=stamp), joint_names=names)
         for t, positions, velocities in points:
             msg.points.append(JointTrajectoryPoint(
@@ -576,6 +580,9 @@ def test_bad_trajectories_are_refused_naming_why(make_graph, cell) -> None:
     for reason, (joint_names, points) in cases.items():
         status = io.trajectory(joint_names, points)
         assert status["state"] == "refused" and reason in status["reason"], (reason, status)
+    # a start in 5 s (joint_trajectory_controller would wait): it moved at once
+    status = io.trajectory(names, [(2.0, target, [])], ahead=5.0)
+    assert status["state"] == "refused" and "header.stamp lies 5" in status["reason"], status
     # joint order is free; a good trajectory still runs afterwards
     order = names[::-1]
     status = io.trajectory(order, [(2.0, target[::-1], []), (4.0, home[::-1], [])])

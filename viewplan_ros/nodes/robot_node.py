@@ -74,6 +74,9 @@ from .graph_params import OBJECT_PARAMETERS
 
 #: Parameters that rebuild the cell (the robot model and the object it must not hit).
 CELL_PARAMETERS = ("cell", *OBJECT_PARAMETERS)
+#: How far ahead of this node's clock a trajectory's header.stamp may lie [s] (two clocks
+#: a little apart); later, it asks for a delayed start, which this robot does not take.
+FUTURE_START_TOLERANCE = 0.5
 
 
 # -- messages (ROS types, no node) -------------------------------------------------------------
@@ -404,6 +407,13 @@ class RobotNode(Node):
 
         with self._lock:
             cell = self.cell
+        ahead = (stamp[0] * 10**9 + stamp[1] - self.get_clock().now().nanoseconds) * 1e-9
+        if stamp != (0, 0) and ahead > FUTURE_START_TOLERANCE:
+            self._status("trajectory", stamp, "refused",
+                         f"header.stamp lies {ahead:.3g} s ahead: joint_trajectory_controller "
+                         f"would start it then, this robot starts a trajectory when it comes "
+                         f"(stamp it now, or 0)")
+            return
         try:  # all of it from where the arm would stop first: a bad one leaves it running
             points = parse_trajectory(
                 cell, msg.joint_names,
