@@ -301,6 +301,21 @@ def test_generate_parts_cli_writes_stls_and_a_manifest(tmp_path):
     (tmp_path / "bare" / "motor_0000.stl").write_bytes(b"a motor")  # a set without manifest
     assert main(["generate-parts", "--count", "1", "--out", str(tmp_path / "bare"),
                  "--quiet"]) == 2
+    # --overwrite replaces a set, never a user's own meshes nor another kind of manifest
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    for name in ("teapot_2024.stl", "riser_0001.stl"):
+        (mine / name).write_bytes(b"my mesh")
+    assert main(["generate-parts", "--count", "1", "--out", str(mine), "--quiet",
+                 "--overwrite"]) == 0
+    assert sorted(p.name for p in mine.iterdir()) == [
+        "manifest.json", "part_0000.stl", "riser_0001.stl", "teapot_2024.stl"]
+    dataset = tmp_path / "dataset"
+    dataset.mkdir()
+    (dataset / "manifest.json").write_text('{"samples": 8}\n')  # an SL dataset's
+    with pytest.raises(ValueError, match="is not the manifest of a motor or part set"):
+        P.write_part_set(dataset, count=1, seed=1, progress=False, overwrite=True)
+    assert (dataset / "manifest.json").read_text() == '{"samples": 8}\n'
 
 
 def test_part_seeds_are_stable_and_apart_from_motor_seeds():

@@ -27,8 +27,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
-        print(f"viewplan {args.command}: interrupted (finished work is kept; the same command "
-              f"resumes where it can)", file=sys.stderr)
+        print(f"viewplan {args.command}: interrupted (finished work is kept; train and "
+              f"train-nbv continue with --resume, dataset and cache build when run again)",
+              file=sys.stderr)
         return 130
     except (ValueError, FileNotFoundError, TimeoutError, RuntimeError, OSError) as exc:
         print(f"viewplan {args.command}: error: {exc}", file=sys.stderr)

@@ -53,6 +53,25 @@ def check_values(specs: Iterable[Any], params: dict[str, float],
             raise ValueError(f"{prefix}relation {relation.name} violated: {relation.text}")
 
 
+#: The file nouns of the object families' sets (``motor_0000.stl``, ``part_0000.stl``).
+SET_NOUNS = ("motor", "part")
+
+
+def _set_files(manifest: Path) -> list[str] | None:
+    """The files an object set's ``manifest`` lists ([] if there is none); None when it is
+    not an object set's manifest (a list of records with ``file``)."""
+    if not manifest.exists():
+        return []
+    try:
+        records = json.loads(manifest.read_text(encoding="utf-8"))
+    except (ValueError, OSError):
+        return None
+    if not (isinstance(records, list) and all(isinstance(r, dict) and isinstance(
+            r.get("file"), str) and "/" not in r["file"] for r in records)):
+        return None
+    return [r["file"] for r in records]
+
+
 def write_object_set(out_dir: str | Path, count: int, noun: str,
                      build: Callable[[int], tuple[trimesh.Trimesh, dict]],
                      progress: bool = True, overwrite: bool = False) -> Path:
@@ -66,11 +85,22 @@ def write_object_set(out_dir: str | Path, count: int, noun: str,
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file, not a folder")
-    there = sorted(p.name for p in out.glob("*_[0-9][0-9][0-9][0-9].stl")) if out.is_dir() else []
-    there = (["manifest.json"] if (out / "manifest.json").exists() else []) + there
+    manifest = out / "manifest.json"
+    listed = _set_files(manifest)  # None: a manifest that is not an object set's
+    if listed is None:
+        raise ValueError(f"{manifest} is not the manifest of a motor or part set (an SL "
+                         f"dataset's?): use another folder; --overwrite does not replace it")
+    # an object set's files: those its manifest lists, and any set's <noun>_XXXX.stl (a run
+    # stopped before its manifest); a user's own riser_0001.stl is none of them
+    there = sorted(set(listed) | {p.name for noun in SET_NOUNS
+                                  for p in out.glob(f"{noun}_[0-9][0-9][0-9][0-9].stl")})
+    there = [name for name in there if (out / name).is_file()]
+    there = (["manifest.json"] if manifest.exists() else []) + there
     if there and not overwrite:  # any set's files: a motors folder is no place for parts
         shown = ", ".join(there[:3]) + (f" and {len(there) - 3} more" if len(there) > 3 else "")
-        raise ValueError(f"{out} already holds {shown}: use another folder or --overwrite")
+        stopped = "" if manifest.exists() else " (a run stopped before its manifest?)"
+        raise ValueError(f"{out} already holds {shown}{stopped}: use another folder or "
+                         f"--overwrite to make the set again")
     for name in there:  # overwrite: the set is this one alone (no file of a larger old one)
         (out / name).unlink()
     out.mkdir(parents=True, exist_ok=True)
