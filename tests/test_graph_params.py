@@ -285,3 +285,31 @@ def test_bad_parameter_files_are_refused_with_the_reason(tmp_path) -> None:
         graph_parameters("coverage", path)  # before any node starts
     with pytest.raises(ValueError, match="unknown graph choice"):
         graph_parameters("coverage", bogus=1)
+    with pytest.raises(ValueError, match="n_rois must be a whole number >= 1, got 'abc'"):
+        graph_parameters("roi", n_rois="abc")  # launch n_rois:=abc: int()'s message before
+
+
+def test_inspect_takes_what_its_params_file_says_unless_told(tmp_path) -> None:
+    """``viewplan inspect --params FILE`` put its own defaults (90 %, nbv, seed 0) over the
+    file's target, policy and seed, where the launch file kept them: an inspection to 90 %
+    for a file that said 50. Options given still win; without a file, the defaults."""
+    from viewplan_ros.cli import build_parser
+    from viewplan_ros.cli.inspection import _take_file_defaults
+
+    path = tmp_path / "params.yaml"
+    path.write_text("planner_node:\n  ros__parameters: {target_coverage: 50.0, policy: greedy, "
+                    "seed: 5}\nscanner_node:\n  ros__parameters: {motor_seed: 7}\n")
+
+    def parsed(*argv: str):
+        args = build_parser().parse_args(["inspect", *argv])
+        _take_file_defaults(args)
+        return args
+
+    args = parsed("--params", str(path))
+    assert (args.target, args.policy, args.seed, args.motor_seed) == (50.0, "greedy", 5, 7)
+    assert args.given == set()  # nothing put over the file: every node keeps its values
+    args = parsed("--params", str(path), "--target", "80", "--policy", "heuristic")
+    assert (args.target, args.policy, args.seed) == (80.0, "heuristic", 5)
+    assert args.given == {"target", "policy"}
+    args = parsed()
+    assert (args.target, args.policy, args.seed) == (90.0, DEFAULT_POLICY, 0)

@@ -445,3 +445,17 @@ def test_training_objects_take_parts_and_augmentation_but_never_shared_meshes(
         training.object_list({"meshes": shared[:1]}, "train")
     with pytest.raises(training.ConfigError, match="augment.copy"):
         training.validate_config({"augment": {"copy": 2}})
+
+
+def test_a_checkpoint_of_another_algorithm_is_named_not_a_traceback(tmp_path) -> None:
+    """validate (and --resume) on a zip of the other algorithm ended in AttributeError
+    'ActorCriticPolicy' object has no attribute 'actor'."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO, SAC
+
+    PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=64, batch_size=32).save(
+        tmp_path / "sac_64_steps")
+    SAC("MlpPolicy", gym.make("Pendulum-v1"), buffer_size=100).save(tmp_path / "ppo_64_steps")
+    for cls, name in ((SAC, "sac_64_steps.zip"), (PPO, "ppo_64_steps.zip")):
+        with pytest.raises(training.RunFolderError, match=f"checkpoint .*{name} does not load"):
+            training._load_checkpoint(cls, tmp_path / name, None, "cpu")

@@ -21,9 +21,9 @@ def register(sub) -> None:
     inspect = sub.add_parser("inspect", help="run one whole simulated inspection",
                              description="Run one simulated inspection and report coverage.")
     add_object_args(inspect)
-    inspect.add_argument("--policy", default=DEFAULT_POLICY, choices=POLICY_NAMES,
+    inspect.add_argument("--policy", default=None, choices=POLICY_NAMES,
                          help="; ".join(f"{n}: {e.description}" for n, e in POLICIES.items())
-                         + f" (default {DEFAULT_POLICY})")
+                         + f" (default: the --params file's, else {DEFAULT_POLICY})")
     inspect.add_argument("--checkpoint", default=None,
                          help="rl/sl/nbv: weights (default: shipped for the task)")
     inspect.add_argument("--action-mode", choices=RL_ACTION_MODES, default=None,
@@ -39,7 +39,8 @@ def register(sub) -> None:
                          help="points per RoI (default 150)")
     inspect.add_argument("--budget", type=positive_int, default=None,
                          help="view budget, initial view included (default: 10; roi: 4+2(n-1))")
-    inspect.add_argument("--target", type=percent, default=90.0, help="target coverage Ψ* [%%]")
+    inspect.add_argument("--target", type=percent, default=None,
+                         help="target coverage Ψ* [%%] (default: the --params file's, else 90)")
     inspect.add_argument("--backend", choices=("graph", "core"), default="graph",
                          help="graph: the four ROS nodes as processes (default); core: in-process")
     inspect.add_argument("--params", default=None,
@@ -61,8 +62,9 @@ def register(sub) -> None:
                          help="robot cell YAML (viewplan_ros/config/cells/; 'default': the "
                          "shipped UR5 + turntable): every view feasible in it; reports motion, "
                          "capture and cycle time, joint path and the reachable coverage")
-    inspect.add_argument("--seed", type=seed_int, default=0,
-                         help="seed of sampling, RoIs and policy")
+    inspect.add_argument("--seed", type=seed_int, default=None,
+                         help="seed of sampling, RoIs and policy (default: the --params "
+                         "file's, else 0)")
     inspect.add_argument("--report-dir", type=output_dir, default=None,
                          help="write inspection.json/.png here")
     inspect.add_argument("--overwrite", action="store_true",
@@ -81,7 +83,36 @@ def show_view(view: dict) -> None:
 GRAPH_ONLY = ("params", "log_dir", "ready_timeout", "inspect_timeout")
 
 
+#: inspect's options that a --params file may set instead, with their defaults.
+FILE_DEFAULTS = {"policy": DEFAULT_POLICY, "target": 90.0, "seed": 0}
+
+
+def _take_file_defaults(args: argparse.Namespace) -> None:
+    """Options left out take the --params file's values (planner_node's), then the defaults,
+    as ``ros2 launch ... params_file:=`` does; ``args.given`` keeps which the user gave,
+    the only ones put over the file. The file's target and policy were overridden by the
+    defaults (an inspection to 90 % where the file said 50)."""
+    args.given = {k for k in FILE_DEFAULTS if getattr(args, k) is not None}
+    planner, scanner = {}, {}
+    if args.params and args.backend == "graph":  # core refuses --params (GRAPH_ONLY)
+        from ..nodes.graph_params import load_params_file
+
+        params = load_params_file(args.params)
+        planner, scanner = params.get("planner_node", {}), params.get("scanner_node", {})
+    for option, key in (("policy", "policy"), ("target", "target_coverage"), ("seed", "seed")):
+        if getattr(args, option) is None:
+            setattr(args, option, planner.get(key, FILE_DEFAULTS[option]))
+    if args.mesh is None and args.motor_seed is None:  # the file's object, named and drawn
+        if scanner.get("mesh"):
+            args.mesh = str(scanner["mesh"])
+        elif int(scanner.get("motor_seed", -1)) >= 0:
+            args.motor_seed = int(scanner["motor_seed"])
+    if args.target_size is None and float(scanner.get("target_size", 0) or 0) > 0:
+        args.target_size = float(scanner["target_size"])
+
+
 def run_inspect(args: argparse.Namespace) -> int:
+    _take_file_defaults(args)
     if args.task == "coverage" and (args.n_rois is not None or args.roi_points is not None):
         raise ValueError("--n-rois and --roi-points apply to --task roi")  # not ignored
     check_serving_options([args.policy], args)
@@ -196,11 +227,14 @@ def _inspect_graph(args: argparse.Namespace) -> int:
     cone, gain = args.rl_stall or (None, None)  # None: as the planner's parameter file says
     config = GraphConfig(
         task=args.task, mesh=str(Path(args.mesh).resolve()) if args.mesh else None,
-        motor_seed=args.motor_seed, target_size=args.target_size, policy=args.policy,
+        motor_seed=args.motor_seed, target_size=args.target_size,
+        policy=args.policy if "policy" in args.given else None,
         checkpoint=str(Path(args.checkpoint).resolve()) if args.checkpoint else None,
-        action_mode=args.action_mode, sl_mode=args.sl_mode, seed=args.seed,
+        action_mode=args.action_mode, sl_mode=args.sl_mode,
+        seed=args.seed if "seed" in args.given else None,
         rl_stall_cone_deg=cone, rl_stall_gain=gain, critic_draws=args.critic_draws,
-        target_coverage=args.target, max_views=args.budget, n_rois=args.n_rois,
+        target_coverage=args.target if "target" in args.given else None,
+        max_views=args.budget, n_rois=args.n_rois,
         roi_points=args.roi_points, object_name=name, params_file=args.params,
         cache_dir=str(Path(args.cache_dir).resolve()) if args.cache_dir else None,
         cell=_cell_choice(args.cell))

@@ -23,7 +23,6 @@ import json
 import os
 import shutil
 import time
-import zipfile
 from dataclasses import fields
 from pathlib import Path
 from typing import Callable
@@ -686,13 +685,20 @@ def _load_checkpoint(cls, path: Path, env, device: str,
     algorithm) is a RunFolderError naming it and ``advice``, not a traceback. Running out
     of memory is no fault of the file and is raised as it is."""
     try:
-        return cls.load(path, env=env, device=device)
+        model = cls.load(path, env=env, device=device)
     except torch.OutOfMemoryError:
         raise
-    except (AssertionError, ValueError, KeyError, OSError, EOFError,
-            zipfile.BadZipFile, RuntimeError) as exc:  # RuntimeError: torch's zip reader
+    except Exception as exc:  # noqa: BLE001 - SB3 fails on a bad zip in many ways: cut
+        # short (AssertionError, BadZipFile, torch's RuntimeError), of another algorithm
+        # (AttributeError 'ActorCriticPolicy' has no 'actor', TypeError 'use_sde' twice)
         raise RunFolderError(f"checkpoint {path} does not load ({type(exc).__name__}: {exc});"
                              f" {advice}") from None
+    expected = cls.policy_aliases["MlpPolicy"]
+    if not isinstance(model.policy, expected):  # SB3 rebuilds whatever policy the zip names
+        raise RunFolderError(f"checkpoint {path} holds a {type(model.policy).__name__}, not "
+                             f"the {cls.__name__} policy ({expected.__name__}) the run's config "
+                             f"names; {advice}")
+    return model
 
 
 class _ContinuedCSV(CSVOutputFormat):

@@ -227,7 +227,10 @@ def graph_parameters(task: str = "coverage", params_path: str | Path | None = No
         raise ValueError(f"parameter file {params_path} is for task {file_task!r}, not {task!r}")
     chosen = {k: v for k, v in choices.items() if v is not None}
     if task == "roi" and "max_views" not in chosen and "n_rois" in chosen:
-        chosen["max_views"] = roi_view_budget(int(chosen["n_rois"]))
+        n_rois = chosen["n_rois"]
+        if isinstance(n_rois, bool) or not isinstance(n_rois, int) or n_rois < 1:
+            raise ValueError(f"n_rois must be a whole number >= 1, got {n_rois!r}")
+        chosen["max_views"] = roi_view_budget(n_rois)
     if chosen.get("cell") in ("", None):
         chosen.pop("cell", None)
     if "cell" in chosen:
