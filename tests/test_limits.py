@@ -114,3 +114,31 @@ def test_roi_first_view_is_judged_against_the_best_single_candidate(tmp_path) ->
     best = report["sets"]["test_motors"]["policies"]["greedy"]["mean_best_first_view_roi_coverage"]
     assert best == greedy["mean_best_first_view_roi_coverage"]
     assert f"({best:.1f} %) |" in out.with_suffix(".md").read_text()
+
+
+def test_an_interrupted_report_leaves_the_earlier_one_whole(config, limits, tmp_path,
+                                                           monkeypatch) -> None:
+    """Ctrl-C in the second set: the first set's files had been written over the earlier
+    report's (which kept its old table and second set), or left alone without a table, and
+    the same command was then refused for them."""
+    from viewplan_ros.learning import limits as limits_module
+
+    sets = {"test_motors": motor_split("test", 1), "other_motors": motor_split("test", 1)}
+    out = tmp_path / "limits.json"
+    limits_report(sets, ["random"], config, {"test_motors": 1, "other_motors": 1}, out,
+                  cache_dir=limits.cache_dir)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert len(before) == 6  # the report, its table, two files per set
+    real, calls = limits_module.evaluate_policy, []
+
+    def stopped(*args, **kwargs):
+        calls.append(1)
+        if len(calls) > 1:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(limits_module, "evaluate_policy", stopped)
+    with pytest.raises(KeyboardInterrupt):
+        limits_report(sets, ["heuristic"], config, {"test_motors": 1, "other_motors": 1}, out,
+                      cache_dir=limits.cache_dir)
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # no .part left

@@ -13,7 +13,9 @@ reaches (reports/cell_<task>.*).
 from __future__ import annotations
 
 import json
+import os
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 from ..core.inspection import STATE_POINTS, TaskConfig
@@ -47,19 +49,48 @@ def limits_files(out: Path, set_names: list[str]) -> list[Path]:
     return files
 
 
+@contextmanager
+def staged(paths: list[Path]):
+    """Temporary names for ``paths``, moved into place together once the block ends: an
+    interrupted report leaves no part of itself, nor a mix with the earlier one it was to
+    replace (its first sets new, the rest and the table old)."""
+    temps = {p: p.with_name(f".{p.stem}.part{p.suffix}") for p in paths}
+    try:
+        yield temps
+    except BaseException:
+        for temp in temps.values():
+            temp.unlink(missing_ok=True)
+        raise
+    for path, temp in temps.items():
+        if temp.exists():
+            os.replace(temp, path)
+
+
 def limits_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config: TaskConfig,
                   episodes: dict[str, int], out: Path, cache_dir: str | None = None,
                   time_limit: float = 30.0, progress=None) -> dict:
     """Run every policy on every set; write ``out`` (JSON), ``out.md`` (table) and one PNG
-    per set (coverage per view with the optimum as the floor)."""
-    from .plots import plot_evaluations
-
+    per set (coverage per view with the optimum as the floor), all at the end together
+    (:func:`staged`)."""
     limits = Limits(config, cache_dir, time_limit)
     out.parent.mkdir(parents=True, exist_ok=True)
     report = {"task": config.task, "target_coverage": config.reward.target_coverage,
               "max_views": config.reward.max_views, "state_points": config.state_points,
               "sets": {}}
     start = time.perf_counter()
+    with staged(limits_files(out, list(sets))) as temp:
+        _limits_sets(sets, policies, config, episodes, limits, report, temp, out, progress)
+        report["seconds"] = round(time.perf_counter() - start, 1)
+        temp[out].write_text(json.dumps(report, indent=1) + "\n")
+        temp[out.with_suffix(".md")].write_text(limits_table(report))
+    return report
+
+
+def _limits_sets(sets, policies, config, episodes, limits, report, temp, out,
+                 progress) -> None:
+    """limits_report's episodes per set, each set's files written under ``temp`` names."""
+    from .plots import plot_evaluations
+
     for set_name, objects in sets.items():
         results = []
         for policy in policies:
@@ -78,13 +109,9 @@ def limits_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config
             "episodes": episodes[set_name],
             "policies": {r["policy"]: {k: r.get(k) for k in COLUMNS} for r in results},
         }
-        set_file, set_png = set_files(out, set_name)
+        set_file, set_png = (temp[f] for f in set_files(out, set_name))
         set_file.write_text(json.dumps({"task": config.task, "results": results}, indent=1))
         plot_evaluations([set_file], set_png)
-    report["seconds"] = round(time.perf_counter() - start, 1)
-    out.write_text(json.dumps(report, indent=1) + "\n")
-    out.with_suffix(".md").write_text(limits_table(report))
-    return report
 
 
 def limits_table(report: dict) -> str:
@@ -157,43 +184,44 @@ def cell_report(sets: dict[str, list[ObjectSpec]], policies: list[str], config: 
               "cell_file": str(cell.path) if cell.path else None,
               "capture_time_s": cell.capture_time, "sets": {}}
     start = time.perf_counter()
-    for set_name, objects in sets.items():
-        results = {"free": [], "cell": []}
-        for policy in policies:
-            if progress:
-                progress(set_name, policy)
-            results["free"].append(evaluate_policy(policy, objects, config, episodes[set_name],
-                                                   limits=free_limits, audit_cell=cell))
-            results["cell"].append(evaluate_policy(policy, objects, config, episodes[set_name],
-                                                   limits=cell_limits, cell=cell))
-        per_object: dict = {}
-        for free_row, cell_row in zip(results["free"][0]["rows"], results["cell"][0]["rows"]):
-            per_object.setdefault(cell_row["object"], {
-                "free_reachable_coverage": free_row["reachable_coverage"],
-                "cell_reachable_coverage": cell_row["reachable_coverage"],
-                "free_optimum_views": free_row["optimum_views"],
-                "cell_optimum_views": cell_row["optimum_views"],
-                "candidates": cell_row["candidates"],
-                "feasible_candidates": cell_row["feasible_candidates"]})
-        policies_out = {}
-        for free, in_cell in zip(results["free"], results["cell"]):
-            policies_out[free["policy"]] = {
-                "free": {k: free.get(k) for k in FREE_COLUMNS},
-                "cell": {k: in_cell.get(k) for k in CELL_COLUMNS}}
-        greedy = policies_out.get("greedy", {}).get("cell")
-        report["sets"][set_name] = {
-            "objects": per_object, "episodes": episodes[set_name], "policies": policies_out,
-            "greedy_within_tolerance": None if greedy is None else bool(
-                greedy["max_coverage_short_of_reachable"] is not None
-                and greedy["max_coverage_short_of_reachable"] <= GREEDY_TOLERANCE)}
-        set_file, set_png = set_files(out, set_name)
-        set_file.write_text(json.dumps({"task": config.task, "cell": cell.name,
-                                        "results": results}, indent=1))
-        plot_cell_set(report["sets"][set_name], f"{set_name}, {config.task} task, "
-                      f"{episodes[set_name]} episodes, cell {cell.name}", set_png)
-    report["seconds"] = round(time.perf_counter() - start, 1)
-    out.write_text(json.dumps(report, indent=1) + "\n")
-    out.with_suffix(".md").write_text(cell_table(report))
+    with staged(limits_files(out, list(sets))) as temp:
+        for set_name, objects in sets.items():
+            results = {"free": [], "cell": []}
+            for policy in policies:
+                if progress:
+                    progress(set_name, policy)
+                results["free"].append(evaluate_policy(policy, objects, config, episodes[set_name],
+                                                       limits=free_limits, audit_cell=cell))
+                results["cell"].append(evaluate_policy(policy, objects, config, episodes[set_name],
+                                                       limits=cell_limits, cell=cell))
+            per_object: dict = {}
+            for free_row, cell_row in zip(results["free"][0]["rows"], results["cell"][0]["rows"]):
+                per_object.setdefault(cell_row["object"], {
+                    "free_reachable_coverage": free_row["reachable_coverage"],
+                    "cell_reachable_coverage": cell_row["reachable_coverage"],
+                    "free_optimum_views": free_row["optimum_views"],
+                    "cell_optimum_views": cell_row["optimum_views"],
+                    "candidates": cell_row["candidates"],
+                    "feasible_candidates": cell_row["feasible_candidates"]})
+            policies_out = {}
+            for free, in_cell in zip(results["free"], results["cell"]):
+                policies_out[free["policy"]] = {
+                    "free": {k: free.get(k) for k in FREE_COLUMNS},
+                    "cell": {k: in_cell.get(k) for k in CELL_COLUMNS}}
+            greedy = policies_out.get("greedy", {}).get("cell")
+            report["sets"][set_name] = {
+                "objects": per_object, "episodes": episodes[set_name], "policies": policies_out,
+                "greedy_within_tolerance": None if greedy is None else bool(
+                    greedy["max_coverage_short_of_reachable"] is not None
+                    and greedy["max_coverage_short_of_reachable"] <= GREEDY_TOLERANCE)}
+            set_file, set_png = (temp[f] for f in set_files(out, set_name))
+            set_file.write_text(json.dumps({"task": config.task, "cell": cell.name,
+                                            "results": results}, indent=1))
+            plot_cell_set(report["sets"][set_name], f"{set_name}, {config.task} task, "
+                          f"{episodes[set_name]} episodes, cell {cell.name}", set_png)
+        report["seconds"] = round(time.perf_counter() - start, 1)
+        temp[out].write_text(json.dumps(report, indent=1) + "\n")
+        temp[out.with_suffix(".md")].write_text(cell_table(report))
     return report
 
 
