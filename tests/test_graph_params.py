@@ -313,3 +313,15 @@ def test_inspect_takes_what_its_params_file_says_unless_told(tmp_path) -> None:
     assert args.given == {"target", "policy"}
     args = parsed()
     assert (args.target, args.policy, args.seed) == (90.0, DEFAULT_POLICY, 0)
+
+
+def test_a_motor_seed_from_a_set_manifest_is_taken() -> None:
+    """A set's per-motor seeds are uint32 (3757552657 for set seed 0): --motor-seed and the
+    nodes' motor_seed refused them as beyond 2**31 - 1."""
+    from viewplan_ros.cli import build_parser
+    from viewplan_ros.core.motors.files import motor_seed
+
+    seed = motor_seed(0, 0)
+    assert seed > 2**31 - 1  # the case that was refused
+    assert build_parser().parse_args(["inspect", "--motor-seed", str(seed)]).motor_seed == seed
+    assert graph_parameters("coverage", motor_seed=seed)["scanner_node"]["motor_seed"] == seed

@@ -148,6 +148,8 @@ def test_evaluate_refuses_no_episodes_and_policies_outside_their_task() -> None:
     (["train", "--config", "sac_coverage_demo.yaml", "--seed", "-1"],
      "--seed: must be a whole number in [0,"),
     (["inspect", "--motor-seed", "-2"], "--motor-seed: must be a whole number in [0,"),
+    (["inspect", "--motor-seed", "4294967296"],
+     "--motor-seed: must be a whole number in [0, 4294967295]"),
     (["evaluate", "--motor-set", "-1"], "--motor-set: must be a whole number in [0,"),
     (["evaluate", "--policy", "sl", "--task", "roi", "--checkpoint", "/nowhere/model.pt"],
      "--checkpoint is read by rl and nbv, not by sl (sl takes --checkpoint-sl)"),

@@ -18,15 +18,23 @@ def positive_int(text: str) -> int:
     return value
 
 
-def seed_int(text: str) -> int:
+def seed_int(text: str, limits: tuple[int, int] | None = None) -> int:
     """A seed in SEED_RANGE (a negative one would fail deep in numpy or gymnasium)."""
     from ..core.inspection import SEED_RANGE
 
+    low, high = limits or SEED_RANGE
     value = int(text)
-    if not SEED_RANGE[0] <= value <= SEED_RANGE[1]:
-        raise argparse.ArgumentTypeError(
-            f"must be a whole number in [{SEED_RANGE[0]}, {SEED_RANGE[1]}], got {value}")
+    if not low <= value <= high:
+        raise argparse.ArgumentTypeError(f"must be a whole number in [{low}, {high}], got {value}")
     return value
+
+
+def object_seed_int(text: str) -> int:
+    """A generated object's seed, in OBJECT_SEED_RANGE: the uint32 seeds a set's manifest
+    records (3757552657) were refused as beyond SEED_RANGE."""
+    from ..core.inspection import OBJECT_SEED_RANGE
+
+    return seed_int(text, OBJECT_SEED_RANGE)
 
 
 def output_file(text: str) -> str:
@@ -169,7 +177,7 @@ def add_object_args(parser: argparse.ArgumentParser) -> None:
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--mesh",
                        help="mesh file to inspect (STL, PLY, OBJ; default: bundled motor)")
-    group.add_argument("--motor-seed", type=seed_int,
+    group.add_argument("--motor-seed", type=object_seed_int,
                        help="inspect a freshly generated starter motor")
     parser.add_argument(
         "--target-size", type=positive_float, default=None,

@@ -24,6 +24,9 @@ TASKS = ("coverage", "roi")
 #: Seeds every entry point takes (ROS parameters, command line): numpy and gymnasium refuse
 #: negative ones; int32 for other tools.
 SEED_RANGE = (0, 2**31 - 1)
+#: Seeds of single generated objects: a set's per-object seeds are uint32
+#: (``motors.files.motor_seed``), which ``--motor-seed`` must take as its manifest says them.
+OBJECT_SEED_RANGE = (0, 2**32 - 1)
 STATES = ("v1", "v2")
 # The tasks' constants, here and nowhere else (the sensor's RoI range is sensor.ROI_RANGE,
 # the RoI view budget reward.roi_view_budget).

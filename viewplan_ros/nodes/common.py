@@ -23,7 +23,7 @@ from rclpy.executors import (
 )
 from rclpy.node import Node
 
-from ..core.inspection import SEED_RANGE
+from ..core.inspection import OBJECT_SEED_RANGE
 from ..core.mesh_io import MIN_TARGET_SIZE
 from ..core.names import did_you_mean
 from ..core.sensor import MAX_DEPTH_NOISE_STD, MAX_FAR, MAX_HEIGHT, MAX_WIDTH, SensorModel
@@ -186,7 +186,7 @@ class CellChoice:
 def declare_object_parameters(rules: ParameterRules) -> None:
     rules.declare("mesh", "", "mesh file to inspect (STL/PLY/OBJ); empty: bundled default motor")
     rules.declare("motor_seed", -1, "generate a starter motor with this seed instead (-1: off)",
-                  range=(-1, SEED_RANGE[1]))
+                  range=(-1, OBJECT_SEED_RANGE[1]))
     rules.declare("target_size", 0.0, "scale the largest extent to this many metres (0: as is)",
                   range=(0.0, 10.0), check=lambda v: None if v == 0 or v >= MIN_TARGET_SIZE
                   else f"must be 0 (as is) or >= {MIN_TARGET_SIZE:g} m")

@@ -44,7 +44,7 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from ..core.cell_planning import CellPolicy, same_view
-from ..core.inspection import COVERAGE_MAX_RADIUS, TASKS
+from ..core.inspection import COVERAGE_MAX_RADIUS, SEED_RANGE, TASKS
 from ..core.policies import (
     DEFAULT_POLICY, DEFAULT_SL_MODE, MAX_CRITIC_DRAWS, POLICIES, RL_ACTION_MODES,
     RL_STALL_CONE_DEG, RL_STALL_GAIN, SL_MODES, PlanningRequest, Policy, PolicyOptions,
@@ -53,7 +53,7 @@ from ..core.policies import (
 from ..core.poses import CameraPose, InvalidPoseError, spherical_box
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, CellChoice, ParameterRules, StampWaiter, call_service, change_refused,
+    CellChoice, ParameterRules, StampWaiter, call_service, change_refused,
     declare_object_parameters, declare_sensor_parameters, getter, guarded,
     object_from_parameters, remember, sensor_from_parameters, spin_node,
 )

@@ -24,11 +24,12 @@ from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
 from ..core.cell_planning import cell_scanner
+from ..core.inspection import SEED_RANGE
 from ..core.poses import INITIAL_VIEW, CameraPose, InvalidPoseError, spherical_pose
 from ..core.scanner import Scanner
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, CellChoice, ParameterRules, StampWaiter, change_refused,
+    CellChoice, ParameterRules, StampWaiter, change_refused,
     declare_object_parameters, declare_sensor_parameters, getter, guarded,
     object_from_parameters, sensor_from_parameters, spin_node, trigger_json,
 )

@@ -14,14 +14,14 @@ from std_msgs.msg import Float32, Header
 from std_srvs.srv import Trigger
 
 from ..core.inspection import (
-    STATE_POINTS, STATES, TASKS, InspectionEpisode, TaskConfig, subsample,
+    SEED_RANGE, STATE_POINTS, STATES, TASKS, InspectionEpisode, TaskConfig, subsample,
 )
 from ..core.poses import CameraPose, InvalidPoseError
 from ..core.rois import rois_from_points
 from ..core.sensor import MAX_PIXELS
 from . import interfaces as ifc
 from .common import (
-    SEED_RANGE, ParameterRules, change_refused, declare_object_parameters,
+    ParameterRules, change_refused, declare_object_parameters,
     declare_sensor_parameters, getter, guarded, object_from_parameters, sensor_from_parameters,
     spin_node, trigger_json,
 )
