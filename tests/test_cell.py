@@ -78,6 +78,9 @@ def _write(tmp_path, change) -> str:
      ["robot.joints.wrist_3_joint", "missing"]),
     (lambda d: d["robot"].update(urdf=d["robot"]["srdf"]), ["ur5.srdf", "lacks the UR5 links"]),
     (lambda d: d["robot"].update(urdf=str(DEFAULT_CELL)), ["ur5_turntable.yaml", "not parse"]),
+    # an empty key became its default (hand_eye the identity), 1.5 iterations were cut to 1
+    (lambda d: d["camera"].update(hand_eye=None), ["camera.hand_eye", "is empty (null)"]),
+    (lambda d: d["ik"].update(max_iterations=1.5), ["ik.max_iterations", "whole number"]),
 ])
 def test_bad_cell_files_name_the_problem(tmp_path, change, words):
     path = _write(tmp_path, change)

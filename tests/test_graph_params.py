@@ -287,6 +287,11 @@ def test_bad_parameter_files_are_refused_with_the_reason(tmp_path) -> None:
         graph_parameters("coverage", bogus=1)
     with pytest.raises(ValueError, match="n_rois must be a whole number >= 1, got 'abc'"):
         graph_parameters("roi", n_rois="abc")  # launch n_rois:=abc: int()'s message before
+    # launch speedup:=10 or robot:=external without a cell were dropped without a word
+    with pytest.raises(ValueError, match="speedup, robot external apply with a robot cell"):
+        graph_parameters("coverage", speedup=10.0, robot="external")
+    with pytest.raises(ValueError, match="cell file not found: .*nowhere.yaml"):
+        graph_parameters("coverage", cell=str(tmp_path / "nowhere.yaml"))
 
 
 def test_inspect_takes_what_its_params_file_says_unless_told(tmp_path) -> None:

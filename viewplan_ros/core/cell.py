@@ -196,7 +196,12 @@ class _Reader:
 
     def get(self, field: str, default: Any = ...) -> Any:
         node: Any = self.data
-        for part in field.split("."):
+        parts = field.split(".")
+        for k, part in enumerate(parts):
+            if isinstance(node, dict) and part in node and node[part] is None:
+                # 'hand_eye:' left empty became the default (the identity) without a word
+                raise self.fail(".".join(parts[:k + 1]),
+                                "is empty (null): give a value or leave the key out")
             if not isinstance(node, dict) or node.get(part) is None:
                 if default is ...:
                     raise self.fail(field, "missing")
@@ -205,10 +210,13 @@ class _Reader:
         return node
 
     def number(self, field: str, default: Any = ..., low: float | None = None,
-               high: float | None = None, strict_low: bool = False) -> float:
+               high: float | None = None, strict_low: bool = False,
+               whole: bool = False) -> float:
         value = self.get(field, default)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(field, f"must be a number, got {value!r}")
+        if whole and not float(value).is_integer():  # 1.5 iterations were cut to 1
+            raise self.fail(field, f"must be a whole number, got {value!r}")
         value = float(value)
         if not math.isfinite(value):
             raise self.fail(field, f"must be finite, got {value}")
@@ -362,10 +370,10 @@ def _read_spec(data: Any, source: str, base_dir: Path | None) -> _Spec:
         hand_eye=reader.pose("camera.hand_eye"),
         camera_size=reader.vector("camera.body.size", 3, positive=True),
         camera_xyz=reader.vector("camera.body.xyz", 3, [0.0, 0.0, 0.0]),
-        ik_iterations=int(reader.number("ik.max_iterations", 60, 1, 10000)),
+        ik_iterations=int(reader.number("ik.max_iterations", 60, 1, 10000, whole=True)),
         ik_position_tol=reader.number("ik.position_tolerance", 2e-4, 0.0, 0.01, strict_low=True),
         ik_angle_tol=reader.number("ik.angle_tolerance", 2e-3, 0.0, 0.05, strict_low=True),
-        ik_candidates=int(reader.number("ik.candidates", 3, 1, 100)),
+        ik_candidates=int(reader.number("ik.candidates", 3, 1, 100, whole=True)),
         ik_seeds=tuple(seed_arrays),
     )
 

@@ -239,6 +239,11 @@ def graph_parameters(task: str = "coverage", params_path: str | Path | None = No
     robot = chosen.pop("robot", "sim")
     if robot not in ROBOT_CHOICES:
         raise ValueError(f"robot {robot!r} is not one of {ROBOT_CHOICES}")
+    if not params["inspector_node"].get("use_robot"):  # no cell: no robot to apply them to
+        unused = [name for name in ("speedup",) if name in chosen] + (
+            [f"robot {robot}"] if robot != "sim" else [])
+        if unused:
+            raise ValueError(f"{', '.join(unused)} apply with a robot cell (cell); none given")
     for name, value in chosen.items():
         for node in ROUTES[name]:
             params[node][name] = value
@@ -287,7 +292,10 @@ def resolve_cell(cell: str) -> str:
     shipped cell), as an absolute path, so every node and process reads the same file."""
     from ..core.cell_planning import cell_file
 
-    return str(cell_file(cell))
+    path = cell_file(cell)
+    if not path.is_file():  # said before any node starts (they died at start-up)
+        raise ValueError(f"cell file not found: {path}")
+    return str(path)
 
 
 def _fill_robot(params: dict[str, dict[str, Any]], simulated: bool = True) -> None:
