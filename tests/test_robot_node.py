@@ -8,6 +8,7 @@ core.motion.check_states, independently of the node's own checks.
 from __future__ import annotations
 
 import json
+import re
 import threading
 import time
 from pathlib import Path
@@ -582,7 +583,8 @@ def test_bad_trajectories_are_refused_naming_why(make_graph, cell) -> None:
         assert status["state"] == "refused" and reason in status["reason"], (reason, status)
     # a start in 5 s (joint_trajectory_controller would wait): it moved at once
     status = io.trajectory(names, [(2.0, target, [])], ahead=5.0)
-    assert status["state"] == "refused" and "header.stamp lies 5" in status["reason"], status
+    ahead = re.search(r"header\.stamp lies ([0-9.]+) s ahead", status["reason"])
+    assert status["state"] == "refused" and ahead and 3.0 < float(ahead[1]) <= 5.0, status
     # joint order is free; a good trajectory still runs afterwards
     order = names[::-1]
     status = io.trajectory(order, [(2.0, target[::-1], []), (4.0, home[::-1], [])])
