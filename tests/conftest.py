@@ -1,8 +1,11 @@
 """Shared fixtures: small known meshes and the real meshes in ../shared/meshes."""
 from __future__ import annotations
 
+import collections
+import fcntl
 import os
 import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -38,17 +41,74 @@ def shared_meshes() -> Path:
 
 
 # -- ROS isolation -------------------------------------------------------------------------
-# Every test that talks ROS gets its own domain on localhost only. CI picks a random base
-# ROS_DOMAIN_ID; each test takes the next id after it, so parallel CI runs and tests in one
-# run never see each other's nodes.
+# Every test that talks ROS gets its own domain on localhost only, and so does the session
+# (ROS_DOMAIN_ID, inherited by every process a test starts without naming one). A domain is
+# claimed with a lock file shared by every run on this host: two test runs at once (two CI
+# checks, a developer's run beside CI) never share a domain, where ids counted from a random
+# base met sooner or later, and a run's own processes then saw the other's nodes. The locks go
+# with the process, however it ends; ids are reused once this run has had them all.
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-_DOMAIN_BASE = int(os.environ.get("ROS_DOMAIN_ID", str(os.getpid() % 100)))
-_domain_counter = [0]
+#: ROS 2's domain ids whose ports stay below Linux's ephemeral range (0 left to the default).
+DOMAIN_IDS = range(1, 102)
+DOMAIN_LOCKS = Path("/tmp/viewplan_ros_domains")
+_claimed: "collections.OrderedDict[int, object]" = collections.OrderedDict()
+
+
+def _try_claim(domain: int) -> bool:
+    try:
+        DOMAIN_LOCKS.mkdir(mode=0o1777, exist_ok=True)
+        handle = open(DOMAIN_LOCKS / f"{domain}.lock", "a")  # not inherited by children
+    except OSError:  # no shared folder: unlocked, as before
+        _claimed[domain] = None
+        return True
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        return False
+    _claimed[domain] = handle
+    return True
+
+
+def claim_domain(first: int, keep: set[int] = frozenset()) -> int:
+    """The first id from ``first`` on that no run holds; when this run holds them all but
+    ``keep``, its oldest is let go and taken again (its test is over). Waits while other
+    runs hold every free id."""
+    deadline = time.monotonic() + 120.0
+    while True:
+        ids = sorted(DOMAIN_IDS)
+        for domain in [d for d in ids if d >= first] + [d for d in ids if d < first]:
+            if domain not in _claimed and _try_claim(domain):
+                return domain
+        reusable = [d for d in _claimed if d not in keep]
+        if reusable:
+            handle = _claimed.pop(reusable[0])
+            if handle is not None:
+                handle.close()
+            continue
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"every ROS domain in {DOMAIN_IDS} is held by other runs "
+                               f"({DOMAIN_LOCKS})")
+        time.sleep(0.5)
+
+
+try:  # .ci/run's random pick, else one from the process id: where the search starts
+    _wanted = int(os.environ["ROS_DOMAIN_ID"])
+except (KeyError, ValueError):
+    _wanted = os.getpid() % len(DOMAIN_IDS) + 1
+SESSION_DOMAIN = claim_domain(_wanted)
+os.environ["ROS_DOMAIN_ID"] = str(SESSION_DOMAIN)
+_cursor = [SESSION_DOMAIN]
+
+
+def pytest_report_header() -> str:
+    return f"ROS_DOMAIN_ID={SESSION_DOMAIN} (this session's; each ROS test claims its own)"
 
 
 def next_domain_id() -> int:
-    _domain_counter[0] += 1
-    return (_DOMAIN_BASE + _domain_counter[0]) % 100 + 1
+    """A ROS domain no other test, and no other run on this host, is using."""
+    _cursor[0] = claim_domain(_cursor[0] + 1, keep={SESSION_DOMAIN})
+    return _cursor[0]
 
 
 @pytest.fixture

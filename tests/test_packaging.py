@@ -3,10 +3,12 @@ from __future__ import annotations
 
 import ast
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
+import conftest
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
@@ -63,12 +65,51 @@ def test_cli_errors_are_clear() -> None:
 
 def test_inspect_json_summary_and_report(tmp_path) -> None:
     out = _viewplan("inspect", "--policy", "heuristic", "--json", "--report-dir", str(tmp_path))
-    assert out.returncode == 0, out.stderr
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr  # a failed one's summary
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["num_views"] == len(summary["coverage_per_view"]) >= 2
     assert summary["coverage_per_view"] == sorted(summary["coverage_per_view"])
     assert (tmp_path / "inspection.png").stat().st_size > 10_000
     assert json.loads((tmp_path / "inspection.json").read_text())["policy"] == "heuristic"
+
+
+_OTHER_RUN = """
+import sys
+sys.path.insert(0, "tests")
+import conftest
+print(conftest.SESSION_DOMAIN, conftest.next_domain_id(), conftest.next_domain_id(), flush=True)
+if sys.argv[1] == "exhaust":  # this run has had every id but its own: the oldest comes back
+    first = conftest.next_domain_id()
+    conftest.DOMAIN_IDS = [conftest.SESSION_DOMAIN, first]
+    print(first, conftest.next_domain_id(), conftest.next_domain_id(), flush=True)
+else:
+    input()  # holds its domains until told
+"""
+
+
+def test_test_runs_at_once_never_share_a_ros_domain() -> None:
+    """Two CI runs on one machine counted ids from random bases and met sooner or later (an
+    inspection then saw the other run's nodes): each domain is held by a lock file."""
+    mine = set(conftest._claimed)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(conftest.SESSION_DOMAIN))  # the same wish
+    holder = subprocess.Popen([sys.executable, "-c", _OTHER_RUN, "hold"], cwd=REPO, env=env,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        held = {int(d) for d in holder.stdout.readline().split()}
+        assert len(held) == 3 and not held & mine, (held, mine)
+        other = subprocess.run([sys.executable, "-c", _OTHER_RUN, "exhaust"], cwd=REPO,
+                               env=env, capture_output=True, text=True, timeout=60)
+        assert other.returncode == 0, other.stderr
+        lines = [[int(d) for d in line.split()] for line in other.stdout.splitlines()]
+        assert len(set(lines[0])) == 3 and not set(lines[0]) & (held | mine), (lines, held)
+        first = lines[1][0]
+        assert lines[1] == [first, first, first], lines  # reused, never its session's
+    finally:
+        holder.communicate("\n", timeout=30)
+    again = subprocess.run([sys.executable, "-c", _OTHER_RUN, "exhaust"], cwd=REPO, env=env,
+                           capture_output=True, text=True, timeout=60)
+    assert again.returncode == 0 and set(map(int, again.stdout.split()[:3])) & held, \
+        (again.stdout, held)  # let go when the holder ended
 
 
 def test_bench_scan_prints_figures() -> None:
