@@ -5,7 +5,7 @@ import argparse
 import json
 
 from .common import (
-    add_object_set_args, add_task_args, object_set, positive_int, task_from_args,
+    add_object_set_args, add_task_args, object_set, positive_int, ray_address, task_from_args,
 )
 
 
@@ -18,7 +18,7 @@ def register(sub) -> None:
     add_object_set_args(build, motors=0)
     add_task_args(build)
     build.add_argument("--workers", type=positive_int, default=2, help="local processes")
-    build.add_argument("--ray", default=None, metavar="ADDRESS",
+    build.add_argument("--ray", type=ray_address, default=None, metavar="ADDRESS",
                        help="build on a Ray cluster: 'auto' or host:port (needs ray)")
     build.add_argument("--cache-dir", default=None,
                        help="folder (default $VIEWPLAN_CACHE or ~/.cache/viewplan/visibility)")

@@ -166,6 +166,17 @@ def positive_float(text: str) -> float:
     return value
 
 
+def ray_address(text: str) -> str:
+    """--ray's form, checked before any work (whether it answers: when the build starts)."""
+    from ..core.distributed import parse_ray_address
+
+    try:
+        parse_ray_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).split(": ", 1)[1]) from None
+    return text
+
+
 def nonneg_float(text: str) -> float:
     value = float(text)
     if not (math.isfinite(value) and value >= 0.0):

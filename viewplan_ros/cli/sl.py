@@ -5,7 +5,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .common import positive_int, preload_tcmalloc, seed_int
+from .common import positive_int, preload_tcmalloc, ray_address, seed_int
 
 SL_ENCODERS = ("pointnet", "pcn", "pointnet2")
 
@@ -25,7 +25,7 @@ def register(sub) -> None:
     ds.add_argument("--state-points", type=positive_int, default=512, help="m points per sample")
     ds.add_argument("--shard-size", type=positive_int, default=250)
     ds.add_argument("--workers", type=positive_int, default=2, help="local processes")
-    ds.add_argument("--ray", default=None, metavar="ADDRESS",
+    ds.add_argument("--ray", type=ray_address, default=None, metavar="ADDRESS",
                     help="build the shards on a Ray cluster: 'auto' or host:port (needs ray)")
     ds.add_argument("--out", required=True)
     ds.add_argument("--quiet", action="store_true")

@@ -11,7 +11,11 @@ from __future__ import annotations
 
 import functools
 import signal
+import socket
 from typing import Any, Callable, Iterable, Iterator
+
+#: Seconds a Ray address has to accept a connection before a build is refused.
+RAY_CONNECT_S = 5.0
 
 
 def ignore_sigint() -> None:
@@ -45,6 +49,33 @@ def ray_available() -> bool:
     return importlib.util.find_spec("ray") is not None
 
 
+def parse_ray_address(address: str) -> tuple[str, int] | None:
+    """``(host, port)`` of a ``host:port`` (or ``ray://host:port``) address, None for
+    ``auto``; anything else is refused naming the forms."""
+    if address == "auto":
+        return None
+    host, sep, port = address.split("://", 1)[-1].rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"--ray {address!r}: expected 'auto' or HOST:PORT (a Ray head's "
+                         f"address, e.g. 10.0.0.5:6379)")
+    return host.strip("[]"), int(port)
+
+
+def check_ray_address(address: str, timeout: float = RAY_CONNECT_S) -> None:
+    """ray.init waits on its own retries (minutes) for an address nobody answers and takes
+    no connect timeout, so a TCP connect first says so within ``timeout`` seconds."""
+    where = parse_ray_address(address)
+    if where is None:
+        return
+    try:
+        with socket.create_connection(where, timeout=timeout):
+            pass
+    except OSError as exc:
+        raise RuntimeError(f"--ray {address}: nothing answers there within {timeout:g} s "
+                           f"({exc}); start the cluster's head first (ray start --head), or "
+                           f"leave --ray out to build on local processes") from None
+
+
 def ray_map(init: Callable, work: Callable, args: tuple, items: Iterable[tuple[Any, Any]],
             address: str) -> Iterator[tuple[Any, Any]]:
     """The same as :func:`pool_map` on a Ray cluster: one actor per available CPU, each
@@ -55,6 +86,7 @@ def ray_map(init: Callable, work: Callable, args: tuple, items: Iterable[tuple[A
         raise RuntimeError("--ray needs the 'ray' package (pip install ray); without "
                            "--ray the build runs on local processes") from exc
     if not ray.is_initialized():
+        check_ray_address(address)
         ray.init(address=None if address == "auto" else address, log_to_driver=False,
                  include_dashboard=False)
 
