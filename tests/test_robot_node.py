@@ -95,9 +95,10 @@ class RobotIO:
         return self.answer(self.send(view, frame), ("arrived", "failed"))
 
     def trajectory(self, names: list[str], points: list[tuple[float, list, list]],
-                   ahead: float = 0.0) -> dict:
+                   ahead: float = 0.0, answers: tuple[str, ...] = ("arrived", "refused")
+                   ) -> dict:
         """Send a JointTrajectory of (time_from_start, positions, velocities), stamped now
-        plus ``ahead`` seconds; its answer."""
+        plus ``ahead`` seconds; its first status in ``answers``."""
         now = self.graph.now()
         ns = now.sec * 10**9 + now.nanosec + int(ahead * 1e9)
         stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
@@ -107,7 +108,7 @@ class RobotIO:
                 positions=[float(v) for v in positions], velocities=[float(v) for v in velocities],
                 time_from_start=Duration(sec=int(t), nanosec=int(round((t % 1) * 1e9)))))
         self.trajectories.publish(msg)
-        return self.answer(stamp, ("arrived", "refused"), kind="trajectory")
+        return self.answer(stamp, answers, kind="trajectory")
 
     def positions(self) -> np.ndarray:
         return np.array([m.position for m in self.states.items])
@@ -304,7 +305,7 @@ def test_trajectory_checks_that_need_no_start_state(cell) -> None:
     with pytest.raises(TrajectoryRefused, match="joint path of more than 100 rad along the "
                                                 "curve by point"):
         trajectory_motion(cell, cell.home, points)
-    with pytest.raises(TrajectoryRefused, match="empty .*takes that as a stop, this robot"):
+    with pytest.raises(TrajectoryRefused, match="empty .*a stop, not a motion"):
         parse_trajectory(cell, [], [], [], [])
     # accelerations (MoveIt sends them): checked, said as not followed; they were ignored
     target = [cell.home + 0.1 * np.eye(len(names))[0]]
@@ -477,6 +478,34 @@ def test_a_new_goal_while_moving_preempts_the_old_one(make_graph, cell) -> None:
     assert moved["state"] == "arrived", moved
     preempted = io.answer(first, ("preempted",))
     assert "while moving" in preempted["reason"]
+    assert not [m for m in io.status.items if json.loads(m.data)["goal"] == list(
+        stamp_key(first)) and json.loads(m.data)["state"] == "arrived"]
+    assert recheck(cell, io.states.items, 0.5) == []  # it braked within the limits
+
+
+def test_an_empty_trajectory_brakes_the_arm_and_holds_it(make_graph, cell) -> None:
+    """joint_trajectory_controller's stop (an empty trajectory on its topic) was refused
+    here, so a cell's stop button sent the usual way left the arm moving."""
+    graph = make_graph({"speedup": 0.5}, RobotNode)
+    io = RobotIO(graph)
+    wait_until(lambda: io.states.items, TIMEOUT, "a joint state")
+    stop = ("stopped", "refused")
+    idle = io.trajectory([], [], answers=stop)
+    assert idle["state"] == "stopped" and "was at rest" in idle["reason"], idle
+    assert np.allclose(idle["joints"], io.states.items[-1].position, atol=1e-6)
+    first = io.send(spherical_pose(*REACHABLE[1]))
+    assert io.answer(first, ("moving",))["motion_time"] > 1.0  # > 2 s at half speed
+    wait_until(lambda: not np.allclose(io.states.items[-1].position, idle["joints"],
+                                       atol=0.02), TIMEOUT, "the arm under way")
+    braked = io.trajectory([], [], answers=stop)
+    assert braked["state"] == "stopped" and "brakes" in braked["reason"], braked
+    assert "while moving" in io.answer(first, ("preempted",))["reason"]
+    wait_until(lambda: np.allclose(io.states.items[-1].position, braked["joints"], atol=1e-6),
+               TIMEOUT, "the arm at rest where the stop said")
+    held = len(io.states.items)
+    wait_until(lambda: len(io.states.items) > held + 3, TIMEOUT, "more joint states")
+    assert all(np.allclose(m.position, braked["joints"], atol=1e-6)
+               for m in io.states.items[held:])  # it holds there
     assert not [m for m in io.status.items if json.loads(m.data)["goal"] == list(
         stamp_key(first)) and json.loads(m.data)["state"] == "arrived"]
     assert recheck(cell, io.states.items, 0.5) == []  # it braked within the limits

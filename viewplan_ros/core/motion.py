@@ -634,9 +634,8 @@ def parse_trajectory(cell: Cell, names: Sequence[str], times: Sequence[float],
     known = list(cell.joint_names)
     names = list(names)
     if not names and not len(positions):
-        raise TrajectoryRefused("empty (no joint names, no points): joint_trajectory_"
-                                "controller takes that as a stop, this robot does not; any "
-                                "new goal or trajectory brakes the running motion first")
+        raise TrajectoryRefused("empty (no joint names, no points): a stop, not a motion "
+                                "(robot_node brakes the arm on one)")
     if not names:
         raise TrajectoryRefused("no joint names")
     repeated = sorted({n for n in names if names.count(n) > 1})

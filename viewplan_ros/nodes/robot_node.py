@@ -7,7 +7,7 @@ It speaks the interfaces a real arm has, so a ros2_control arm can take its plac
 - ``robot/joint_trajectory`` (trajectory_msgs/JointTrajectory), the message of a
   joint_trajectory_controller: checked (joint names, finite values, limits, timing within the
   velocity and acceleration limits, a collision-free path) and executed in real time, or
-  refused with the reason on ``robot/status``;
+  refused with the reason on ``robot/status``; an empty one brakes the arm and holds it;
 - ``robot/camera_goal`` (geometry_msgs/PoseStamped, object frame): feasibility (IK, limits,
   collisions), a collision-checked joint path, a trapezoidal time law, execution; the pose
   reached comes back on ``robot/arrived`` with the goal's stamp, the state of every goal on
@@ -402,9 +402,20 @@ class RobotNode(Node):
                 self._status("trajectory", stamp, "refused", f"{type(exc).__name__}: {exc}")
 
     def _take_trajectory(self, msg: JointTrajectory, stamp: tuple[int, int]) -> None:
-        """Check the trajectory against the cell, execute it or refuse it with the reason."""
+        """Check the trajectory against the cell, execute it or refuse it with the reason;
+        an empty one (no joint names, no points) stops the arm where it can brake to, as a
+        joint_trajectory_controller holds its position on one."""
         from ..core.motion import joint_path_length
 
+        if not msg.joint_names and not msg.points:  # joint_trajectory_controller's stop
+            with self._lock:
+                was_moving = self._active is not None or self._queued is not None
+            rest = self._preempt()
+            self._status("trajectory", stamp, "stopped",
+                         "an empty trajectory: the arm brakes within its limits and holds"
+                         if was_moving else "an empty trajectory: the arm was at rest",
+                         joints=[round(float(q), 6) for q in rest])
+            return
         with self._lock:
             cell = self.cell
         ahead = (stamp[0] * 10**9 + stamp[1] - self.get_clock().now().nanoseconds) * 1e-9
