@@ -101,6 +101,13 @@ os.environ["ROS_DOMAIN_ID"] = str(SESSION_DOMAIN)
 _cursor = [SESSION_DOMAIN]
 
 
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """Nodes the tests kill leave their shared memory (RAM) behind: given back here."""
+    from viewplan_ros.nodes.shm import remove_orphaned_segments
+
+    remove_orphaned_segments()
+
+
 def pytest_report_header() -> str:
     return f"ROS_DOMAIN_ID={SESSION_DOMAIN} (this session's; each ROS test claims its own)"
 

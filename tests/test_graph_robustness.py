@@ -6,6 +6,8 @@ checks, afterwards, that every process is still alive and the graph still inspec
 from __future__ import annotations
 
 import json
+import os
+import re
 import subprocess
 import sys
 import time
@@ -25,6 +27,7 @@ from viewplan_ros.core.scanner import Scanner
 from viewplan_ros.nodes import interfaces as ifc
 from viewplan_ros.nodes.conversions import cloud_to_msg
 from viewplan_ros.nodes.graph import GraphConfig, NodeGraph
+from viewplan_ros.nodes.shm import SHM_DIR, remove_orphaned_segments
 
 REPO = Path(__file__).resolve().parent.parent
 #: Small tracker: fast ground truth and state.
@@ -122,18 +125,63 @@ def test_inspect_notices_a_dead_inspector_within_seconds(tmp_path) -> None:
         graph.stop()
 
 
+def _held_segments(pid: int) -> set[str]:
+    """The Fast DDS segments a process's participants hold (their open ``_el`` locks)."""
+    names = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            found = re.fullmatch(r"/dev/shm/(fastrtps_[0-9a-f]{16})_el", os.readlink(fd))
+        except OSError:
+            continue
+        if found:
+            names.add(found[1])
+    return names
+
+
 def test_tracker_restart_then_inspections_succeed(tmp_path) -> None:
+    """...and the shared memory of the killed trackers is given back when the graph stops
+    (each left about 10 MB of RAM in /dev/shm until a reboot)."""
     graph = NodeGraph(GraphConfig(policy="heuristic", extra=FAST), log_dir=tmp_path,
                       env=_env(next_domain_id()))
+    killed: set[str] = set()
     try:
         graph.start(timeout=60)
         for _ in range(2):
+            killed |= _held_segments(graph.processes["tracker_node"].pid)
             graph.kill("tracker_node")
             graph.restart("tracker_node", timeout=60)
             summary = graph.inspect(timeout=120)
             assert summary["success"], summary
+        assert killed
     finally:
         graph.stop()
+    assert not [name for name in killed if (SHM_DIR / name).exists()]  # Fast DDS frees some
+
+
+def test_only_segments_whose_lock_nobody_holds_are_removed(tmp_path) -> None:
+    """A live participant holds an flock on its segment's _el file; port segments are
+    shared and a lock file younger than MIN_AGE_S may be one being made: all are kept."""
+    names = {"dead": "fastrtps_00000000000000aa", "live": "fastrtps_00000000000000bb",
+             "young": "fastrtps_00000000000000cc", "port": "fastrtps_port7411"}
+    for name in names.values():
+        (tmp_path / name).write_bytes(b"segment")
+        (tmp_path / f"{name}_el").write_bytes(b"")
+    old = time.time() - 60
+    for key in ("dead", "live", "port"):
+        os.utime(tmp_path / f"{names[key]}_el", (old, old))
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import fcntl, sys; f = open(sys.argv[1]); "
+         "fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True); input()",
+         str(tmp_path / f"{names['live']}_el")],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "held\n"
+        assert remove_orphaned_segments(tmp_path) == [names["dead"]]
+    finally:
+        holder.communicate("\n", timeout=10)
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert left == sorted(n + e for k, n in names.items() if k != "dead" for e in ("", "_el"))
+    assert remove_orphaned_segments(tmp_path) == [names["live"]]  # its holder is gone
 
 
 def test_viewplan_inspect_leaves_no_temporary_folder(tmp_path) -> None:

@@ -30,6 +30,7 @@ from std_srvs.srv import Trigger
 from . import interfaces as ifc
 from .common import call_service
 from .graph_params import FASTDDS_PROFILE, ROUTES, graph_nodes, graph_parameters
+from .shm import remove_orphaned_segments
 
 #: The longest a stop waits for a stuck node's stacks (SIGUSR1) before it kills it.
 STACK_DUMP_S = 1.0
@@ -123,6 +124,7 @@ class NodeGraph:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = graph_environment(env)
         self.keep_logs = False  # set on any failure: the logs say why
+        self.removed_segments: list[str] = []  # shared memory of nodes that did not tear down
         self.processes: dict[str, subprocess.Popen] = {}
         self._logs: dict[str, object] = {}
         self.ready_seconds: dict[str, float] = {}
@@ -237,6 +239,8 @@ class NodeGraph:
                 break
         for name, proc in self.processes.items():
             codes[name] = proc.poll()
+        # a node killed or cut short left its shared-memory segment, RAM until a reboot
+        self.removed_segments = remove_orphaned_segments()
         for log in self._logs.values():
             log.close()
         self._close_client()
