@@ -40,6 +40,18 @@ def test_policy_names_exist_once_and_every_front_end_offers_them() -> None:
         make_policy("telepathy")
 
 
+def test_every_serving_choice_is_an_option_some_policy_reads() -> None:
+    """The CLI refuses a serving choice no chosen policy reads by asking the registry; a
+    name there that PolicyOptions lacks would never reach a policy."""
+    from dataclasses import fields
+
+    from viewplan_ros.core.policies import SERVING_OPTIONS, serving_readers
+
+    assert set(SERVING_OPTIONS) <= {f.name for f in fields(PolicyOptions)}
+    assert {o for e in POLICIES.values() for o in e.serving} == set(SERVING_OPTIONS)
+    assert serving_readers("critic_draws") == ("rl",) and serving_readers("sl_mode") == ("sl",)
+
+
 def test_evaluate_and_limits_send_the_state_the_tracker_node_sends() -> None:
     """They measure what the nodes serve: the same V2 state size unless told otherwise
     (it was 512 against the tracker's 2048, and nbv's surface gate plans differently)."""

@@ -115,17 +115,15 @@ def _listed(names: list[str]) -> str:
     return " and ".join(names) if len(names) < 3 else f"{', '.join(names[:-1])} and {names[-1]}"
 
 
-#: Which policies read each serving option of ``inspect`` and ``evaluate``.
-SERVING_OPTIONS = {"action_mode": ("rl",), "critic_draws": ("rl",), "rl_stall": ("rl",),
-                   "sl_mode": ("sl",)}
-
-
 def check_serving_options(policies: list[str], args: argparse.Namespace,
                           stall_default: tuple[float, float] | None = None) -> None:
     """A serving option that none of the chosen policies reads is an error, not ignored (the
     result would be the policy's own default under the option's name); ``stall_default``:
     the parser's default of ``--rl-stall``, which is not a choice."""
-    for option, readers in SERVING_OPTIONS.items():
+    from ..core.policies import SERVING_OPTIONS, serving_readers
+
+    for option in SERVING_OPTIONS:
+        readers = serving_readers(option)
         value = getattr(args, option, None)
         if value is None or (option == "rl_stall" and stall_default is not None
                              and tuple(value) == tuple(stall_default)):

@@ -311,6 +311,9 @@ class PolicyEntry:
     #: plans on the object's visibility cache where one fits (else a coarser scan):
     #: evaluation builds the cache first, so a reference is the same whatever was cached
     plans_on_cache: bool = False
+    #: the serving choices of :data:`SERVING_OPTIONS` it reads; a choice given for
+    #: policies none of which reads it is refused, not ignored
+    serving: tuple[str, ...] = ()
 
 
 def _rl(options: PolicyOptions) -> Policy:
@@ -347,9 +350,10 @@ def _greedy(options: PolicyOptions) -> Policy:
 #: The one list of policies: planner node, ``viewplan inspect`` and ``viewplan evaluate``
 #: all build through it. Adding a policy = one Policy class + one entry here.
 POLICIES: dict[str, PolicyEntry] = {
-    "rl": PolicyEntry(_rl, "shipped SAC policy (or --checkpoint)", needs_checkpoint=True),
+    "rl": PolicyEntry(_rl, "shipped SAC policy (or --checkpoint)", needs_checkpoint=True,
+                      serving=("action_mode", "critic_draws", "rl_stall")),
     "sl": PolicyEntry(_sl, "supervised pose regression, one view per RoI",
-                      needs_checkpoint=True, tasks=("roi",)),
+                      needs_checkpoint=True, tasks=("roi",), serving=("sl_mode",)),
     "heuristic": PolicyEntry(lambda o: HeuristicPolicy(), "mesh-free: faces the unseen points"),
     "nbv": PolicyEntry(_nbv, "view-gain network over candidate views (DAgger on the cache "
                        "oracle)", needs_checkpoint=True),
@@ -362,6 +366,15 @@ POLICY_NAMES = tuple(POLICIES)
 #: ``viewplan inspect``): the view-gain policy, the best of the shipped planners on every
 #: family measured (README, limits tables). A test checks the files say the same.
 DEFAULT_POLICY = "nbv"
+
+
+#: The PolicyOptions fields that choose how a policy serves (entries list those they read).
+SERVING_OPTIONS = ("action_mode", "critic_draws", "rl_stall", "sl_mode")
+
+
+def serving_readers(option: str) -> tuple[str, ...]:
+    """The policies that read the serving choice ``option``."""
+    return tuple(name for name, entry in POLICIES.items() if option in entry.serving)
 
 
 def policy_entry(name: str) -> PolicyEntry:
