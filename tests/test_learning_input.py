@@ -203,6 +203,25 @@ def test_config_values_of_the_wrong_kind_are_refused_naming_the_key(tmp_path, ch
         training.validate_config({"ppo": {"clip_range": "linear_"}}, "bad")
 
 
+def test_whole_numbers_written_as_floats_are_taken_as_ints(tmp_path) -> None:
+    """rl-baselines3-zoo writes step counts as 1.0e6 or !!float 1e6; they were refused (a
+    float), and YAML's text 1e6 (no dot) too."""
+    path = tmp_path / "zoo.yaml"
+    path.write_text(f"base: {CONFIG_DIR / 'sac_coverage_v2.yaml'}\ntotal_timesteps: 1.0e6\n"
+                    f"eval:\n  every: 2e3\nnet_arch: [64.0, 64]\n")
+    cfg = load_config(path)
+    assert (cfg["total_timesteps"], cfg["eval"]["every"], cfg["net_arch"]) == (
+        1_000_000, 2000, [64, 64])
+    assert all(type(v) is int for v in (cfg["total_timesteps"], cfg["eval"]["every"],
+                                        *cfg["net_arch"]))
+    path.write_text(f"base: {CONFIG_DIR / 'sac_coverage_v2.yaml'}\nseed: .inf\n")
+    with pytest.raises(ValueError, match="seed must be a whole number >= 0, got inf"):
+        load_config(path)
+    path.write_text(f"base: {CONFIG_DIR / 'sac_coverage_v2.yaml'}\ntotal_timesteps: 2.5\n")
+    with pytest.raises(ValueError, match="total_timesteps must be a whole number >= 1, got 2.5"):
+        load_config(path)
+
+
 def test_train_seed_overrides_the_config_and_is_refused_with_resume(tmp_path, monkeypatch,
                                                                     capsys) -> None:
     """``viewplan train --seed`` trains the config with another seed (the config file
@@ -324,7 +343,7 @@ def test_sl_config_keys_are_checked(tmp_path) -> None:
             sl_training.load_sl_config(tmp_path / "sl.yaml")
     # YAML reads 1e-3 (no dot) as text, which float() has always read: still a number
     (tmp_path / "sl.yaml").write_text("learning_rate: 1e-3\nhuber_delta: 2\n")
-    assert sl_training.load_sl_config(tmp_path / "sl.yaml")["learning_rate"] == "1e-3"
+    assert sl_training.load_sl_config(tmp_path / "sl.yaml")["learning_rate"] == 0.001
 
 
 @pytest.mark.parametrize("module, loader", [(training, "load_config"),
