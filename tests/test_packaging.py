@@ -118,6 +118,11 @@ def test_bench_scan_prints_figures() -> None:
     result = json.loads(out.stdout)
     for key in ("scan_open3d_ms", "scan_trimesh_embree_ms", "update_coverage_and_state_ms"):
         assert result[key] > 0
+    # another benchmark's option: refused, not run with the figures said for it
+    out = _viewplan("bench", "scan", "--inspections", "3", "--policy", "rl")
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert ("bench scan does not read it: --inspections is read by graph; --policy is read "
+            "by graph") in out.stderr, out.stderr
 
 
 def test_console_scripts_are_declared_for_ros2_run() -> None:
