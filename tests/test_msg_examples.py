@@ -29,6 +29,8 @@ USER_INPUTS = {
     interfaces.TRACKER_ROI_INPUT: "sensor_msgs/msg/PointCloud2",
     interfaces.PLANNER_NEXT_VIEW: "nav_msgs/srv/GetPlan",
     interfaces.INSPECTOR_INSPECT: "std_srvs/srv/Trigger",
+    interfaces.ROBOT_CAMERA_GOAL: "geometry_msgs/msg/PoseStamped",
+    interfaces.ROBOT_TRAJECTORY: "trajectory_msgs/msg/JointTrajectory",
 }
 SERVICES = {interfaces.SCANNER_CAPTURE, interfaces.TRACKER_RESET, interfaces.TRACKER_REPORT,
             interfaces.PLANNER_NEXT_VIEW, interfaces.INSPECTOR_INSPECT}

@@ -511,6 +511,46 @@ def test_an_empty_trajectory_brakes_the_arm_and_holds_it(make_graph, cell) -> No
     assert recheck(cell, io.states.items, 0.5) == []  # it braked within the limits
 
 
+def test_the_robot_s_message_examples_do_what_they_say(make_graph, cell) -> None:
+    """msg_examples/robot_*.yaml as ``ros2 topic pub`` sends them (stamp 0): the trajectory
+    from home arrives where it says, the goal arrives, and the stop brakes a motion under way."""
+    from viewplan_ros.nodes.msg_yaml import load_example
+
+    examples = Path(__file__).resolve().parent.parent / "msg_examples"
+    graph = make_graph({"speedup": 2.0}, RobotNode)
+    io = RobotIO(graph)
+    wait_until(lambda: io.states.items, TIMEOUT, "a joint state")
+    assert np.allclose(io.states.items[-1].position, cell.home, atol=1e-9)
+
+    def answer(publisher, msg, kind: str, states: tuple[str, ...]) -> dict:
+        """The first status of ``kind`` in ``states`` after this message was sent."""
+        seen = len(io.status.items)
+        publisher.publish(msg)
+        return json.loads(io.status.wait(
+            lambda m: (m in io.status.items[seen:] and json.loads(m.data)["kind"] == kind
+                       and json.loads(m.data)["state"] in states),
+            60.0, f"{kind} {states}").data)
+
+    _, trajectory = load_example(examples / "robot_joint_trajectory.yaml")
+    done = answer(io.trajectories, trajectory, "trajectory", ("arrived", "refused"))
+    assert done["state"] == "arrived", done
+    wait_until(lambda: np.allclose(io.states.items[-1].position,
+                                   trajectory.points[-1].positions, atol=1e-9),
+               TIMEOUT, "the joints the example names")
+    _, goal = load_example(examples / "robot_camera_goal.yaml")
+    done = answer(io.goals, goal, "goal", ("arrived", "failed"))
+    assert done["state"] == "arrived", done
+    _, stop = load_example(examples / "robot_stop.yaml")
+    graph.nodes[0].set_parameters([Parameter("speedup", value=0.5)])
+    back = JointTrajectory(joint_names=list(cell.joint_names), points=[JointTrajectoryPoint(
+        positions=[float(q) for q in cell.home], time_from_start=Duration(sec=4))])
+    assert answer(io.trajectories, back, "trajectory", ("moving", "refused"))["state"] == (
+        "moving")
+    stopped = answer(io.trajectories, stop, "trajectory", ("stopped", "refused"))
+    assert stopped["state"] == "stopped" and "brakes" in stopped["reason"], stopped
+    assert not np.allclose(stopped["joints"], cell.home, atol=1e-3)  # it never got home
+
+
 def test_a_new_goal_is_planned_once_from_where_the_arm_rests_after_the_lookahead(
         make_graph, cell, monkeypatch) -> None:
     """The running motion goes on for preempt_lookahead, then brakes to where the new goal's

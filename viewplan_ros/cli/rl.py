@@ -84,7 +84,8 @@ def register(sub) -> None:
     ev.add_argument("--optimum-time-limit", type=positive_float, default=30.0,
                     help="seconds per optimum before best plan and bound are reported")
     ev.add_argument("--cache-dir", default=None,
-                    help="visibility caches (default $VIEWPLAN_CACHE or ~/.cache/viewplan)")
+                    help="visibility caches (default $VIEWPLAN_CACHE or "
+                    "~/.cache/viewplan/visibility)")
     ev.add_argument("--cell", default=None,
                     help="robot cell YAML ('default': the shipped UR5 + turntable): every "
                     "policy's views made feasible there, greedy and the optimum among the "
@@ -117,7 +118,7 @@ def register(sub) -> None:
     lim.add_argument("--cache-dir", default=None)
     lim.add_argument("--out", type=output_file, default=None,
                      help="JSON report (default viewplan_ros/checkpoints/reports/limits.json; "
-                     "with --cell reports/cell_<task>.json)")
+                     "with --cell viewplan_ros/checkpoints/reports/cell_<task>.json)")
     lim.add_argument("--overwrite", action="store_true",
                      help="replace the report files that exist (refused without)")
     lim.add_argument("--cell", default=None,
