@@ -56,8 +56,13 @@ _claimed: "collections.OrderedDict[int, object]" = collections.OrderedDict()
 
 def _try_claim(domain: int) -> bool:
     try:
-        DOMAIN_LOCKS.mkdir(mode=0o1777, exist_ok=True)
-        handle = open(DOMAIN_LOCKS / f"{domain}.lock", "a")  # not inherited by children
+        DOMAIN_LOCKS.mkdir(exist_ok=True)
+        if DOMAIN_LOCKS.stat().st_uid == os.getuid():  # shared by every user's runs, as /tmp
+            DOMAIN_LOCKS.chmod(0o1777)
+        fd = os.open(DOMAIN_LOCKS / f"{domain}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        if os.fstat(fd).st_uid == os.getuid():
+            os.fchmod(fd, 0o666)  # past the umask: another user's run locks it too
+        handle = os.fdopen(fd, "r+")  # not inherited by children
     except OSError:  # no shared folder: unlocked, as before
         _claimed[domain] = None
         return True
