@@ -11,4 +11,9 @@ import sys
 from viewplan_ros.cli import main
 
 if __name__ == "__main__":
+    if any(a == "--backend" or a.startswith("--backend=") for a in sys.argv[1:]):
+        # a later --backend core would win and run it all in this one process
+        print("inspection_graph.py: error: --backend: this script runs the node graph; use "
+              "viewplan inspect --backend core for the in-process loop", file=sys.stderr)
+        sys.exit(2)
     sys.exit(main(["inspect", "--backend", "graph", *sys.argv[1:]]))
