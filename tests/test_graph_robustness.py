@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import subprocess
 import sys
 import time
@@ -27,7 +26,7 @@ from viewplan_ros.core.scanner import Scanner
 from viewplan_ros.nodes import interfaces as ifc
 from viewplan_ros.nodes.conversions import cloud_to_msg
 from viewplan_ros.nodes.graph import GraphConfig, NodeGraph
-from viewplan_ros.nodes.shm import SHM_DIR, remove_orphaned_segments
+from viewplan_ros.nodes.shm import SHM_DIR, held_segments, remove_orphaned_segments
 
 REPO = Path(__file__).resolve().parent.parent
 #: Small tracker: fast ground truth and state.
@@ -125,19 +124,6 @@ def test_inspect_notices_a_dead_inspector_within_seconds(tmp_path) -> None:
         graph.stop()
 
 
-def _held_segments(pid: int) -> set[str]:
-    """The Fast DDS segments a process's participants hold (their open ``_el`` locks)."""
-    names = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        try:
-            found = re.fullmatch(r"/dev/shm/(fastrtps_[0-9a-f]{16})_el", os.readlink(fd))
-        except OSError:
-            continue
-        if found:
-            names.add(found[1])
-    return names
-
-
 def test_tracker_restart_then_inspections_succeed(tmp_path) -> None:
     """...and the shared memory of the killed trackers is given back when the graph stops
     (each left about 10 MB of RAM in /dev/shm until a reboot)."""
@@ -147,7 +133,7 @@ def test_tracker_restart_then_inspections_succeed(tmp_path) -> None:
     try:
         graph.start(timeout=60)
         for _ in range(2):
-            killed |= _held_segments(graph.processes["tracker_node"].pid)
+            killed |= set(held_segments(graph.processes["tracker_node"].pid))
             graph.kill("tracker_node")
             graph.restart("tracker_node", timeout=60)
             summary = graph.inspect(timeout=120)

@@ -38,6 +38,7 @@ from viewplan_ros.nodes.conversions import cloud_to_msg, pose_stamped, stamp_key
 from viewplan_ros.nodes.inspector_node import InspectorNode
 from viewplan_ros.nodes.planner_node import PlannerNode
 from viewplan_ros.nodes.scanner_node import ScannerNode
+from viewplan_ros.nodes.shm import SHM_DIR, held_segments
 from viewplan_ros.nodes.tracker_node import TrackerNode
 
 NAN = float("nan")
@@ -637,6 +638,7 @@ def test_a_node_process_whose_teardown_hangs_still_stops_when_asked(ros_domain) 
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         assert proc.stdout.readline() == "up\n", proc.communicate()  # built, about to spin
+        held = held_segments(proc.pid)
         proc.send_signal(signal.SIGUSR1)
         time.sleep(0.5)
         assert proc.poll() is None, proc.communicate()
@@ -653,6 +655,8 @@ def test_a_node_process_whose_teardown_hangs_still_stops_when_asked(ros_domain) 
     assert "the teardown did not finish within 1 s" in err
     assert "destroy_node" in err.split("the teardown did not finish")[1]  # where it hung
     assert took < 10.0, took
+    # its shared memory goes with it, as its teardown would have removed it (RAM otherwise)
+    assert held and not [n for n in held if (SHM_DIR / n).exists()], held
 
 
 _STUCK_WITH_CONTEXT_UP = """

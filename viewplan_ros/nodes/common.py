@@ -27,6 +27,7 @@ from ..core.inspection import OBJECT_SEED_RANGE
 from ..core.mesh_io import MIN_TARGET_SIZE
 from ..core.names import did_you_mean
 from ..core.sensor import MAX_DEPTH_NOISE_STD, MAX_FAR, MAX_HEIGHT, MAX_WIDTH, SensorModel
+from .shm import remove_own_segments
 
 
 class ParameterRules:
@@ -381,6 +382,7 @@ def _bounded_teardown(outcome: dict[str, int], started: threading.Event,
     except (AttributeError, ValueError, OSError):
         pass
     sys.stdout.flush()
+    remove_own_segments()  # the teardown that would have removed them is cut short
     os._exit(outcome["code"])
 
 

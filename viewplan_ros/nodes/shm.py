@@ -53,3 +53,35 @@ def remove_orphaned_segments(folder: Path = SHM_DIR, min_age_s: float = MIN_AGE_
         finally:
             os.close(fd)
     return removed
+
+
+def held_segments(pid: int | str = "self") -> list[str]:
+    """The participant segments process ``pid`` holds (its open ``_el`` lock files)."""
+    names = []
+    try:
+        fds = list(Path(f"/proc/{pid}/fd").iterdir())
+    except OSError:
+        return names
+    for fd in fds:
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        folder, _, base = target.rpartition("/")
+        if folder == str(SHM_DIR) and base.endswith("_el") and SEGMENT.fullmatch(base[:-3]):
+            names.append(base[:-3])
+    return sorted(set(names))
+
+
+def remove_own_segments(folder: Path = SHM_DIR) -> list[str]:
+    """Before a process exits without its teardown (``os._exit``): its own segments, which
+    nobody could tell from a live one's until it is gone. Mapped as they are, peers keep
+    what they have opened; the names go."""
+    names = held_segments()
+    for name in names:
+        for path in (folder / name, folder / f"{name}_el"):
+            try:
+                path.unlink()
+            except OSError:
+                pass
+    return names
