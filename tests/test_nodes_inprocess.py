@@ -18,6 +18,7 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 import rclpy
+import trimesh
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
@@ -25,6 +26,7 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.context import Context
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -696,6 +698,98 @@ def test_inspector_runs_whole_inspection(make_graph, sphere_path) -> None:
     assert path.header.frame_id == ifc.WORLD_FRAME
     markers = frusta.wait(lambda m: len(m.markers) == count, what=f"{count} frusta")
     assert [m.id for m in markers.markers] == list(range(count))
+
+
+def test_a_manual_capture_during_an_inspection_fails_it_naming_why(make_graph,
+                                                                    sphere_path) -> None:
+    """A user's capture (scanner/capture_pose) booked between two views was taken as the
+    next view: its coverage said as that view's, the budget spent, success reported."""
+    graph = make_graph({"mesh": sphere_path, **FAST_TRACKER, "target_coverage": 99.9},
+                       ScannerNode, TrackerNode, InspectorNode)
+    manual = graph.client.create_publisher(PoseStamped, ifc.SCANNER_CAPTURE_POSE,
+                                           ifc.COMMANDS)
+    apart = ReentrantCallbackGroup()  # the plan's wait must not hold up what it waits for
+    booked = Inbox()
+    graph.client.create_subscription(PointCloud2, ifc.TRACKER_STATE, booked, ifc.LATCHED,
+                                     callback_group=apart)
+    plans = []
+
+    def answer(request: GetPlan.Request, response: GetPlan.Response) -> GetPlan.Response:
+        plans.append(request)
+        if len(plans) == 1:  # between views 1 and 2, the user captures by hand
+            seen = len(booked.items)
+            manual.publish(pose_stamped(spherical_pose(2.0, 1.0, 0.45),
+                                        Header(stamp=graph.now(), frame_id=ifc.WORLD_FRAME)))
+            wait_until(lambda: len(booked.items) > seen, TIMEOUT, "the manual capture booked")
+        response.plan = PathMsg(header=Header(frame_id=ifc.WORLD_FRAME), poses=[pose_stamped(
+            spherical_pose(0.5 + len(plans), 1.2, 0.45), Header(frame_id=ifc.WORLD_FRAME))])
+        return response
+
+    graph.client.create_service(GetPlan, ifc.PLANNER_NEXT_VIEW, answer,
+                                callback_group=ReentrantCallbackGroup())
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=60.0)
+    summary = json.loads(message)
+    assert not ok and summary["num_views"] == 1, summary
+    assert ("view 2: the tracker booked a capture that is not this inspection's (3 views "
+            "booked, this inspection took 2") in summary["error"], summary["error"]
+    assert ifc.SCANNER_CAPTURE_POSE in summary["error"]
+
+
+def test_a_second_inspect_call_is_refused_at_once_while_one_runs(make_graph,
+                                                                sphere_path) -> None:
+    """It was queued behind the first and ran a second whole inspection after it."""
+    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", **FAST_TRACKER,
+                        "target_coverage": 99.9, "max_views": 6},
+                       ScannerNode, TrackerNode, PlannerNode, InspectorNode)
+    progress = graph.subscribe(String, ifc.INSPECTOR_PROGRESS, ifc.PROGRESS)
+    first: dict = {}
+    worker = threading.Thread(target=lambda: first.update(
+        zip(("ok", "message"), graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0))))
+    worker.start()
+    try:
+        progress.wait(what="the first inspection's first view")
+        start = time.monotonic()
+        ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=30.0)
+        assert not ok and message == "an inspection is already running", message
+        assert time.monotonic() - start < 2.0
+    finally:
+        worker.join(timeout=120.0)
+    assert first["ok"], first
+    assert len(progress.items) == json.loads(first["message"])["num_views"]  # one inspection
+
+
+def test_an_object_changed_on_one_node_fails_the_inspection_naming_it(make_graph, sphere_path,
+                                                                      tmp_path) -> None:
+    """The scanner given another object mid-inspection scanned one object and scored it on
+    the other (success reported); one left apart from the others mixed the next one."""
+    graph = make_graph({"mesh": sphere_path, "policy": "heuristic", **FAST_TRACKER,
+                        "target_coverage": 99.9, "max_views": 6},
+                       ScannerNode, TrackerNode, PlannerNode, InspectorNode)
+    scanner, tracker = graph.nodes[0], graph.nodes[1]
+    box = tmp_path / "box.stl"
+    trimesh.creation.box((0.12, 0.1, 0.08)).export(box)
+    progress = graph.subscribe(String, ifc.INSPECTOR_PROGRESS, ifc.PROGRESS)
+    outcome: dict = {}
+    worker = threading.Thread(target=lambda: outcome.update(
+        zip(("ok", "message"), graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0))))
+    worker.start()
+    try:
+        progress.wait(what="the first view")
+        assert scanner.set_parameters([Parameter("mesh", value=str(box))])[0].successful
+    finally:
+        worker.join(timeout=120.0)
+    error = json.loads(outcome["message"])["error"]
+    assert not outcome["ok"] and f"scanner_node changed its mesh to {str(box)!r} during the " \
+        "inspection: the views are not all of one object" in error, error
+    # the scanner now holds the box, the tracker the sphere: the next one is refused
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=60.0)
+    error = json.loads(message)["error"]
+    assert not ok and "the nodes do not hold one object (scanner_node mesh=" in error, error
+    assert str(box) in error and str(sphere_path) in error and "tracker_node" in error
+    for node in (tracker, graph.nodes[2]):  # the same object everywhere: it runs again
+        assert node.set_parameters([Parameter("mesh", value=str(box))])[0].successful
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
+    assert ok and json.loads(message)["num_views"] >= 2, message
 
 
 def test_inspector_without_tracker_fails_naming_the_service(make_graph) -> None:

@@ -16,10 +16,16 @@ next realisation of it, which avoids the refused ones); ``max_failed_goals`` ref
 the inspection, as does a robot that does not arrive within ``robot_timeout`` or goes quiet
 (no joint_states for ``robot_state_timeout``). The summary's ``cell`` holds motion,
 capture and cycle time, the joint path length and the skipped views; each view its joints.
+
+An inspection is of one object and its own captures only: it fails when another client
+captured during it (the tracker's count or last stamp is not its own), when a node's object
+changed during it (``/parameter_events``), and it starts only when the nodes that answer
+hold one object. A second ``inspect`` while one runs is refused at once.
 """
 from __future__ import annotations
 
 import json
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -29,9 +35,12 @@ from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
 from nav_msgs.srv import GetPlan
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rcl_interfaces.msg import ParameterEvent, SetParametersResult
+from rcl_interfaces.srv import GetParameters
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import qos_profile_parameter_events
 from sensor_msgs.msg import CameraInfo, JointState, PointCloud2
 from std_msgs.msg import ColorRGBA, Header, String
 from std_srvs.srv import Trigger
@@ -44,6 +53,7 @@ from .common import (
     ParameterRules, StampWaiter, call_service, finite_vector, guarded, remember, spin_node,
 )
 from .conversions import msg_to_pose, pose_stamped, stamp_key
+from .graph_params import OBJECT_PARAMETERS
 
 
 #: How robot_node's status starts the reason of a goal without a collision-free path.
@@ -56,6 +66,11 @@ class InspectionFailed(RuntimeError):
 
 #: The default ``object_name``: the summary then names the object as the tracker does.
 UNNAMED_OBJECT = "object"
+#: The nodes that hold the object (OBJECT_PARAMETERS): what is scanned, tracked, planned
+#: on (greedy) and collided with must be one object.
+OBJECT_NODES = ("scanner_node", "tracker_node", "planner_node", "robot_node")
+#: Object changes remembered (parameter events), newest last.
+MAX_OBJECT_CHANGES = 50
 
 
 @dataclass
@@ -158,8 +173,17 @@ class InspectorNode(Node):
         self.reset_client = self.create_client(Trigger, ifc.TRACKER_RESET, callback_group=io)
         self.report_client = self.create_client(Trigger, ifc.TRACKER_REPORT, callback_group=io)
         self.plan_client = self.create_client(GetPlan, ifc.PLANNER_NEXT_VIEW, callback_group=io)
+        # reentrant: a second call runs beside the first and is refused at once (busy), where
+        # a mutually exclusive group queued it and ran a second inspection after the first
+        # an object changed on one node mid-inspection mixed two objects without a word
+        self._object_changes: list[tuple[float, str, str, object]] = []
+        self._began = float("inf")  # time.monotonic() when the running inspection began
+        self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event,
+                                 qos_profile_parameter_events, callback_group=io)
+        self._object_clients = {node: self.create_client(
+            GetParameters, f"{node}/get_parameters", callback_group=io) for node in OBJECT_NODES}
         self.create_service(Trigger, ifc.INSPECTOR_INSPECT, self._on_inspect,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+                            callback_group=ReentrantCallbackGroup())
 
     def _on_state(self, msg: PointCloud2) -> None:
         self.waiter.put("state", stamp_key(msg.header.stamp), True)
@@ -177,6 +201,16 @@ class InspectorNode(Node):
         with self._robot:
             remember(self._goal_status, tuple(status["goal"]), status)
             self._robot.notify_all()
+
+    @guarded("parameter event")
+    def _on_parameter_event(self, msg: ParameterEvent) -> None:
+        node = msg.node.rsplit("/", 1)[-1]
+        for parameter in msg.changed_parameters:
+            if parameter.name in OBJECT_PARAMETERS:
+                with self._robot:
+                    self._object_changes = self._object_changes[-MAX_OBJECT_CHANGES + 1:] + [
+                        (time.monotonic(), node, parameter.name,
+                         parameter_value_to_python(parameter.value))]
 
     def _on_arrived(self, msg: PoseStamped) -> None:
         with self._robot:
@@ -223,6 +257,8 @@ class InspectorNode(Node):
                                 idempotent=True)
             if not report.success:
                 raise InspectionFailed(f"tracker refused the reset: {report.message}")
+            self._began = time.monotonic()
+            self._one_object()
             reply = _reset_reply(report.message)
             inspection = reply.get("inspection")  # None from a tracker without one
             if summary.object_name == UNNAMED_OBJECT and isinstance(reply.get("object"), str):
@@ -260,8 +296,7 @@ class InspectorNode(Node):
                     failed_goals = 0
                     self.cycle.add(status)
                     pose = reached
-                tracker = self._capture(pose, len(summary.views) + 1)
-                _same_inspection(inspection, tracker, len(summary.views) + 1)
+                tracker = self._capture(pose, len(summary.views) + 1, inspection)
                 summary.task = tracker.get("task", summary.task)
                 record = ViewRecord.make(len(summary.views) + 1, pose, tracker["coverage"],
                                          tracker["gain"], tracker.get("points", 0),
@@ -272,6 +307,7 @@ class InspectorNode(Node):
                 self._publish_progress(record, path)
                 if tracker["coverage"] >= summary.target_coverage - 1e-9:
                     break
+            self._same_object(len(summary.views))  # a change during the last view too
         except InspectionFailed as exc:
             summary.error = str(exc)
             self.get_logger().error(f"inspection failed: {exc}")
@@ -296,8 +332,9 @@ class InspectorNode(Node):
         except TimeoutError as exc:
             raise InspectionFailed(str(exc)) from exc
 
-    def _capture(self, pose: CameraPose, index: int) -> dict:
-        """Send the pose to the scanner; wait for the tracker's state of that capture.
+    def _capture(self, pose: CameraPose, index: int, inspection: list | None) -> dict:
+        """Send the pose to the scanner; wait for the tracker's state of that capture; its
+        report, checked to be of this inspection and of this capture, the ``index``-th.
 
         A capture request sent while discovery is still matching a (re)started node is lost,
         so it is re-sent with the same stamp every ``resend_interval``; the tracker books
@@ -325,9 +362,56 @@ class InspectorNode(Node):
                     f"(are scanner_node and tracker_node running, with the same "
                     f"world_frame? tracker_node logs why it ignored a cloud)")
         report = self._report()
-        if tuple(report.get("stamp", ())) < stamp:
+        self._same_object(index)  # before the reset it causes in the tracker is blamed
+        _same_inspection(inspection, report, index)
+        booked = tuple(report.get("stamp", ()))
+        if booked < stamp:
             raise InspectionFailed(f"view {index}: tracker report is older than the capture")
+        views = report.get("views")  # None from a tracker of another make: not checked
+        if booked > stamp or (isinstance(views, int) and views != index):
+            # a manual capture (scanner/capture, or a pose on scanner/capture_pose) was
+            # booked as a view: the coverage and the count would be said as this one's
+            raise InspectionFailed(
+                f"view {index}: the tracker booked a capture that is not this inspection's "
+                f"({views} views booked, this inspection took {index}; its last capture "
+                f"stamped {list(booked)}, this view's {list(stamp)}): another client captured "
+                f"during the inspection ({ifc.SCANNER_CAPTURE}, {ifc.SCANNER_CAPTURE_POSE})")
         return report
+
+    def _one_object(self) -> None:
+        """The object nodes that answer now (OBJECT_NODES: a real sensor has none) name one
+        object; else the inspection is refused saying what each holds. A node whose
+        parameters are not ours (unset) is left out; mesh paths compare as files."""
+        held = {}
+        for node, client in self._object_clients.items():
+            if not client.service_is_ready():
+                continue
+            try:
+                reply = call_service(client, GetParameters.Request(
+                    names=list(OBJECT_PARAMETERS)), 2.0, f"{node} parameters")
+            except TimeoutError:
+                continue
+            values = [parameter_value_to_python(v) for v in reply.values]
+            if len(values) != len(OBJECT_PARAMETERS) or None in values:
+                continue
+            held[node] = dict(zip(OBJECT_PARAMETERS, values))
+            if held[node].get("mesh"):
+                held[node]["mesh"] = os.path.realpath(str(held[node]["mesh"]))
+        if len({tuple(v.values()) for v in held.values()}) > 1:
+            said = "; ".join(f"{node} {', '.join(f'{k}={v!r}' for k, v in values.items())}"
+                             for node, values in held.items())
+            raise InspectionFailed(f"the nodes do not hold one object ({said}): set mesh, "
+                                   f"motor_seed and target_size alike on each")
+
+    def _same_object(self, index: int) -> None:
+        """InspectionFailed if a node's object changed since this inspection began."""
+        with self._robot:
+            changes = [c for c in self._object_changes if c[0] >= self._began]
+        if changes:
+            _, node, name, value = changes[0]
+            raise InspectionFailed(f"view {index}: {node} changed its {name} to {value!r} "
+                                   f"during the inspection: the views are not all of one "
+                                   f"object")
 
     def _fresh_header(self) -> Header:
         """A world-frame header stamped after every earlier request's: the scanner, tracker
