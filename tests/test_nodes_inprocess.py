@@ -700,8 +700,8 @@ def test_inspector_runs_whole_inspection(make_graph, sphere_path) -> None:
     assert [m.id for m in markers.markers] == list(range(count))
 
 
-def test_a_manual_capture_during_an_inspection_fails_it_naming_why(make_graph,
-                                                                    sphere_path) -> None:
+def test_a_manual_capture_during_an_inspection_fails_it_naming_why(
+        make_graph, sphere_path) -> None:
     """A user's capture (scanner/capture_pose) booked between two views was taken as the
     next view: its coverage said as that view's, the budget spent, success reported."""
     graph = make_graph({"mesh": sphere_path, **FAST_TRACKER, "target_coverage": 99.9},
@@ -735,8 +735,8 @@ def test_a_manual_capture_during_an_inspection_fails_it_naming_why(make_graph,
     assert ifc.SCANNER_CAPTURE_POSE in summary["error"]
 
 
-def test_a_second_inspect_call_is_refused_at_once_while_one_runs(make_graph,
-                                                                sphere_path) -> None:
+def test_a_second_inspect_call_is_refused_at_once_while_one_runs(
+        make_graph, sphere_path) -> None:
     """It was queued behind the first and ran a second whole inspection after it."""
     graph = make_graph({"mesh": sphere_path, "policy": "heuristic", **FAST_TRACKER,
                         "target_coverage": 99.9, "max_views": 6},
