@@ -11,7 +11,8 @@ import sys
 from viewplan_ros.cli import main
 
 if __name__ == "__main__":
-    if any(a == "--backend" or a.startswith("--backend=") for a in sys.argv[1:]):
+    options = [a.split("=", 1)[0] for a in sys.argv[1:] if a.startswith("--")]
+    if any(len(o) > 3 and "--backend".startswith(o) for o in options):  # --back: argparse's
         # a later --backend core would win and run it all in this one process
         print("inspection_graph.py: error: --backend: this script runs the node graph; use "
               "viewplan inspect --backend core for the in-process loop", file=sys.stderr)

@@ -50,6 +50,9 @@ def shared_meshes() -> Path:
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 #: ROS 2's domain ids whose ports stay below Linux's ephemeral range (0 left to the default).
 DOMAIN_IDS = range(1, 102)
+#: Test domains a run holds at once besides its session's: the oldest is let go for a new
+#: one (its test is over), so runs started later find free ids (all 101 held: they waited).
+MAX_HELD = 6
 DOMAIN_LOCKS = Path("/tmp/viewplan_ros_domains")
 _claimed: "collections.OrderedDict[int, object]" = collections.OrderedDict()
 
@@ -59,13 +62,16 @@ def _try_claim(domain: int) -> bool:
         DOMAIN_LOCKS.mkdir(exist_ok=True)
         if DOMAIN_LOCKS.stat().st_uid == os.getuid():  # shared by every user's runs, as /tmp
             DOMAIN_LOCKS.chmod(0o1777)
-        fd = os.open(DOMAIN_LOCKS / f"{domain}.lock", os.O_RDWR | os.O_CREAT, 0o666)
-        if os.fstat(fd).st_uid == os.getuid():
-            os.fchmod(fd, 0o666)  # past the umask: another user's run locks it too
-        handle = os.fdopen(fd, "r+")  # not inherited by children
     except OSError:  # no shared folder: unlocked, as before
         _claimed[domain] = None
         return True
+    try:
+        fd = os.open(DOMAIN_LOCKS / f"{domain}.lock", os.O_RDONLY | os.O_CREAT, 0o666)
+        if os.fstat(fd).st_uid == os.getuid():
+            os.fchmod(fd, 0o666)  # past the umask: another user's run locks it too
+        handle = os.fdopen(fd, "r")  # not inherited by children
+    except OSError:  # another user's file we cannot open: theirs, so taken
+        return False
     try:
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
@@ -120,6 +126,10 @@ def pytest_report_header() -> str:
 def next_domain_id() -> int:
     """A ROS domain no other test, and no other run on this host, is using."""
     _cursor[0] = claim_domain(_cursor[0] + 1, keep={SESSION_DOMAIN})
+    for old in [d for d in _claimed if d not in (SESSION_DOMAIN, _cursor[0])][:-MAX_HELD]:
+        handle = _claimed.pop(old)
+        if handle is not None:
+            handle.close()
     return _cursor[0]
 
 

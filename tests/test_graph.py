@@ -131,7 +131,7 @@ def test_launch_script_runs_an_inspection_and_stops_cleanly(tmp_path) -> None:
     assert summary["node_exit_codes"] == {n: 0 for n in summary["node_exit_codes"]}
     assert (tmp_path / "report" / "inspection.png").exists()
     assert all(summary["ready_seconds"][n] > 0 for n in summary["ready_seconds"])
-    for backend in (["--backend", "core"], ["--backend=core"]):  # the last --backend won
+    for backend in (["--backend", "core"], ["--backend=core"], ["--back", "core"]):  # it won
         out = subprocess.run([sys.executable, str(REPO / "launch_scripts" /
                                                   "inspection_graph.py"), *backend],
                              capture_output=True, text=True, timeout=60, env=env, cwd=REPO)

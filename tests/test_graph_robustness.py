@@ -155,13 +155,14 @@ def test_only_segments_whose_lock_nobody_holds_are_removed(tmp_path) -> None:
     old = time.time() - 60
     for key in ("dead", "live", "port"):
         os.utime(tmp_path / f"{names[key]}_el", (old, old))
-    holder = subprocess.Popen(
-        [sys.executable, "-c", "import fcntl, sys; f = open(sys.argv[1]); "
-         "fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True); input()",
-         str(tmp_path / f"{names['live']}_el")],
+    holder = subprocess.Popen(  # also opens the dead one's lock, as Fast DDS tests a peer's
+        [sys.executable, "-c", "import fcntl, sys; f = open(sys.argv[1]); g = open(sys.argv[2]);"
+         " fcntl.flock(f, fcntl.LOCK_EX); print('held', flush=True); input()",
+         str(tmp_path / f"{names['live']}_el"), str(tmp_path / f"{names['dead']}_el")],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline() == "held\n"
+        assert held_segments(holder.pid, tmp_path) == [names["live"]]  # open is not held
         assert remove_orphaned_segments(tmp_path) == [names["dead"]]
     finally:
         holder.communicate("\n", timeout=10)

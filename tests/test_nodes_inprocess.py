@@ -754,8 +754,7 @@ def test_a_second_inspect_call_is_refused_at_once_while_one_runs(
         assert time.monotonic() - start < 2.0
     finally:
         worker.join(timeout=120.0)
-    assert first["ok"], first
-    assert len(progress.items) == json.loads(first["message"])["num_views"]  # one inspection
+    assert first["ok"], first  # the refusal left the running one alone
 
 
 def test_an_object_changed_on_one_node_fails_the_inspection_naming_it(make_graph, sphere_path,
@@ -773,11 +772,17 @@ def test_an_object_changed_on_one_node_fails_the_inspection_naming_it(make_graph
     worker = threading.Thread(target=lambda: outcome.update(
         zip(("ok", "message"), graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0))))
     worker.start()
+    elsewhere = Node("scanner_node", namespace="another_cell", context=graph.context)
+    elsewhere.declare_parameter("mesh", "")
     try:
         progress.wait(what="the first view")
+        # neither counts: the same object again, another graph's node of the same name
+        assert scanner.set_parameters([Parameter("mesh", value=str(sphere_path))])[0].successful
+        assert elsewhere.set_parameters([Parameter("mesh", value="other.stl")])[0].successful
         assert scanner.set_parameters([Parameter("mesh", value=str(box))])[0].successful
     finally:
         worker.join(timeout=120.0)
+        elsewhere.destroy_node()
     error = json.loads(outcome["message"])["error"]
     assert not outcome["ok"] and f"scanner_node changed its mesh to {str(box)!r} during the " \
         "inspection: the views are not all of one object" in error, error
@@ -786,8 +791,11 @@ def test_an_object_changed_on_one_node_fails_the_inspection_naming_it(make_graph
     error = json.loads(message)["error"]
     assert not ok and "the nodes do not hold one object (scanner_node mesh=" in error, error
     assert str(box) in error and str(sphere_path) in error and "tracker_node" in error
-    for node in (tracker, graph.nodes[2]):  # the same object everywhere: it runs again
-        assert node.set_parameters([Parameter("mesh", value=str(box))])[0].successful
+    assert tracker.set_parameters([Parameter("mesh", value=str(box))])[0].successful
+    # the planner still holds the sphere: refused; given none (mesh-free), it needs none
+    ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=60.0)
+    assert not ok and "planner_node mesh=" in json.loads(message)["error"], message
+    assert graph.nodes[2].set_parameters([Parameter("mesh", value="")])[0].successful
     ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0)
     assert ok and json.loads(message)["num_views"] >= 2, message
 

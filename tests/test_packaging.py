@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ast
+import fcntl
 import json
 import os
 import subprocess
@@ -106,10 +107,17 @@ def test_test_runs_at_once_never_share_a_ros_domain() -> None:
         assert lines[1] == [first, first, first], lines  # reused, never its session's
     finally:
         holder.communicate("\n", timeout=30)
-    again = subprocess.run([sys.executable, "-c", _OTHER_RUN, "exhaust"], cwd=REPO, env=env,
-                           capture_output=True, text=True, timeout=60)
-    assert again.returncode == 0 and set(map(int, again.stdout.split()[:3])) & held, \
-        (again.stdout, held)  # let go when the holder ended
+    freed = []  # let go when the holder ended (another run may take some meanwhile)
+    for domain in held:
+        with open(conftest.DOMAIN_LOCKS / f"{domain}.lock") as lock:
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue
+            freed.append(domain)
+    assert freed, held
+    # a run holds its session's domain and at most MAX_HELD of its tests' at once
+    assert len(conftest._claimed) <= conftest.MAX_HELD + 2, list(conftest._claimed)
 
 
 def test_bench_scan_prints_figures() -> None:

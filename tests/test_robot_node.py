@@ -509,6 +509,14 @@ def test_an_empty_trajectory_brakes_the_arm_and_holds_it(make_graph, cell) -> No
     assert not [m for m in io.status.items if json.loads(m.data)["goal"] == list(
         stamp_key(first)) and json.loads(m.data)["state"] == "arrived"]
     assert recheck(cell, io.states.items, 0.5) == []  # it braked within the limits
+    # a stop button that sends one stamp each time: every press stops, none is a resend
+    pressed = JointTrajectory(header=Header(stamp=Time(sec=7, nanosec=7)))
+    io.trajectories.publish(pressed)
+    io.answer(Time(sec=7, nanosec=7), ("stopped",), kind="trajectory")
+    again = io.send(spherical_pose(*REACHABLE[0]))
+    assert io.answer(again, ("moving",))["motion_time"] > 1.0
+    io.trajectories.publish(pressed)  # pressed again, the same stamp: the arm brakes
+    assert "while moving" in io.answer(again, ("preempted", "arrived"))["reason"]
 
 
 def test_the_robot_s_message_examples_do_what_they_say(make_graph, cell) -> None:

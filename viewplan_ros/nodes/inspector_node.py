@@ -177,7 +177,8 @@ class InspectorNode(Node):
         # a mutually exclusive group queued it and ran a second inspection after the first
         # an object changed on one node mid-inspection mixed two objects without a word
         self._object_changes: list[tuple[float, str, str, object]] = []
-        self._began = float("inf")  # time.monotonic() when the running inspection began
+        self._began = 2**63  # ROS time [ns] when the running inspection began
+        self._objects: dict[str, dict] = {}  # what each object node held then
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event,
                                  qos_profile_parameter_events, callback_group=io)
         self._object_clients = {node: self.create_client(
@@ -204,12 +205,18 @@ class InspectorNode(Node):
 
     @guarded("parameter event")
     def _on_parameter_event(self, msg: ParameterEvent) -> None:
-        node = msg.node.rsplit("/", 1)[-1]
+        """Object changes of this graph's nodes (this namespace), at the change's stamp
+        (the receipt's where a node of another make sends none)."""
+        namespace, _, node = msg.node.rpartition("/")
+        if (namespace or "/") != self.get_namespace():
+            return
+        stamp = msg.stamp.sec * 10**9 + msg.stamp.nanosec
+        when = stamp or self.get_clock().now().nanoseconds
         for parameter in msg.changed_parameters:
             if parameter.name in OBJECT_PARAMETERS:
                 with self._robot:
                     self._object_changes = self._object_changes[-MAX_OBJECT_CHANGES + 1:] + [
-                        (time.monotonic(), node, parameter.name,
+                        (when, node, parameter.name,
                          parameter_value_to_python(parameter.value))]
 
     def _on_arrived(self, msg: PoseStamped) -> None:
@@ -257,8 +264,8 @@ class InspectorNode(Node):
                                 idempotent=True)
             if not report.success:
                 raise InspectionFailed(f"tracker refused the reset: {report.message}")
-            self._began = time.monotonic()
-            self._one_object()
+            self._began = self.get_clock().now().nanoseconds
+            self._objects = self._one_object()
             reply = _reset_reply(report.message)
             inspection = reply.get("inspection")  # None from a tracker without one
             if summary.object_name == UNNAMED_OBJECT and isinstance(reply.get("object"), str):
@@ -368,20 +375,22 @@ class InspectorNode(Node):
         if booked < stamp:
             raise InspectionFailed(f"view {index}: tracker report is older than the capture")
         views = report.get("views")  # None from a tracker of another make: not checked
-        if booked > stamp or (isinstance(views, int) and views != index):
+        if isinstance(views, int) and views != index:
             # a manual capture (scanner/capture, or a pose on scanner/capture_pose) was
-            # booked as a view: the coverage and the count would be said as this one's
+            # booked as a view: the coverage and the count would be said as this one's. (A
+            # later stamp alone is no sign: a real driver stamps its acquisition time.)
             raise InspectionFailed(
                 f"view {index}: the tracker booked a capture that is not this inspection's "
-                f"({views} views booked, this inspection took {index}; its last capture "
-                f"stamped {list(booked)}, this view's {list(stamp)}): another client captured "
-                f"during the inspection ({ifc.SCANNER_CAPTURE}, {ifc.SCANNER_CAPTURE_POSE})")
+                f"({views} views booked, this inspection took {index}): another client "
+                f"captured during the inspection ({ifc.SCANNER_CAPTURE}, "
+                f"{ifc.SCANNER_CAPTURE_POSE})")
         return report
 
-    def _one_object(self) -> None:
-        """The object nodes that answer now (OBJECT_NODES: a real sensor has none) name one
-        object; else the inspection is refused saying what each holds. A node whose
-        parameters are not ours (unset) is left out; mesh paths compare as files."""
+    def _one_object(self) -> dict[str, dict]:
+        """What each object node that answers now holds (OBJECT_NODES; a real sensor has
+        none, a node of another make has none of ours); the inspection is refused, saying
+        what each holds, unless scanner and tracker hold one object and a planner or robot
+        given one of its own (a mesh-free planner needs none) holds the same."""
         held = {}
         for node, client in self._object_clients.items():
             if not client.service_is_ready():
@@ -392,21 +401,24 @@ class InspectorNode(Node):
             except TimeoutError:
                 continue
             values = [parameter_value_to_python(v) for v in reply.values]
-            if len(values) != len(OBJECT_PARAMETERS) or None in values:
-                continue
-            held[node] = dict(zip(OBJECT_PARAMETERS, values))
-            if held[node].get("mesh"):
-                held[node]["mesh"] = os.path.realpath(str(held[node]["mesh"]))
-        if len({tuple(v.values()) for v in held.values()}) > 1:
-            said = "; ".join(f"{node} {', '.join(f'{k}={v!r}' for k, v in values.items())}"
-                             for node, values in held.items())
+            if len(values) == len(OBJECT_PARAMETERS) and None not in values:
+                held[node] = dict(zip(OBJECT_PARAMETERS, values))
+        keys = {node: _object_key(values) for node, values in held.items()}
+        compared = {n: k for n, k in keys.items()
+                    if n in ("scanner_node", "tracker_node") or k != _object_key({})}
+        if len(set(compared.values())) > 1:
+            said = "; ".join(f"{node} {', '.join(f'{k}={v!r}' for k, v in held[node].items())}"
+                             for node in compared)
             raise InspectionFailed(f"the nodes do not hold one object ({said}): set mesh, "
                                    f"motor_seed and target_size alike on each")
+        return held
 
     def _same_object(self, index: int) -> None:
-        """InspectionFailed if a node's object changed since this inspection began."""
+        """InspectionFailed if a node's object changed since this inspection began (to
+        another value than it held then: setting the same again changes nothing)."""
         with self._robot:
-            changes = [c for c in self._object_changes if c[0] >= self._began]
+            changes = [c for c in self._object_changes if c[0] >= self._began
+                       and self._objects.get(c[1], {}).get(c[2], object()) != c[3]]
         if changes:
             _, node, name, value = changes[0]
             raise InspectionFailed(f"view {index}: {node} changed its {name} to {value!r} "
@@ -549,6 +561,20 @@ class InspectorNode(Node):
             self.frusta_pub.publish(frusta_markers(path, self._camera_info))
         except ValueError as exc:
             self.get_logger().warning(f"frusta not drawn: {exc}")
+
+
+def _object_key(values: dict) -> tuple:
+    """One object however it is named: a motor by its seed, else the mesh file (empty: the
+    bundled default motor) as a normalised path, with the target size."""
+    from ..core.objects import DEFAULT_MOTOR
+
+    size = float(values.get("target_size", 0.0) or 0.0)
+    seed = int(values.get("motor_seed", -1))
+    if seed >= 0:
+        return ("motor", seed, size)
+    mesh = str(values.get("mesh") or DEFAULT_MOTOR)
+    path = os.path.realpath(mesh) if os.path.isabs(mesh) else os.path.normpath(mesh)
+    return ("mesh", path, size)
 
 
 def _reset_reply(message: str) -> dict:

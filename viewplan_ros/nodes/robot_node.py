@@ -391,7 +391,9 @@ class RobotNode(Node):
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         """Every trajectory is answered: moving (then arrived or preempted) or refused."""
         stamp = stamp_key(msg.header.stamp)
-        if self._resent("trajectory", stamp, (msg.header.frame_id, tuple(msg.joint_names), tuple(
+        stop = not msg.joint_names and not msg.points  # pressed again: it brakes again
+        if not stop and self._resent("trajectory", stamp, (msg.header.frame_id, tuple(
+                msg.joint_names), tuple(
                 (tuple(p.positions), tuple(p.velocities), tuple(p.accelerations),
                  p.time_from_start.sec, p.time_from_start.nanosec) for p in msg.points))):
             return

@@ -55,8 +55,10 @@ def remove_orphaned_segments(folder: Path = SHM_DIR, min_age_s: float = MIN_AGE_
     return removed
 
 
-def held_segments(pid: int | str = "self") -> list[str]:
-    """The participant segments process ``pid`` holds (its open ``_el`` lock files)."""
+def held_segments(pid: int | str = "self", folder: Path = SHM_DIR) -> list[str]:
+    """The participant segments process ``pid`` holds: the ``_el`` files it has open with
+    its flock on that descriptor (``/proc/<pid>/fdinfo``). Fast DDS's watchdog opens a
+    peer's lock file for a moment to test it: that one is open, but not locked through it."""
     names = []
     try:
         fds = list(Path(f"/proc/{pid}/fd").iterdir())
@@ -67,8 +69,16 @@ def held_segments(pid: int | str = "self") -> list[str]:
             target = os.readlink(fd)
         except OSError:
             continue
-        folder, _, base = target.rpartition("/")
-        if folder == str(SHM_DIR) and base.endswith("_el") and SEGMENT.fullmatch(base[:-3]):
+        where, _, base = target.rpartition("/")
+        if not (where == str(folder) and base.endswith("_el")
+                and SEGMENT.fullmatch(base[:-3])):
+            continue
+        try:
+            info = Path(f"/proc/{pid}/fdinfo/{fd.name}").read_text()
+        except OSError:
+            continue
+        if any(line.startswith("lock:") and "FLOCK" in line and "->" not in line
+               for line in info.splitlines()):  # "->": one waiting for it, not holding it
             names.append(base[:-3])
     return sorted(set(names))
 
