@@ -318,12 +318,7 @@ def test_inspector_fails_an_inspection_whose_tracker_is_reset_under_it(make_grap
     graph = make_graph({"mesh": sphere_path, "policy": "heuristic", "target_coverage": 100.0,
                         "max_views": 8, **FAST_TRACKER},
                        ScannerNode, TrackerNode, PlannerNode, InspectorNode)
-    progress = graph.subscribe(String, ifc.INSPECTOR_PROGRESS, ifc.PROGRESS)
-    answer: dict = {}
-    worker = threading.Thread(target=lambda: answer.update(
-        zip(("ok", "message"), graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0))))
-    worker.start()
-    progress.wait(what="the first view's progress")
+    worker, answer, _ = graph.inspect_in_background()
     assert graph.trigger(ifc.TRACKER_RESET)[0]
     worker.join(timeout=130.0)
     assert answer.get("ok") is False, answer

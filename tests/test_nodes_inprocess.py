@@ -198,6 +198,18 @@ class Graph:
     def now(self) -> Time:
         return self.client.get_clock().now().to_msg()
 
+    def inspect_in_background(self, timeout: float = 120.0
+                              ) -> tuple[threading.Thread, dict, Inbox]:
+        """Start ``inspector/inspect`` in a thread and wait for its first view's progress:
+        (the thread, the dict it fills with ``ok`` and ``message``, the progress inbox)."""
+        progress = self.subscribe(String, ifc.INSPECTOR_PROGRESS, ifc.PROGRESS)
+        answer: dict = {}
+        worker = threading.Thread(target=lambda: answer.update(
+            zip(("ok", "message"), self.trigger(ifc.INSPECTOR_INSPECT, timeout=timeout))))
+        worker.start()
+        progress.wait(what="the inspection's first view")
+        return worker, answer, progress
+
 
 # -- helpers ---------------------------------------------------------------------------------
 def view_pose(phi: float = 0.3, theta: float = 1.1, r: float = 0.4) -> CameraPose:
@@ -741,13 +753,8 @@ def test_a_second_inspect_call_is_refused_at_once_while_one_runs(
     graph = make_graph({"mesh": sphere_path, "policy": "heuristic", **FAST_TRACKER,
                         "target_coverage": 99.9, "max_views": 6},
                        ScannerNode, TrackerNode, PlannerNode, InspectorNode)
-    progress = graph.subscribe(String, ifc.INSPECTOR_PROGRESS, ifc.PROGRESS)
-    first: dict = {}
-    worker = threading.Thread(target=lambda: first.update(
-        zip(("ok", "message"), graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0))))
-    worker.start()
+    worker, first, _ = graph.inspect_in_background()
     try:
-        progress.wait(what="the first inspection's first view")
         start = time.monotonic()
         ok, message = graph.trigger(ifc.INSPECTOR_INSPECT, timeout=30.0)
         assert not ok and message == "an inspection is already running", message
@@ -767,15 +774,10 @@ def test_an_object_changed_on_one_node_fails_the_inspection_naming_it(make_graph
     scanner, tracker = graph.nodes[0], graph.nodes[1]
     box = tmp_path / "box.stl"
     trimesh.creation.box((0.12, 0.1, 0.08)).export(box)
-    progress = graph.subscribe(String, ifc.INSPECTOR_PROGRESS, ifc.PROGRESS)
-    outcome: dict = {}
-    worker = threading.Thread(target=lambda: outcome.update(
-        zip(("ok", "message"), graph.trigger(ifc.INSPECTOR_INSPECT, timeout=120.0))))
-    worker.start()
     elsewhere = Node("scanner_node", namespace="another_cell", context=graph.context)
     elsewhere.declare_parameter("mesh", "")
+    worker, outcome, _ = graph.inspect_in_background()
     try:
-        progress.wait(what="the first view")
         # neither counts: the same object again, another graph's node of the same name
         assert scanner.set_parameters([Parameter("mesh", value=str(sphere_path))])[0].successful
         assert elsewhere.set_parameters([Parameter("mesh", value="other.stl")])[0].successful
