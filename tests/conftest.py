@@ -81,6 +81,12 @@ def _try_claim(domain: int) -> bool:
     return True
 
 
+def _release(domain: int) -> None:
+    handle = _claimed.pop(domain)
+    if handle is not None:
+        handle.close()
+
+
 def claim_domain(first: int, keep: set[int] = frozenset()) -> int:
     """The first id from ``first`` on that no run holds; when this run holds them all but
     ``keep``, its oldest is let go and taken again (its test is over). Waits while other
@@ -93,9 +99,7 @@ def claim_domain(first: int, keep: set[int] = frozenset()) -> int:
                 return domain
         reusable = [d for d in _claimed if d not in keep]
         if reusable:
-            handle = _claimed.pop(reusable[0])
-            if handle is not None:
-                handle.close()
+            _release(reusable[0])
             continue
         if time.monotonic() > deadline:
             raise RuntimeError(f"every ROS domain in {DOMAIN_IDS} is held by other runs "
@@ -127,9 +131,7 @@ def next_domain_id() -> int:
     """A ROS domain no other test, and no other run on this host, is using."""
     _cursor[0] = claim_domain(_cursor[0] + 1, keep={SESSION_DOMAIN})
     for old in [d for d in _claimed if d not in (SESSION_DOMAIN, _cursor[0])][:-MAX_HELD]:
-        handle = _claimed.pop(old)
-        if handle is not None:
-            handle.close()
+        _release(old)
     return _cursor[0]
 
 

@@ -18,7 +18,7 @@ the inspection, as does a robot that does not arrive within ``robot_timeout`` or
 capture and cycle time, the joint path length and the skipped views; each view its joints.
 
 An inspection is of one object and its own captures only: it fails when another client
-captured during it (the tracker's count or last stamp is not its own), when a node's object
+captured during it (the tracker's count of views is not its own), when a node's object
 changed during it (``/parameter_events``), and it starts only when the nodes that answer
 hold one object. A second ``inspect`` while one runs is refused at once.
 """
@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections import deque
 import threading
 import time
 from dataclasses import dataclass, field
@@ -176,7 +177,9 @@ class InspectorNode(Node):
         # reentrant: a second call runs beside the first and is refused at once (busy), where
         # a mutually exclusive group queued it and ran a second inspection after the first
         # an object changed on one node mid-inspection mixed two objects without a word
-        self._object_changes: list[tuple[float, str, str, object]] = []
+        self._object_changes: deque[tuple[int, str, str, object]] = deque(
+            maxlen=MAX_OBJECT_CHANGES)
+        self._object_lock = threading.Lock()
         self._began = 2**63  # ROS time [ns] when the running inspection began
         self._objects: dict[str, dict] = {}  # what each object node held then
         self.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event,
@@ -214,10 +217,9 @@ class InspectorNode(Node):
         when = stamp or self.get_clock().now().nanoseconds
         for parameter in msg.changed_parameters:
             if parameter.name in OBJECT_PARAMETERS:
-                with self._robot:
-                    self._object_changes = self._object_changes[-MAX_OBJECT_CHANGES + 1:] + [
-                        (when, node, parameter.name,
-                         parameter_value_to_python(parameter.value))]
+                with self._object_lock:
+                    self._object_changes.append((when, node, parameter.name,
+                                                 parameter_value_to_python(parameter.value)))
 
     def _on_arrived(self, msg: PoseStamped) -> None:
         with self._robot:
@@ -416,7 +418,7 @@ class InspectorNode(Node):
     def _same_object(self, index: int) -> None:
         """InspectionFailed if a node's object changed since this inspection began (to
         another value than it held then: setting the same again changes nothing)."""
-        with self._robot:
+        with self._object_lock:
             changes = [c for c in self._object_changes if c[0] >= self._began
                        and self._objects.get(c[1], {}).get(c[2], object()) != c[3]]
         if changes:

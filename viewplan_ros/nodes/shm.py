@@ -42,11 +42,7 @@ def remove_orphaned_segments(folder: Path = SHM_DIR, min_age_s: float = MIN_AGE_
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
                 continue  # its participant is alive
-            for path in (folder / name, lock):  # the segment first: a lock alone is harmless
-                try:
-                    path.unlink()
-                except FileNotFoundError:
-                    pass
+            _unlink(folder, name)
             removed.append(name)
         except OSError:
             continue
@@ -87,11 +83,16 @@ def remove_own_segments(folder: Path = SHM_DIR) -> list[str]:
     """Before a process exits without its teardown (``os._exit``): its own segments, which
     nobody could tell from a live one's until it is gone. Mapped as they are, peers keep
     what they have opened; the names go."""
-    names = held_segments()
+    names = held_segments("self", folder)
     for name in names:
-        for path in (folder / name, folder / f"{name}_el"):
-            try:
-                path.unlink()
-            except OSError:
-                pass
+        _unlink(folder, name)
     return names
+
+
+def _unlink(folder: Path, name: str) -> None:
+    """A segment and its lock file, the segment first (a lock file alone is harmless)."""
+    for path in (folder / name, folder / f"{name}_el"):
+        try:
+            path.unlink()
+        except OSError:
+            pass
